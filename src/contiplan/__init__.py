@@ -1,0 +1,35 @@
+"""contiplan: collision-free motion planning for cable-driven continuum robots.
+
+BAS-APF (Ding et al., Robotica 2024) and peers, with forward kinematics, cable lengths, a
+spacer-disk collision model, smoothing, tracking and controller output. Units are millimetres
+and radians everywhere.
+
+Example::
+
+    import contiplan
+    scenario = contiplan.load_scenario("paper-single")
+    q = [0.4, 0.0, 0.6, 0.0]
+    print(contiplan.tip(scenario.robot, q), scenario.scene.clearance(scenario.robot, q))
+"""
+
+from contiplan.cables import cable_length_changes, hole_positions
+from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
+from contiplan.potential import PotentialField
+from contiplan.robot import Robot, disk_centers, disk_frames, segment_transform, tip
+from contiplan.scene import Obstacle, Scene
+
+__all__ = [
+    "ContiplanError",
+    "InputError",
+    "Obstacle",
+    "PotentialField",
+    "Robot",
+    "Scene",
+    "ScenarioNotFound",
+    "cable_length_changes",
+    "disk_centers",
+    "disk_frames",
+    "hole_positions",
+    "segment_transform",
+    "tip",
+]

@@ -1,0 +1,324 @@
+"""Geometry and forward kinematics of an N-segment cable-driven continuum robot (SPEC §1-2).
+
+A configuration ``q = [beta_1, gamma_1, ..., beta_N, gamma_N]`` [rad] has shape ``(..., 2N)``;
+every function here is batched over the leading axes. Each segment is a constant-curvature
+arc (paper eq. 4-5, with the typo of entry (2,1) corrected) carrying ``k`` spacer disks at arc
+fractions ``j/k``; the last disk closes the segment.
+
+The trigonometry is exact for every bend: ``1 - cos b`` is computed as ``2 sin^2(b/2)`` so no
+precision is lost for small bends, and only for ``|b| < 1e-8`` (where the exact quotient is
+0/0-prone) the quotients fall back to their leading series terms, which are exact there to
+machine precision.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from contiplan.errors import InputError
+
+Model = Literal["fixed-arc", "disk-chain"]
+MODELS: tuple[str, ...] = ("fixed-arc", "disk-chain")
+
+#: Below this |bend| [rad] the arc quotients use their series (see module docstring).
+SERIES_BELOW = 1e-8
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A cable-driven continuum robot.
+
+    Attributes:
+        segment_lengths: arc length ``L_i`` of each segment [mm]; N = its length. In the
+            disk-chain model this is the straight length ``2 k l`` and is set from
+            ``disk_half_spacing`` when omitted.
+        disks_per_segment: spacer disks ``k`` per segment (the last closes the segment).
+        body_radius: radius ``d`` of the tubular body [mm], added to each obstacle (SPEC §4).
+        cable_radius: distance ``r`` of the cable holes from the disk centre [mm].
+        model: ``"fixed-arc"`` (constant arc length) or ``"disk-chain"`` (paper eq. 1-3: the
+            arc length varies with the bend, ``L(beta) = beta l / tan(beta / 2k)``).
+        disk_half_spacing: ``l`` [mm], half the distance between adjacent disks; required by
+            the disk-chain model.
+        angle_min, angle_max: per-coordinate limits [rad], shape (2N,). Default: beta in
+            [-pi/2, pi/2], gamma in [-pi, pi].
+    """
+
+    segment_lengths: tuple[float, ...]
+    disks_per_segment: int
+    body_radius: float
+    cable_radius: float
+    model: Model = "fixed-arc"
+    disk_half_spacing: float | None = None
+    angle_min: tuple[float, ...] | None = field(default=None)
+    angle_max: tuple[float, ...] | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        lengths = _float_tuple("segment_lengths", self.segment_lengths)
+        if not lengths:
+            raise InputError("segment_lengths", list(lengths), "needs at least one segment")
+        for i, length in enumerate(lengths):
+            _check_positive(f"segment_lengths[{i}]", length)
+        object.__setattr__(self, "segment_lengths", lengths)
+        k = self.disks_per_segment
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+            raise InputError("disks_per_segment", k, "must be an integer >= 1")
+        object.__setattr__(self, "disks_per_segment", int(k))
+        _check_positive("body_radius", self.body_radius, allow_zero=True)
+        _check_positive("cable_radius", self.cable_radius, allow_zero=True)
+        if self.model not in MODELS:
+            raise InputError("model", self.model, f"must be one of {', '.join(MODELS)}")
+        if self.model == "disk-chain":
+            if self.disk_half_spacing is None:
+                raise InputError("disk_half_spacing", None, "required by the disk-chain model")
+            _check_positive("disk_half_spacing", self.disk_half_spacing)
+        n = len(lengths)
+        lo = _limits("angle_min", self.angle_min, n, (-math.pi / 2, -math.pi))
+        hi = _limits("angle_max", self.angle_max, n, (math.pi / 2, math.pi))
+        for j, (a, b) in enumerate(zip(lo, hi, strict=True)):
+            if a > b:
+                raise InputError(f"angle_min[{j}]", a, f"must be <= angle_max[{j}] = {b}")
+        if self.model == "disk-chain":
+            # x = beta / 2k must stay below pi/2 or the chain's arc length turns negative
+            bound = math.pi * int(k)
+            for j in range(0, 2 * n, 2):
+                for name, v in (("angle_min", lo[j]), ("angle_max", hi[j])):
+                    if abs(v) >= bound:
+                        raise InputError(
+                            f"{name}[{j}]", v, f"disk-chain bends need |beta| < k*pi = {bound:.4f}"
+                        )
+        object.__setattr__(self, "angle_min", lo)
+        object.__setattr__(self, "angle_max", hi)
+
+    @property
+    def n_segments(self) -> int:
+        """N, the number of segments."""
+        return len(self.segment_lengths)
+
+    @property
+    def dof(self) -> int:
+        """2N, the length of a configuration."""
+        return 2 * self.n_segments
+
+    @property
+    def n_disks(self) -> int:
+        """N*k, the number of spacer disks (the collision control points)."""
+        return self.n_segments * self.disks_per_segment
+
+    @property
+    def n_cables(self) -> int:
+        """4N, the number of cables."""
+        return 4 * self.n_segments
+
+    @property
+    def lower(self) -> NDArray[np.float64]:
+        """Lower joint limits [rad], shape (2N,)."""
+        return np.asarray(self.angle_min, dtype=float)
+
+    @property
+    def upper(self) -> NDArray[np.float64]:
+        """Upper joint limits [rad], shape (2N,)."""
+        return np.asarray(self.angle_max, dtype=float)
+
+    @property
+    def straight_lengths(self) -> NDArray[np.float64]:
+        """Arc length of each straight segment [mm], shape (N,): ``L_i``, or ``2 k l``."""
+        if self.model == "disk-chain":
+            assert self.disk_half_spacing is not None
+            return np.full(self.n_segments, 2 * self.disks_per_segment * self.disk_half_spacing)
+        return np.asarray(self.segment_lengths, dtype=float)
+
+    @property
+    def total_length(self) -> float:
+        """Length of the straight robot [mm]."""
+        return float(self.straight_lengths.sum())
+
+    def arc_lengths(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Arc length of each segment [mm], shape (..., N), at configurations q (..., 2N).
+
+        Constant in the fixed-arc model; ``beta l / tan(beta/2k)`` in the disk-chain model
+        (paper eq. 3), which is ``2 k l`` at ``beta = 0``.
+        """
+        q = self.check_configuration(q)
+        beta = q[..., 0::2]
+        if self.model == "fixed-arc":
+            return np.broadcast_to(self.straight_lengths, beta.shape).copy()
+        x = beta / (2 * self.disks_per_segment)
+        return self.straight_lengths * _x_over_tan(x)
+
+    def check_configuration(self, q: ArrayLike, name: str = "angles") -> NDArray[np.float64]:
+        """``q`` as a float array of shape (..., 2N); raises InputError if it is not one."""
+        arr = np.asarray(q, dtype=float)
+        if arr.ndim == 0 or arr.shape[-1] != self.dof:
+            raise InputError(
+                name, _short(q), f"needs {self.dof} values (2 per segment, N = {self.n_segments})"
+            )
+        return arr
+
+
+def segment_transform(beta: ArrayLike, gamma: ArrayLike, length: ArrayLike) -> NDArray:
+    """Homogeneous transform of one constant-curvature arc (paper eq. 4, corrected).
+
+    Args:
+        beta: bending angle [rad], any shape S.
+        gamma: direction of bending about the segment's base z axis [rad], shape S.
+        length: arc length [mm], broadcastable to S.
+
+    Returns:
+        Transforms of shape S + (4, 4): rotation ``Rz(gamma) Ry(beta) Rz(-gamma)`` and
+        position ``L [cos g (1-cos b)/b, sin g (1-cos b)/b, sin b / b]`` [mm].
+    """
+    b, g, length = np.broadcast_arrays(
+        np.asarray(beta, float), np.asarray(gamma, float), np.asarray(length, float)
+    )
+    cb, sb = np.cos(b), np.sin(b)
+    cg, sg = np.cos(g), np.sin(g)
+    vers = 2.0 * np.sin(0.5 * b) ** 2  # 1 - cos b, without cancellation
+    f, h = _arc_quotients(b)
+    out = np.zeros(b.shape + (4, 4))
+    out[..., 0, 0] = 1.0 - cg * cg * vers
+    out[..., 0, 1] = -cg * sg * vers
+    out[..., 0, 2] = cg * sb
+    out[..., 1, 0] = -cg * sg * vers
+    out[..., 1, 1] = 1.0 - sg * sg * vers
+    out[..., 1, 2] = sg * sb
+    out[..., 2, 0] = -cg * sb
+    out[..., 2, 1] = -sg * sb
+    out[..., 2, 2] = cb
+    out[..., 0, 3] = length * cg * f
+    out[..., 1, 3] = length * sg * f
+    out[..., 2, 3] = length * h
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def segment_end_frames(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
+    """Frames ``0T_i`` at the end of each segment, shape (..., N, 4, 4) (paper eq. 5)."""
+    q = robot.check_configuration(q)
+    local = segment_transform(q[..., 0::2], q[..., 1::2], robot.arc_lengths(q))
+    frames = np.empty_like(local)
+    current = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
+    for i in range(robot.n_segments):
+        current = current @ local[..., i, :, :]
+        frames[..., i, :, :] = current
+    return frames
+
+
+def disk_frames(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
+    """Frames of every spacer disk, shape (..., N*k, 4, 4), segment by segment.
+
+    Disk j (1..k) of segment i is ``0T_{i-1} T(j beta_i / k, gamma_i, j L_i / k)`` (SPEC §2);
+    disk k of segment i is the segment's end frame.
+    """
+    q = robot.check_configuration(q)
+    k = robot.disks_per_segment
+    frac = np.arange(1, k + 1) / k  # (k,)
+    lengths = robot.arc_lengths(q)
+    base = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
+    frames = []
+    for i in range(robot.n_segments):
+        beta, gamma = q[..., 2 * i, None], q[..., 2 * i + 1, None]
+        local = segment_transform(beta * frac, gamma, lengths[..., i, None] * frac)
+        disks = base[..., None, :, :] @ local  # (..., k, 4, 4)
+        frames.append(disks)
+        base = disks[..., -1, :, :]
+    return np.concatenate(frames, axis=-3)
+
+
+def disk_centers(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
+    """Disk centres [mm], shape (..., N*k, 3), for configurations q [rad] of shape (..., 2N)."""
+    return disk_frames(robot, q)[..., :3, 3]
+
+
+def tip(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
+    """Tip position [mm], shape (..., 3): the centre of the last disk (paper eq. 5)."""
+    return segment_end_frames(robot, q)[..., -1, :3, 3]
+
+
+def motion_bound(robot: Robot, q_from: ArrayLike, q_to: ArrayLike) -> float:
+    """Upper bound [mm] on how far any point of the backbone moves on the straight
+    joint-space motion from q_from to q_to (both shape (2N,)).
+
+    With ``S_i`` the straight length from the base of segment i to the tip,
+    ``|dP/d beta_i| <= S_i`` (plus ``pi l / 2`` for the disk-chain arc length, whose
+    derivative is bounded by that) and ``|dP/d gamma_i| <= |beta_i| S_i``: gamma turns the
+    bending plane about the segment's base axis, moving the segment's end by at most
+    ``L_i |beta_i| / 2`` and turning the distal frame by ``2 |sin(beta_i / 2)|``. Along the
+    motion ``|beta_i|`` is at most its larger end value, so the sum of these rates times the
+    joint steps bounds every disk's displacement. Tests check it against finite differences.
+    """
+    a = robot.check_configuration(q_from)
+    b = robot.check_configuration(q_to)
+    return float(np.dot(motion_rates(robot, a, b), np.abs(b - a)))
+
+
+def motion_rates(robot: Robot, q_from: NDArray, q_to: NDArray) -> NDArray[np.float64]:
+    """Per-coordinate displacement rates [mm/rad], shape (2N,), used by :func:`motion_bound`."""
+    reach = np.cumsum(robot.straight_lengths[::-1])[::-1]  # S_i
+    rate_beta = reach.copy()
+    if robot.model == "disk-chain":
+        assert robot.disk_half_spacing is not None
+        rate_beta += 0.5 * math.pi * robot.disk_half_spacing
+    beta_max = np.maximum(np.abs(q_from[0::2]), np.abs(q_to[0::2]))
+    rates = np.empty(robot.dof)
+    rates[0::2] = rate_beta
+    rates[1::2] = beta_max * reach
+    return rates
+
+
+def _arc_quotients(b: NDArray) -> tuple[NDArray, NDArray]:
+    """``(1 - cos b)/b`` and ``sin b / b``, exact, finite through b = 0."""
+    small = np.abs(b) < SERIES_BELOW
+    safe = np.where(small, 1.0, b)
+    f = np.where(small, 0.5 * b, 2.0 * np.sin(0.5 * safe) ** 2 / safe)
+    h = np.where(small, 1.0 - b * b / 6.0, np.sin(safe) / safe)
+    return f, h
+
+
+def _x_over_tan(x: NDArray) -> NDArray:
+    """``x / tan x``, finite through x = 0."""
+    small = np.abs(x) < SERIES_BELOW
+    safe = np.where(small, 1.0, x)
+    return np.where(small, 1.0 - x * x / 3.0, safe * np.cos(safe) / np.sin(safe))
+
+
+def _float_tuple(name: str, values: object) -> tuple[float, ...]:
+    try:
+        items = tuple(float(v) for v in values)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise InputError(name, values, "must be a list of numbers") from None
+    for i, v in enumerate(items):
+        if not math.isfinite(v):
+            raise InputError(f"{name}[{i}]", v, "must be finite")
+    return items
+
+
+def _check_positive(name: str, value: object, allow_zero: bool = False) -> None:
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise InputError(name, value, "must be a number") from None
+    if not math.isfinite(v):
+        raise InputError(name, value, "must be finite")
+    if v < 0 or (v == 0 and not allow_zero):
+        raise InputError(name, value, "must be >= 0" if allow_zero else "must be > 0")
+
+
+def _limits(name: str, values: object, n: int, default: tuple[float, float]) -> tuple[float, ...]:
+    if values is None:
+        return default * n
+    items = _float_tuple(name, values)
+    if len(items) != 2 * n:
+        raise InputError(name, list(items), f"needs {2 * n} values (2 per segment, N = {n})")
+    return items
+
+
+def _short(q: object) -> object:
+    try:
+        return np.asarray(q).tolist()
+    except Exception:  # an object numpy cannot convert: show it as it is
+        return q

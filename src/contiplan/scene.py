@@ -1,0 +1,130 @@
+"""Obstacles and the spacer-disk collision model (SPEC §4, paper eq. 8).
+
+The body radius d is added to each obstacle and the disk centres are the control points: a
+configuration is free when every disk centre is farther than ``D + d`` from every obstacle
+centre. Clearance is ``min |p - Q| - (D + d)`` over disks and obstacles [mm]; > 0 is free.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from contiplan.errors import InputError
+from contiplan.robot import Robot, disk_centers, motion_bound
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A sphere: centre [mm], shape (3,), and radius D [mm]."""
+
+    center: tuple[float, float, float]
+    radius: float
+
+    def __post_init__(self) -> None:
+        try:
+            c = tuple(float(v) for v in self.center)
+        except (TypeError, ValueError):
+            raise InputError("center", self.center, "must be 3 numbers") from None
+        if len(c) != 3:
+            raise InputError("center", list(c), "must be 3 numbers [mm]")
+        for i, v in enumerate(c):
+            if not math.isfinite(v):
+                raise InputError(f"center[{i}]", v, "must be finite")
+        r = float(self.radius)
+        if not math.isfinite(r) or r <= 0:
+            raise InputError("radius", self.radius, "must be a finite number > 0")
+        object.__setattr__(self, "center", c)
+        object.__setattr__(self, "radius", r)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The obstacles around the robot."""
+
+    obstacles: tuple[Obstacle, ...] = ()
+
+    def __init__(self, obstacles: Iterable[Obstacle] = ()) -> None:
+        object.__setattr__(self, "obstacles", tuple(obstacles))
+
+    @property
+    def centers(self) -> NDArray[np.float64]:
+        """Obstacle centres [mm], shape (M, 3)."""
+        return np.array([o.center for o in self.obstacles], dtype=float).reshape(-1, 3)
+
+    @property
+    def radii(self) -> NDArray[np.float64]:
+        """Obstacle radii D [mm], shape (M,)."""
+        return np.array([o.radius for o in self.obstacles], dtype=float)
+
+    def disk_distances(self, robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
+        """``|p_i - Q_m| - (D_m + d)`` [mm], shape (..., N*k, M), for q of shape (..., 2N)."""
+        p = disk_centers(robot, q)
+        gap = np.linalg.norm(p[..., :, None, :] - self.centers, axis=-1)
+        return gap - (self.radii + robot.body_radius)
+
+    def clearance(self, robot: Robot, q: ArrayLike) -> NDArray[np.float64] | float:
+        """Clearance [mm], shape (...,), for configurations q (..., 2N); +inf with no obstacle."""
+        q = robot.check_configuration(q)
+        if not self.obstacles:
+            out = np.full(q.shape[:-1], np.inf)
+        else:
+            out = self.disk_distances(robot, q).min(axis=(-2, -1))
+        return float(out) if out.ndim == 0 else out
+
+    def is_free(self, robot: Robot, q: ArrayLike) -> NDArray[np.bool_] | bool:
+        """True where the configuration is collision-free (clearance > 0), shape (...,)."""
+        free = np.asarray(self.clearance(robot, q)) > 0
+        return bool(free) if free.ndim == 0 else free
+
+    def motion_clearance(
+        self, robot: Robot, q_from: ArrayLike, q_to: ArrayLike, resolution: float = 1.0
+    ) -> float:
+        """Lowest clearance [mm] on the straight joint-space motion from q_from to q_to.
+
+        The motion is sampled so that no disk moves more than ``resolution`` [mm] between
+        consecutive samples (see :func:`contiplan.robot.motion_bound`). Every configuration
+        in between is within ``resolution / 2`` of a sample, so the true minimum is at least
+        the returned value minus ``resolution / 2``.
+        """
+        return float(self.motion_samples_clearance(robot, q_from, q_to, resolution).min())
+
+    def motion_is_free(
+        self, robot: Robot, q_from: ArrayLike, q_to: ArrayLike, resolution: float = 1.0
+    ) -> bool:
+        """True if the straight joint-space motion is provably collision-free.
+
+        Certified, not merely sampled: every sample must have clearance above
+        ``resolution / 2``, and no configuration of the motion is farther than that (in disk
+        displacement) from a sample, so the clearance stays > 0 along the whole motion.
+        """
+        clear = self.motion_samples_clearance(robot, q_from, q_to, resolution)
+        return bool(np.all(clear > resolution / 2))
+
+    def motion_samples_clearance(
+        self, robot: Robot, q_from: ArrayLike, q_to: ArrayLike, resolution: float
+    ) -> NDArray[np.float64]:
+        """Clearance [mm] at the samples of the motion, shape (n,), endpoints included."""
+        if not (resolution > 0 and math.isfinite(resolution)):
+            raise InputError("resolution", resolution, "must be a finite number > 0")
+        a = robot.check_configuration(q_from)
+        b = robot.check_configuration(q_to)
+        steps = max(1, math.ceil(motion_bound(robot, a, b) / resolution))
+        t = np.linspace(0.0, 1.0, steps + 1)[:, None]
+        return np.asarray(self.clearance(robot, a + t * (b - a)))
+
+    def path_clearance(
+        self, robot: Robot, waypoints: Sequence[ArrayLike] | NDArray, resolution: float = 1.0
+    ) -> float:
+        """Lowest sampled clearance [mm] along a waypoint path, edges included."""
+        path = np.atleast_2d(robot.check_configuration(waypoints))
+        if len(path) == 1:
+            return float(self.clearance(robot, path[0]))
+        return min(
+            self.motion_clearance(robot, a, b, resolution)
+            for a, b in zip(path[:-1], path[1:], strict=True)
+        )
