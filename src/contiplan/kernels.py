@@ -1,0 +1,282 @@
+"""Compiled single-configuration kernels: the planners' hot path.
+
+FK of the disk centres, clearance, potential and the certified straight-motion check, for one
+configuration at a time, compiled with numba. They compute the same quantities as the batched
+numpy functions of :mod:`contiplan.robot`, :mod:`contiplan.scene` and
+:mod:`contiplan.potential` (the tests hold them to each other), without Python overhead.
+
+A model is packed once into plain arrays by :class:`Kernel` so the compiled functions, and
+compiled planner loops, can take it as arguments:
+
+- ``lengths`` (N,) straight arc lengths [mm], ``k`` disks per segment, ``chain`` True for the
+  disk-chain model, ``half`` its disk half-spacing l [mm];
+- ``centers`` (M, 3) obstacle centres [mm], ``limits`` (M,) their ``D + d`` [mm];
+- ``target`` (3,) [mm] and ``gains`` = [k_a, k_r, d_att, d_0, paper attraction? 1 : 0].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from contiplan.potential import PotentialField
+from contiplan.robot import SERIES_BELOW, Robot
+from contiplan.scene import Scene
+
+_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+
+
+@_jit
+def _quotients(b: float) -> tuple[float, float]:
+    """(1 - cos b)/b and sin b / b, exact and finite through 0 (as robot._arc_quotients)."""
+    if abs(b) < SERIES_BELOW:
+        return 0.5 * b, 1.0 - b * b / 6.0
+    s = math.sin(0.5 * b)
+    return 2.0 * s * s / b, math.sin(b) / b
+
+
+@_jit
+def _arc_length(length: float, beta: float, k: int, chain: bool) -> float:
+    if not chain:
+        return length
+    x = beta / (2.0 * k)
+    if abs(x) < SERIES_BELOW:
+        return length * (1.0 - x * x / 3.0)
+    return length * x * math.cos(x) / math.sin(x)
+
+
+@_jit
+def disk_centers_into(q: NDArray, lengths: NDArray, k: int, chain: bool, out: NDArray) -> None:
+    """Write the disk centres [mm] of configuration q (2N,) into out (N*k, 3)."""
+    rot = np.eye(3)
+    nxt = np.empty((3, 3))
+    px, py, pz = 0.0, 0.0, 0.0
+    row = 0
+    for i in range(lengths.shape[0]):
+        beta, gamma = q[2 * i], q[2 * i + 1]
+        arc = _arc_length(lengths[i], beta, k, chain)
+        cg, sg = math.cos(gamma), math.sin(gamma)
+        for j in range(1, k + 1):
+            u = j / k
+            f, h = _quotients(u * beta)
+            lx, ly, lz = u * arc * cg * f, u * arc * sg * f, u * arc * h
+            out[row, 0] = px + rot[0, 0] * lx + rot[0, 1] * ly + rot[0, 2] * lz
+            out[row, 1] = py + rot[1, 0] * lx + rot[1, 1] * ly + rot[1, 2] * lz
+            out[row, 2] = pz + rot[2, 0] * lx + rot[2, 1] * ly + rot[2, 2] * lz
+            row += 1
+        px, py, pz = out[row - 1, 0], out[row - 1, 1], out[row - 1, 2]
+        cb, sb = math.cos(beta), math.sin(beta)
+        s = math.sin(0.5 * beta)
+        vers = 2.0 * s * s
+        seg00, seg01, seg02 = 1.0 - cg * cg * vers, -cg * sg * vers, cg * sb
+        seg10, seg11, seg12 = -cg * sg * vers, 1.0 - sg * sg * vers, sg * sb
+        seg20, seg21, seg22 = -cg * sb, -sg * sb, cb
+        for a in range(3):
+            r0, r1, r2 = rot[a, 0], rot[a, 1], rot[a, 2]
+            nxt[a, 0] = r0 * seg00 + r1 * seg10 + r2 * seg20
+            nxt[a, 1] = r0 * seg01 + r1 * seg11 + r2 * seg21
+            nxt[a, 2] = r0 * seg02 + r1 * seg12 + r2 * seg22
+        rot[:, :] = nxt
+
+
+@_jit
+def clearance_of(disks: NDArray, centers: NDArray, limits: NDArray) -> float:
+    """min |p - Q| - (D + d) [mm] over disks (n, 3) and obstacles; +inf with none."""
+    best = np.inf
+    for m in range(centers.shape[0]):
+        for i in range(disks.shape[0]):
+            dx = disks[i, 0] - centers[m, 0]
+            dy = disks[i, 1] - centers[m, 1]
+            dz = disks[i, 2] - centers[m, 2]
+            gap = math.sqrt(dx * dx + dy * dy + dz * dz) - limits[m]
+            if gap < best:
+                best = gap
+    return best
+
+
+@_jit
+def potential_of(
+    disks: NDArray, centers: NDArray, limits: NDArray, target: NDArray, gains: NDArray
+) -> tuple[float, float, float]:
+    """(U, rho, clearance) for the disk centres (n, 3): eq. 9-12 and SPEC §4-5."""
+    ka, kr, d_att, d_0, paper = gains[0], gains[1], gains[2], gains[3], gains[4]
+    n = disks.shape[0]
+    tx = disks[n - 1, 0] - target[0]
+    ty = disks[n - 1, 1] - target[1]
+    tz = disks[n - 1, 2] - target[2]
+    rho = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if rho <= d_att:
+        u = ka * rho * rho
+    elif paper > 0.5:
+        u = ka * rho
+    else:
+        u = ka * (2.0 * d_att * rho - d_att * d_att)
+    clear = np.inf
+    for m in range(centers.shape[0]):
+        for i in range(n):
+            dx = disks[i, 0] - centers[m, 0]
+            dy = disks[i, 1] - centers[m, 1]
+            dz = disks[i, 2] - centers[m, 2]
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if dist - limits[m] < clear:
+                clear = dist - limits[m]
+            if dist <= limits[m]:
+                u = np.inf
+            elif dist <= d_0:
+                u += kr * (1.0 / dist - 1.0 / d_0)
+    return u, rho, clear
+
+
+@_jit
+def evaluate(
+    q: NDArray,
+    lengths: NDArray,
+    k: int,
+    chain: bool,
+    centers: NDArray,
+    limits: NDArray,
+    target: NDArray,
+    gains: NDArray,
+    scratch: NDArray,
+) -> tuple[float, float, float]:
+    """(U, rho [mm], clearance [mm]) of configuration q (2N,); scratch is (N*k, 3)."""
+    disk_centers_into(q, lengths, k, chain, scratch)
+    return potential_of(scratch, centers, limits, target, gains)
+
+
+@_jit
+def motion_rate_sum(qa: NDArray, qb: NDArray, lengths: NDArray, chain: bool, half: float) -> float:
+    """Bound [mm] on any disk's displacement along qa -> qb (as robot.motion_bound)."""
+    n = lengths.shape[0]
+    total = 0.0
+    reach = 0.0
+    for i in range(n - 1, -1, -1):
+        reach += lengths[i]
+        rate_beta = reach + (0.5 * math.pi * half if chain else 0.0)
+        beta_max = max(abs(qa[2 * i]), abs(qb[2 * i]))
+        total += rate_beta * abs(qb[2 * i] - qa[2 * i])
+        total += beta_max * reach * abs(qb[2 * i + 1] - qa[2 * i + 1])
+    return total
+
+
+@_jit
+def motion_check(
+    qa: NDArray,
+    qb: NDArray,
+    resolution: float,
+    lengths: NDArray,
+    k: int,
+    chain: bool,
+    half: float,
+    centers: NDArray,
+    limits: NDArray,
+    scratch: NDArray,
+    stop_early: bool,
+) -> tuple[bool, float]:
+    """(certified free?, lowest sampled clearance [mm]) of the straight motion qa -> qb.
+
+    Samples are spaced so no disk moves more than ``resolution`` [mm] between neighbours;
+    the motion is certified free when every sample clears by more than ``resolution / 2``
+    (every configuration in between is within that distance of a sample). With
+    ``stop_early`` the scan ends at the first sample that fails, and the clearance returned
+    is the lowest seen so far.
+    """
+    bound = motion_rate_sum(qa, qb, lengths, chain, half)
+    steps = max(1, int(math.ceil(bound / resolution)))
+    q = np.empty_like(qa)
+    lowest = np.inf
+    margin = 0.5 * resolution
+    free = True
+    for s in range(steps + 1):
+        t = s / steps
+        for j in range(qa.shape[0]):
+            q[j] = qa[j] + t * (qb[j] - qa[j])
+        disk_centers_into(q, lengths, k, chain, scratch)
+        c = clearance_of(scratch, centers, limits)
+        if c < lowest:
+            lowest = c
+        if c <= margin:
+            free = False
+            if stop_early:
+                break
+    return free, lowest
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """A robot, scene and potential field packed for the compiled functions.
+
+    Attributes are the arrays described in the module docstring. Its methods call the
+    compiled functions for one configuration q of shape (2N,) [rad].
+    """
+
+    lengths: NDArray[np.float64]
+    k: int
+    chain: bool
+    half: float
+    centers: NDArray[np.float64]
+    limits: NDArray[np.float64]
+    target: NDArray[np.float64]
+    gains: NDArray[np.float64]
+    scratch: NDArray[np.float64]
+
+    @classmethod
+    def pack(cls, robot: Robot, scene: Scene, field: PotentialField, target: ArrayLike) -> Kernel:
+        """Pack a model; target is the goal position [mm], shape (3,)."""
+        gains = [field.k_a, field.k_r, field.d_att, field.d_0, field.attraction == "paper"]
+        return cls(
+            lengths=np.ascontiguousarray(robot.straight_lengths, dtype=np.float64),
+            k=robot.disks_per_segment,
+            chain=robot.model == "disk-chain",
+            half=float(robot.disk_half_spacing or 0.0),
+            centers=np.ascontiguousarray(scene.centers, dtype=np.float64),
+            limits=np.ascontiguousarray(scene.radii + robot.body_radius, dtype=np.float64),
+            target=np.ascontiguousarray(target, dtype=np.float64),
+            gains=np.asarray(gains, dtype=np.float64),
+            scratch=np.empty((robot.n_disks, 3)),
+        )
+
+    @property
+    def model_args(self) -> tuple:
+        """The geometry and field arguments in the order :func:`evaluate` takes them."""
+        return (
+            self.lengths,
+            self.k,
+            self.chain,
+            self.centers,
+            self.limits,
+            self.target,
+            self.gains,
+        )
+
+    def evaluate(self, q: NDArray[np.float64]) -> tuple[float, float, float]:
+        """(U, rho [mm], clearance [mm]) of one configuration q (2N,)."""
+        return evaluate(q, *self.model_args, self.scratch)
+
+    def disk_centers(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Disk centres [mm], shape (N*k, 3), of one configuration q (2N,)."""
+        out = np.empty_like(self.scratch)
+        disk_centers_into(q, self.lengths, self.k, self.chain, out)
+        return out
+
+    def motion_check(
+        self, qa: NDArray, qb: NDArray, resolution: float, stop_early: bool = True
+    ) -> tuple[bool, float]:
+        """(certified free?, lowest sampled clearance [mm]) of the motion qa -> qb."""
+        return motion_check(
+            qa,
+            qb,
+            resolution,
+            self.lengths,
+            self.k,
+            self.chain,
+            self.half,
+            self.centers,
+            self.limits,
+            self.scratch,
+            stop_early,
+        )

@@ -1,0 +1,42 @@
+"""The planners, by name. Each has a frozen options dataclass and ``plan(problem, options,
+rng) -> PlanResult``."""
+
+from __future__ import annotations
+
+from contiplan.errors import InputError
+from contiplan.planners import apf_traverse, bas_apf
+from contiplan.planners.base import PlannerSpec
+
+PLANNERS: dict[str, PlannerSpec] = {
+    spec.name: spec
+    for spec in (
+        PlannerSpec(
+            "bas-apf",
+            "BAS-APF, default mode: reaches the goal (SPEC §6)",
+            bas_apf.BasApfOptions,
+            bas_apf.plan,
+        ),
+        PlannerSpec(
+            "bas-apf-paper",
+            "BAS-APF as the paper prints it (eq. 13-19, trap rule)",
+            bas_apf.BasApfOptions,
+            bas_apf.plan,
+            {"mode": "paper"},
+        ),
+        PlannerSpec(
+            "apf-traverse",
+            "APF by traversal of the coordinate neighbours (Fig. 6)",
+            apf_traverse.TraverseOptions,
+            apf_traverse.plan,
+        ),
+    )
+}
+
+
+def get_planner(name: str) -> PlannerSpec:
+    """The planner called ``name``; InputError listing the valid names otherwise."""
+    try:
+        return PLANNERS[name]
+    except KeyError:
+        valid = ", ".join(PLANNERS)
+        raise InputError("planner", name, f"unknown planner (planners: {valid})") from None

@@ -1,0 +1,51 @@
+"""Shared fixtures and hypothesis strategies."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import settings
+from hypothesis import strategies as st
+
+from contiplan import Obstacle, Robot, Scene
+
+settings.register_profile("ci", deadline=None, max_examples=60)
+settings.load_profile("ci")
+
+PAPER_ROBOT = Robot((250.0, 250.0), 5, 30.0, 20.0)
+PAPER_GOAL = np.array([207.96, 0.0, 431.75])
+SINGLE = Scene([Obstacle((150.0, 0.0, 490.0), 20.0)])
+DOUBLE = Scene([Obstacle((150.0, 0.0, 490.0), 20.0), Obstacle((100.0, -100.0, 450.0), 20.0)])
+
+
+@pytest.fixture
+def paper_robot() -> Robot:
+    return PAPER_ROBOT
+
+
+@st.composite
+def robots(draw, max_segments: int = 4, chain: bool | None = None) -> Robot:
+    """Random robots: N in 1..max_segments, k in 1..8, lengths 20..400 mm."""
+    n = draw(st.integers(1, max_segments))
+    k = draw(st.integers(1, 8))
+    use_chain = draw(st.booleans()) if chain is None else chain
+    r = draw(st.floats(0.0, 30.0))
+    d = draw(st.floats(0.0, 40.0))
+    if use_chain:
+        half = draw(st.floats(2.0, 40.0))
+        return Robot((2 * k * half,) * n, k, d, r, model="disk-chain", disk_half_spacing=half)
+    lengths = tuple(draw(st.floats(20.0, 400.0)) for _ in range(n))
+    return Robot(lengths, k, d, r)
+
+
+@st.composite
+def configurations(draw, robot: Robot, special: bool = True) -> np.ndarray:
+    """Random configurations within the robot's limits, often with exact 0, 1e-12, ~+-pi bends."""
+    values = []
+    for j in range(robot.dof):
+        lo, hi = robot.angle_min[j], robot.angle_max[j]
+        pool = [st.floats(lo, hi)]
+        if special and j % 2 == 0:
+            pool.append(st.sampled_from([v for v in (0.0, 1e-12, -1e-12, 1e-9) if lo <= v <= hi]))
+        values.append(draw(st.one_of(pool)))
+    return np.array(values)

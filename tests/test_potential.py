@@ -1,0 +1,94 @@
+"""The potential field (SPEC §5) and its compiled twin (kernels)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from contiplan import PotentialField, disk_centers, tip
+from contiplan.kernels import Kernel
+from tests.conftest import DOUBLE, PAPER_GOAL, PAPER_ROBOT, configurations, robots
+from tests.test_scene import scenes
+
+
+def test_continuous_attraction_is_continuous_with_continuous_slope():
+    field = PotentialField(k_a=10, d_att=7.0)
+    eps = 1e-7
+    below, at, above = field.attractive([7 - eps, 7.0, 7 + eps])
+    assert below == pytest.approx(at, abs=1e-4) and above == pytest.approx(at, abs=1e-4)
+    slope_in = (at - field.attractive(7 - 1e-4)) / 1e-4
+    slope_out = (field.attractive(7 + 1e-4) - at) / 1e-4
+    assert slope_in == pytest.approx(slope_out, rel=1e-3)
+
+
+def test_paper_attraction_is_eq_10():
+    field = PotentialField(k_a=10, d_att=5.0, attraction="paper")
+    np.testing.assert_allclose(field.attractive([2.0, 5.0, 8.0]), [40.0, 250.0, 80.0])
+
+
+def test_repulsion_is_eq_11():
+    field = PotentialField(k_r=2.0, d_0=60.0)
+    out = field.repulsive([40.0, 50.0, 55.0, 60.0, 70.0], 50.0)
+    assert np.isinf(out[0]) and np.isinf(out[1])
+    np.testing.assert_allclose(out[2:], [2 * (1 / 55 - 1 / 60), 0.0, 0.0])
+
+
+def test_total_is_the_sum_over_disks_and_obstacles():
+    field = PotentialField()
+    q = np.array([0.4, 0.0, 0.6, 0.0])
+    p = disk_centers(PAPER_ROBOT, q)
+    rep = 0.0
+    for o in DOUBLE.obstacles:
+        for c in p:
+            dist = math.dist(c, o.center)
+            if dist <= 50:
+                rep = math.inf
+            elif dist <= 60:
+                rep += 1 / dist - 1 / 60
+    rho = np.linalg.norm(tip(PAPER_ROBOT, q) - PAPER_GOAL)
+    expected = float(field.attractive(rho)) + rep
+    assert field.potential(PAPER_ROBOT, DOUBLE, PAPER_GOAL, q) == pytest.approx(expected)
+
+
+@given(st.data())
+def test_kernel_equals_numpy(data):
+    robot = data.draw(robots(max_segments=3))
+    scene = data.draw(scenes())
+    field = PotentialField(
+        k_a=data.draw(st.floats(0.1, 20)),
+        d_att=data.draw(st.floats(0.5, 50)),
+        d_0=data.draw(st.floats(10, 200)),
+        attraction=data.draw(st.sampled_from(["paper", "continuous"])),
+    )
+    target = np.array([data.draw(st.floats(-300, 300)) for _ in range(3)])
+    q = data.draw(configurations(robot))
+    kernel = Kernel.pack(robot, scene, field, target)
+    u, rho, clear = kernel.evaluate(q)
+    np.testing.assert_allclose(kernel.disk_centers(q), disk_centers(robot, q), atol=1e-9)
+    assert rho == pytest.approx(np.linalg.norm(tip(robot, q) - target), abs=1e-9)
+    expected_u = field.potential(robot, scene, target, q)
+    if math.isinf(expected_u):
+        assert math.isinf(u)
+    else:
+        assert u == pytest.approx(expected_u, rel=1e-9, abs=1e-9)
+    expected_c = scene.clearance(robot, q)
+    assert clear == pytest.approx(expected_c, abs=1e-9) or (
+        math.isinf(clear) and math.isinf(expected_c)
+    )
+
+
+@given(st.data())
+def test_kernel_motion_check_equals_numpy(data):
+    robot = data.draw(robots(max_segments=3))
+    scene = data.draw(scenes())
+    a = data.draw(configurations(robot, special=False))
+    b = data.draw(configurations(robot, special=False))
+    kernel = Kernel.pack(robot, scene, PotentialField(), np.zeros(3))
+    free, lowest = kernel.motion_check(a, b, 1.5, stop_early=False)
+    assert free == scene.motion_is_free(robot, a, b, 1.5)
+    expected = scene.motion_clearance(robot, a, b, 1.5)
+    assert lowest == pytest.approx(expected, abs=1e-9) or math.isinf(expected)

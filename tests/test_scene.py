@@ -1,0 +1,102 @@
+"""Clearance and the certified motion check (SPEC §4)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from contiplan import InputError, Obstacle, Robot, Scene, disk_centers
+from tests.conftest import PAPER_ROBOT, SINGLE, configurations, robots
+
+
+def brute_clearance(robot: Robot, scene: Scene, q) -> float:
+    best = math.inf
+    for p in disk_centers(robot, q):
+        for o in scene.obstacles:
+            gap = math.dist(p, o.center) - (o.radius + robot.body_radius)
+            best = min(best, gap)
+    return best
+
+
+def test_reference_clearance():
+    assert SINGLE.clearance(PAPER_ROBOT, [0.4, 0, 0.6, 0]) == pytest.approx(32.198, abs=1e-3)
+
+
+@st.composite
+def scenes(draw, max_obstacles=5):
+    n = draw(st.integers(0, max_obstacles))
+    coord = st.floats(-300, 600)
+    return Scene(
+        [
+            Obstacle((draw(coord), draw(coord), draw(coord)), draw(st.floats(1, 60)))
+            for _ in range(n)
+        ]
+    )
+
+
+@given(st.data())
+def test_clearance_matches_brute_force(data):
+    robot = data.draw(robots(max_segments=3))
+    scene = data.draw(scenes())
+    q = data.draw(configurations(robot))
+    expected = brute_clearance(robot, scene, q)
+    got = scene.clearance(robot, q)
+    if math.isinf(expected):
+        assert math.isinf(got)
+    else:
+        assert got == pytest.approx(expected, abs=1e-9)
+    assert scene.is_free(robot, q) == (expected > 0)
+
+
+def test_straight_line_to_the_paper_goal_collides_in_the_middle():
+    q_goal = np.array([0.4, 0, 0.6, 0])
+    assert SINGLE.is_free(PAPER_ROBOT, np.zeros(4))
+    assert SINGLE.is_free(PAPER_ROBOT, q_goal)
+    # SPEC §8 says "about -26 mm at its middle": the deepest point is -28.57 mm at t = 0.65
+    t = np.linspace(0, 1, 2001)[:, None]
+    assert SINGLE.clearance(PAPER_ROBOT, t * q_goal).min() == pytest.approx(-28.574, abs=1e-3)
+    assert not SINGLE.motion_is_free(PAPER_ROBOT, np.zeros(4), q_goal)
+
+
+@pytest.mark.parametrize("resolution", [0.25, 1.0, 3.0])
+@pytest.mark.parametrize("t_hit", [0.5, 0.3137, 0.9])
+def test_motion_check_catches_a_thin_obstacle_between_free_samples(resolution, t_hit):
+    """A sphere of radius 0.01 mm right on a disk's path at some time is caught, although both
+    end poses are far from it and the sampled poses need not touch it."""
+    robot = Robot((250.0, 250.0), 5, 0.0, 20.0)
+    a, b = np.array([0.0, 0.0, 0.0, 0.0]), np.array([0.9, 0.4, -0.7, 1.2])
+    hit = disk_centers(robot, a + t_hit * (b - a))[7]
+    scene = Scene([Obstacle(tuple(hit), 0.01)])
+    assert scene.is_free(robot, a) and scene.is_free(robot, b)
+    assert not scene.motion_is_free(robot, a, b, resolution)
+    assert scene.motion_clearance(robot, a, b, resolution) <= resolution / 2
+
+
+@given(st.data())
+def test_certified_free_motion_is_free_when_sampled_densely(data):
+    robot = data.draw(robots(max_segments=3))
+    scene = data.draw(scenes())
+    a = data.draw(configurations(robot, special=False))
+    b = data.draw(configurations(robot, special=False))
+    if scene.motion_is_free(robot, a, b, 2.0):
+        t = np.linspace(0, 1, 2001)[:, None]
+        assert np.all(np.asarray(scene.clearance(robot, a + t * (b - a))) > 0)
+
+
+def test_empty_scene_has_infinite_clearance():
+    assert math.isinf(Scene().clearance(PAPER_ROBOT, np.zeros(4)))
+    assert Scene().motion_is_free(PAPER_ROBOT, np.zeros(4), np.ones(4))
+
+
+@pytest.mark.parametrize(
+    ("center", "radius", "field"),
+    [((0, 0), 1.0, "center"), ((0, 0, float("inf")), 1.0, "center[2]"), ((0, 0, 0), 0.0, "radius")],
+)
+def test_bad_obstacle(center, radius, field):
+    with pytest.raises(InputError) as err:
+        Obstacle(center, radius)
+    assert err.value.field == field
