@@ -16,20 +16,36 @@ from contiplan.cables import cable_length_changes, hole_positions
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
 from contiplan.potential import PotentialField
 from contiplan.robot import Robot, disk_centers, disk_frames, segment_transform, tip
+from contiplan.scenario import (
+    Goal,
+    Scenario,
+    Tracking,
+    builtin_names,
+    load_scenario,
+    save_scenario,
+    scenario_from_dict,
+)
 from contiplan.scene import Obstacle, Scene
 
 __all__ = [
     "ContiplanError",
+    "Goal",
     "InputError",
     "Obstacle",
     "PotentialField",
     "Robot",
-    "Scene",
+    "Scenario",
     "ScenarioNotFound",
+    "Scene",
+    "Tracking",
+    "builtin_names",
     "cable_length_changes",
     "disk_centers",
     "disk_frames",
     "hole_positions",
+    "load_scenario",
+    "save_scenario",
+    "scenario_from_dict",
     "segment_transform",
     "tip",
 ]

@@ -23,7 +23,61 @@ class InputError(ContiplanError, ValueError):
         self.field = field
         self.value = value
         self.problem = problem
-        super().__init__(f"{field} = {_show(value)}: {problem}")
+        super().__init__(self._message())
+
+    def __reduce__(self) -> tuple[object, ...]:
+        # Exception pickles as cls(*args), and args holds only the message: rebuild from the
+        # parts so the error survives a process pool.
+        return (type(self), (self.field, self.value, self.problem))
+
+    def _message(self) -> str:
+        return f"{self.field} = {_show(self.value)}: {self.problem}"
+
+    def within(self, prefix: str) -> InputError:
+        """The same error with its field path placed under ``prefix``.
+
+        The dataclasses name fields relative to themselves (``radius``); a scenario file
+        nests them (``obstacles[2].radius``), so the loader re-raises with the full path.
+        """
+        return InputError(join_path(prefix, self.field), self.value, self.problem)
+
+
+class MissingField(InputError):
+    """A required field is absent, e.g. ``robot: missing field 'body_radius'``."""
+
+    def __init__(self, table: str, name: str, why: str = "") -> None:
+        self.table = table
+        self.name = name
+        self.why = why
+        super().__init__(join_path(table, name), None, "missing field")
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (type(self), (self.table, self.name, self.why))
+
+    def _message(self) -> str:
+        why = f" ({self.why})" if self.why else ""
+        return f"{self.table or 'scenario'}: missing field {self.name!r}{why}"
+
+    def within(self, prefix: str) -> MissingField:
+        """The same error with its table path placed under ``prefix``."""
+        return MissingField(join_path(prefix, self.table), self.name, self.why)
+
+
+class FileFormatError(InputError):
+    """A file cannot be read or parsed, e.g. ``a.toml: invalid TOML: ... (at line 3, ...)``."""
+
+    def __init__(self, path: str, problem: str) -> None:
+        super().__init__(path, None, problem)
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (type(self), (self.field, self.problem))
+
+    def _message(self) -> str:
+        return f"{self.field}: {self.problem}"
+
+    def within(self, prefix: str) -> FileFormatError:
+        """A file error has no field path to nest; it is returned unchanged."""
+        return self
 
 
 class ScenarioNotFound(ContiplanError, LookupError):
@@ -37,7 +91,20 @@ class ScenarioNotFound(ContiplanError, LookupError):
             f"(built-ins: {', '.join(builtins)})"
         )
 
+    def __reduce__(self) -> tuple[object, ...]:
+        return (type(self), (self.name, self.builtins))
+
 
 def _show(value: object) -> str:
     text = repr(value) if isinstance(value, str) else str(value)
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+def join_path(prefix: str, field: str) -> str:
+    """``prefix`` and ``field`` as one dotted path: ``robot`` + ``k`` -> ``robot.k``,
+    ``start.angles`` + ``[2]`` -> ``start.angles[2]``; an empty part is left out."""
+    if not prefix:
+        return field
+    if not field:
+        return prefix
+    return prefix + field if field.startswith("[") else f"{prefix}.{field}"

@@ -35,7 +35,10 @@ class Obstacle:
         for i, v in enumerate(c):
             if not math.isfinite(v):
                 raise InputError(f"center[{i}]", v, "must be finite")
-        r = float(self.radius)
+        try:
+            r = float(self.radius)
+        except (TypeError, ValueError):
+            raise InputError("radius", self.radius, "must be a number") from None
         if not math.isfinite(r) or r <= 0:
             raise InputError("radius", self.radius, "must be a finite number > 0")
         object.__setattr__(self, "center", c)

@@ -1,0 +1,353 @@
+"""The ``contiplan`` command line: parse, call the library, print.
+
+Commands are registered on the :func:`main` group. Shared pieces for them:
+
+* :data:`SCENARIO` — a click parameter type that loads a scenario file or built-in name;
+* :data:`ANGLES` — a comma-separated list of angles [rad], checked with
+  :func:`configuration` against the scenario's robot;
+* :func:`echo_json` — prints one JSON object, non-finite numbers as ``null``;
+* error handling in the group itself: any :class:`~contiplan.errors.ContiplanError` raised by a
+  command (or while converting its arguments) is printed on stderr as
+  ``contiplan: error: <message>`` and exits with status 2, without a traceback and with
+  nothing on stdout. Click's own usage errors exit with 2 as well.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Mapping, Sequence
+from typing import Any, NoReturn
+
+import click
+import numpy as np
+
+from contiplan.cables import cable_angles, cable_length_changes
+from contiplan.errors import ContiplanError, InputError
+from contiplan.robot import Robot, disk_centers, tip
+from contiplan.scenario import Scenario, builtin_names, load_scenario
+
+#: Exit status for bad input (SPEC §10), the same as click's usage errors.
+EXIT_BAD_INPUT = 2
+
+
+# --------------------------------------------------------------------------------------------
+# Shared pieces
+# --------------------------------------------------------------------------------------------
+
+
+class ContiplanGroup(click.Group):
+    """A click group that turns ContiplanError into a one-line message and exit status 2.
+
+    The subcommand's arguments are converted inside :meth:`invoke`, so errors from
+    :data:`SCENARIO` and :data:`ANGLES` are caught here as well as errors from the command.
+    """
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except ContiplanError as exc:
+            fail(exc)
+
+
+def fail(exc: ContiplanError | str) -> NoReturn:
+    """Print ``contiplan: error: <message>`` on stderr, one line, and exit with status 2."""
+    message = " ".join(str(exc).split("\n"))
+    click.echo(f"contiplan: error: {message}", err=True)
+    raise SystemExit(EXIT_BAD_INPUT)
+
+
+class ScenarioType(click.ParamType):
+    """A scenario file (``.toml``/``.json``) or built-in name, loaded and validated.
+
+    Errors are raised as ContiplanError rather than click's BadParameter, so the message is
+    the scenario's own one-liner (field path and value) instead of a usage screen.
+    """
+
+    name = "scenario"
+
+    def convert(
+        self, value: Any, param: click.Parameter | None, ctx: click.Context | None
+    ) -> Scenario:
+        if isinstance(value, Scenario):
+            return value
+        return load_scenario(value)
+
+
+class AnglesType(click.ParamType):
+    """Comma-separated finite angles [rad], e.g. ``0.4,0,0.6,0`` (brackets and spaces allowed).
+
+    The count is checked later, against the scenario's robot, by :func:`configuration`.
+    """
+
+    name = "angles"
+
+    def convert(
+        self, value: Any, param: click.Parameter | None, ctx: click.Context | None
+    ) -> tuple[float, ...]:
+        if isinstance(value, tuple):
+            return value
+        flag = param.opts[0] if param is not None and param.opts else "angles"
+        text = str(value).strip().removeprefix("[").removesuffix("]")
+        parts = [p for p in re.split(r"[,\s]+", text.strip()) if p]
+        if not parts:
+            raise InputError(flag, value, "needs comma-separated angles [rad], e.g. 0.4,0,0.6,0")
+        try:
+            angles = tuple(float(p) for p in parts)
+        except ValueError:
+            raise InputError(flag, value, "must be comma-separated numbers [rad]") from None
+        if not all(math.isfinite(a) for a in angles):
+            raise InputError(flag, value, "must be finite numbers (no nan or inf)")
+        return angles
+
+
+SCENARIO = ScenarioType()
+ANGLES = AnglesType()
+
+
+def configuration(robot: Robot, angles: Sequence[float], flag: str = "--angles") -> np.ndarray:
+    """``angles`` as a configuration of ``robot``, shape (2N,) [rad]; InputError on a bad count."""
+    return robot.check_configuration(np.asarray(angles, dtype=float), flag)
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy arrays and scalars as plain lists and numbers, +-inf and NaN as None.
+
+    JSON has no infinity or NaN; ``null`` is what other tools can read (SPEC §10: a scene
+    without obstacles has clearance ``null``).
+    """
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    return value
+
+
+def echo_json(value: Any) -> None:
+    """Print ``value`` as one JSON object on one line of stdout (see :func:`jsonable`)."""
+    click.echo(json.dumps(jsonable(value), allow_nan=False))
+
+
+# --------------------------------------------------------------------------------------------
+# The group and its commands
+# --------------------------------------------------------------------------------------------
+
+
+@click.group(cls=ContiplanGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="contiplan", prog_name="contiplan")
+def main() -> None:
+    """Collision-free motion planning for cable-driven continuum robots (BAS-APF).
+
+    SCENARIO is a .toml/.json scenario file or a built-in name (see `contiplan scenarios`).
+    Units are millimetres and radians. Bad input exits with status 2.
+    """
+
+
+@main.command()
+def scenarios() -> None:
+    """List the built-in scenarios."""
+    loaded = [load_scenario(name) for name in builtin_names()]
+    width = max((len(s.name) for s in loaded), default=0)
+    for s in loaded:
+        click.echo(f"{s.name:<{width}}  {s.description}".rstrip())
+
+
+@main.command()
+@click.argument("scenario", type=SCENARIO)
+def show(scenario: Scenario) -> None:
+    """Summarise SCENARIO: robot, obstacles, goal, start and the straight robot."""
+    click.echo("\n".join(summary(scenario)))
+
+
+def summary(scenario: Scenario) -> list[str]:
+    """Lines of a readable summary of the scenario (the ``show`` command)."""
+    robot, scene, goal = scenario.robot, scenario.scene, scenario.goal
+    n = robot.n_segments
+    title = f"{scenario.name}: {scenario.description}" if scenario.description else scenario.name
+    lines = [title, f"  source     {scenario.source}"]
+
+    model = robot.model
+    if robot.disk_half_spacing is not None:
+        model += f" (l = {_num(robot.disk_half_spacing)} mm)"
+    lines += [
+        f"  robot      N = {n} segments, k = {robot.disks_per_segment} disks each, "
+        f"L = {_vec(robot.segment_lengths)} mm (total {_num(robot.total_length)} mm)",
+        f"             body radius d = {_num(robot.body_radius)} mm, "
+        f"cable radius r = {_num(robot.cable_radius)} mm, model {model}",
+    ]
+    for i in range(n):
+        lo, hi = robot.angle_min, robot.angle_max
+        assert lo is not None and hi is not None
+        lines.append(
+            f"  limits     segment {i + 1}: beta in [{_num(lo[2 * i])}, {_num(hi[2 * i])}], "
+            f"gamma in [{_num(lo[2 * i + 1])}, {_num(hi[2 * i + 1])}] rad"
+        )
+
+    if not scene.obstacles:
+        lines.append("  obstacles  none")
+    for j, o in enumerate(scene.obstacles):
+        label = "obstacles " if j == 0 else "          "
+        lines.append(f"  {label} {j + 1}: centre {_vec(o.center)} mm, radius {_num(o.radius)} mm")
+
+    position = np.asarray(goal.position)
+    distance = float(np.linalg.norm(position))
+    reach = (
+        "not obviously unreachable"
+        if distance <= robot.total_length
+        else f"beyond reach (longer than the robot's {_num(robot.total_length)} mm)"
+    )
+    lines.append(
+        f"  goal       {_vec(goal.position)} mm, tolerance {_num(goal.tolerance)} mm; "
+        f"{_num(distance)} mm from the base: {reach}"
+    )
+    for j, o in enumerate(scene.obstacles):
+        # The tip is a disk centre, so it can never come closer than D + d to a centre.
+        if float(np.linalg.norm(position - o.center)) <= o.radius + robot.body_radius:
+            lines.append(
+                f"             inside obstacle {j + 1} grown by the body radius: unreachable"
+            )
+    if goal.angles is not None:
+        lines.append(f"             goal angles (hint) {_vec(goal.angles)} rad")
+
+    start_clear = scene.clearance(robot, scenario.start)
+    lines.append(
+        f"  start      {_vec(scenario.start)} rad: "
+        + ("free" if start_clear > 0 else "IN COLLISION")
+        + f", clearance {_clearance(start_clear)}"
+    )
+    straight = np.zeros(robot.dof)
+    lines.append(
+        f"  straight   tip {_vec(tip(robot, straight))} mm, "
+        f"clearance {_clearance(scene.clearance(robot, straight))}"
+    )
+
+    f = scenario.field
+    lines.append(
+        f"  potential  k_a = {_num(f.k_a)}, k_r = {_num(f.k_r)}, d_att = {_num(f.d_att)} mm, "
+        f"d_0 = {_num(f.d_0)} mm, attraction {f.attraction}"
+    )
+    if scenario.planner:
+        options = ", ".join(f"{k} = {v!r}" for k, v in scenario.planner.items())
+        lines.append(f"  planner    {options}")
+    if scenario.tracking is not None:
+        t = scenario.tracking
+        lines.append(
+            f"  tracking   direction {_vec(t.direction)}, {t.steps} steps of "
+            f"{_num(t.step)} mm, {_num(t.step_time)} s each"
+        )
+    return lines
+
+
+@main.command()
+@click.argument("scenario", type=SCENARIO)
+@click.option(
+    "--angles",
+    "angles",
+    type=ANGLES,
+    required=True,
+    help="Configuration [rad]: beta_1,gamma_1,...,beta_N,gamma_N (2N values).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
+    """Forward kinematics of one configuration of SCENARIO's robot.
+
+    Tip and disk centres [mm], cable-length changes [mm] (segment-major, positive =
+    shortened) and clearance to the obstacles [mm] (SPEC §2-4).
+    """
+    robot, scene = scenario.robot, scenario.scene
+    q = configuration(robot, angles)
+    centers = disk_centers(robot, q)
+    changes = cable_length_changes(robot, q)
+    clearance = float(scene.clearance(robot, q)) if scene.obstacles else None
+    within = bool(np.all((q >= robot.lower) & (q <= robot.upper)))
+    result = {
+        "scenario": scenario.name,
+        "angles": q,
+        "within_limits": within,
+        "tip": centers[-1],
+        "disk_centers": centers,
+        "cable_length_changes": changes,
+        "clearance_mm": clearance,
+        "free": None if clearance is None else clearance > 0,
+    }
+    if as_json:
+        echo_json(result)
+        return
+    _print_fk(robot, q, centers, changes, clearance, within)
+
+
+def _print_fk(
+    robot: Robot,
+    q: np.ndarray,
+    centers: np.ndarray,
+    changes: np.ndarray,
+    clearance: float | None,
+    within: bool,
+) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    # markup=False: "[mm]" in titles is a unit here, not a rich style tag.
+    console = Console(highlight=False, markup=False)
+    k = robot.disks_per_segment
+    config = Table(title="configuration [rad]")
+    for column in ("segment", "beta", "gamma"):
+        config.add_column(column, justify="right")
+    for i in range(robot.n_segments):
+        config.add_row(str(i + 1), f"{q[2 * i]:.6f}", f"{q[2 * i + 1]:.6f}")
+    console.print(config)
+    if not within:
+        console.print("outside the robot's joint limits")
+
+    disks = Table(title="disk centres [mm]")
+    for column in ("segment", "disk", "x", "y", "z"):
+        disks.add_column(column, justify="right")
+    for index, p in enumerate(centers):
+        disks.add_row(str(index // k + 1), str(index % k + 1), *(f"{v:.5f}" for v in p))
+    console.print(disks)
+
+    psi = cable_angles(robot.n_segments)
+    cables = Table(title="cable length changes [mm] (+ = shortened)")
+    for column in ("segment", "cable", "psi [rad]", "change"):
+        cables.add_column(column, justify="right")
+    for index, change in enumerate(changes):
+        cables.add_row(
+            str(index // 4 + 1), str(index % 4 + 1), f"{psi[index]:.4f}", f"{change:.5f}"
+        )
+    console.print(cables)
+
+    console.print("tip [mm]: [" + ", ".join(f"{v:.5f}" for v in centers[-1]) + "]")
+    if clearance is None:
+        console.print("clearance: no obstacles")
+    else:
+        console.print(
+            f"clearance [mm]: {clearance:.4f} ({'free' if clearance > 0 else 'in collision'})"
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Formatting
+# --------------------------------------------------------------------------------------------
+
+
+def _num(value: float, digits: int = 6) -> str:
+    return f"{float(value):.{digits}g}"
+
+
+def _vec(values: Sequence[float] | np.ndarray, digits: int = 6) -> str:
+    # Rounding first avoids printing -0 for tiny negative values such as 1e-14.
+    return "[" + ", ".join(_num(round(float(v), 9) + 0.0, digits) for v in values) + "]"
+
+
+def _clearance(value: float) -> str:
+    return "infinite (no obstacles)" if not math.isfinite(value) else f"{value:.3f} mm"
