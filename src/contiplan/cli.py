@@ -351,3 +351,152 @@ def _vec(values: Sequence[float] | np.ndarray, digits: int = 6) -> str:
 
 def _clearance(value: float) -> str:
     return "infinite (no obstacles)" if not math.isfinite(value) else f"{value:.3f} mm"
+
+
+# --------------------------------------------------------------------------------------------
+# Planning and tracking
+# --------------------------------------------------------------------------------------------
+
+#: Exit status of a well-formed problem that was not solved (SPEC §10).
+EXIT_NOT_REACHED = 1
+
+
+def _planner_overrides(options: Sequence[str], time_limit: float | None) -> dict[str, Any]:
+    """``--option key=value`` pairs (values parsed as JSON where they can be) and
+    ``--time-limit``, as planner option overrides."""
+    out: dict[str, Any] = {}
+    for item in options:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError("--option", item, "must be KEY=VALUE")
+        try:
+            out[key.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            out[key.strip()] = text
+    if time_limit is not None:
+        if not (math.isfinite(time_limit) and time_limit > 0):
+            raise InputError("--time-limit", time_limit, "must be a finite number > 0 [s]")
+        out["time_limit"] = time_limit
+    return out
+
+
+def planner_options(function):
+    """The options every planning command shares: --planner, --seed, --option, --time-limit."""
+    function = click.option(
+        "--time-limit", type=float, default=None, help="Wall-time budget of the planner [s]."
+    )(function)
+    function = click.option(
+        "--option", "options", multiple=True, metavar="KEY=VALUE",
+        help="A planner option (repeatable); wins over the scenario's [planner] table.",
+    )(function)  # fmt: skip
+    function = click.option(
+        "--seed", type=click.IntRange(min=0), default=None,
+        help="Seed of the planner's random generator (default: the scenario's, else 0).",
+    )(function)  # fmt: skip
+    function = click.option(
+        "--planner", "planner", default=None, metavar="NAME",
+        help="bas-apf (default), bas-apf-paper or apf-traverse.",
+    )(function)  # fmt: skip
+    return function
+
+
+@main.command()
+@click.argument("scenario", type=SCENARIO)
+@planner_options
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+def plan(
+    scenario: Scenario,
+    planner: str | None,
+    seed: int | None,
+    options: tuple[str, ...],
+    time_limit: float | None,
+    as_json: bool,
+) -> None:
+    """Plan a collision-free motion of SCENARIO's robot to its goal.
+
+    Exit status 0 when the goal is reached, 1 when it is not (the result is still printed),
+    2 for bad input.
+    """
+    from contiplan.pipeline import plan_record, plan_scenario
+
+    outcome = plan_scenario(scenario, planner, seed, _planner_overrides(options, time_limit))
+    record = plan_record(outcome)
+    if as_json:
+        echo_json(record)
+    else:
+        _print_plan(record)
+    if record["status"] != "reached":
+        raise SystemExit(EXIT_NOT_REACHED)
+
+
+def _print_plan(record: Mapping[str, Any]) -> None:
+    lines = [
+        f"{record['scenario']['name']}: {record['planner']} (seed {record['seed']}): "
+        f"{record['status'].upper()}" + (f" - {record['reason']}" if record["reason"] else ""),
+        f"  iterations       {record['iterations']}",
+        f"  planning time    {record['planning_time_s'] * 1e3:.2f} ms",
+        f"  tip error        {record['tip_error_mm']:.4f} mm "
+        f"(tolerance {record['scenario']['goal']['tolerance']:g} mm)",
+        f"  min clearance    {_clearance(record['min_clearance_mm'])} (waypoints and edges)",
+        f"  path             {len(record['waypoints'])} waypoints, tip path "
+        f"{record['tip_path_mm']:.1f} mm, joint path {record['joint_path_rad']:.3f} rad",
+        f"  trajectory       {record['spline']['method']}, "
+        f"{record['spline']['duration_s']:.2f} s through {len(record['spline']['knots'])} knots",
+    ]
+    click.echo("\n".join(lines))
+
+
+@main.command(name="track")
+@click.argument("scenario", type=SCENARIO)
+@planner_options
+@click.option("--bound", type=float, default=0.2, show_default=True,
+              help="Error bound of the interpolated tip [mm].")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+def track_command(
+    scenario: Scenario,
+    planner: str | None,
+    seed: int | None,
+    options: tuple[str, ...],
+    time_limit: float | None,
+    bound: float,
+    as_json: bool,
+) -> None:
+    """Reach SCENARIO's goal, then follow its [tracking] line with the tip (paper eq. 21)."""
+    from contiplan.pipeline import plan_scenario, track_record, track_scenario
+
+    if scenario.tracking is None:
+        raise InputError("tracking", None, f"scenario {scenario.name!r} has no [tracking] table")
+    if not (math.isfinite(bound) and bound > 0):
+        raise InputError("--bound", bound, "must be a finite number > 0 [mm]")
+    outcome = plan_scenario(scenario, planner, seed, _planner_overrides(options, time_limit))
+    reached = outcome.result.reached and outcome.trajectory_clear
+    tracked = track_scenario(outcome, bound) if reached else None
+    record = track_record(outcome, tracked)
+    if as_json:
+        echo_json(record)
+    else:
+        _print_track(record)
+    if record["status"] != "reached":
+        raise SystemExit(EXIT_NOT_REACHED)
+
+
+def _print_track(record: Mapping[str, Any]) -> None:
+    approach = record["approach"]
+    lines = [
+        f"approach         {approach['status']} in {approach['iterations']} iterations, "
+        f"{approach['planning_time_s'] * 1e3:.2f} ms, tip error {approach['tip_error_mm']:.4f} mm",
+    ]
+    if "reference" in record:
+        ref = record["reference"]
+        lines += [
+            f"tracking         {record['status'].upper()}"
+            + (f" - {record['reason']}" if record["reason"] else ""),
+            f"  line           {len(ref['t']) - 1} steps over {ref['t'][-1]:g} s, from "
+            f"{_vec(ref['points'][0])} to {_vec(ref['points'][-1])} mm",
+            f"  max error      {record['max_error_mm']:.4f} mm from the reference "
+            f"(bound {record['bound_mm']:g} mm), {record['max_line_error_mm']:.4f} mm from "
+            "the line",
+        ]
+    else:
+        lines.append(f"tracking         FAILED - {record['reason']}")
+    click.echo("\n".join(lines))

@@ -176,20 +176,22 @@ def motion_check(
     limits: NDArray,
     scratch: NDArray,
     stop_early: bool,
+    extra_margin: float = 0.0,
 ) -> tuple[bool, float]:
     """(certified free?, lowest sampled clearance [mm]) of the straight motion qa -> qb.
 
     Samples are spaced so no disk moves more than ``resolution`` [mm] between neighbours;
     the motion is certified free when every sample clears by more than ``resolution / 2``
-    (every configuration in between is within that distance of a sample). With
-    ``stop_early`` the scan ends at the first sample that fails, and the clearance returned
-    is the lowest seen so far.
+    (every configuration in between is within that distance of a sample), plus
+    ``extra_margin`` [mm] for callers whose true motion strays that far from the straight
+    one. With ``stop_early`` the scan ends at the first sample that fails, and the
+    clearance returned is the lowest seen so far.
     """
     bound = motion_rate_sum(qa, qb, lengths, chain, half)
     steps = max(1, int(math.ceil(bound / resolution)))
     q = np.empty_like(qa)
     lowest = np.inf
-    margin = 0.5 * resolution
+    margin = 0.5 * resolution + extra_margin
     free = True
     for s in range(steps + 1):
         t = s / steps
@@ -241,6 +243,13 @@ class Kernel:
         )
 
     @property
+    def args(self) -> tuple:
+        """The packed model as one tuple for compiled planner loops:
+        ``(lengths, k, chain, half, centers, limits, target, gains)``."""
+        return (self.lengths, self.k, self.chain, self.half, self.centers, self.limits,
+                self.target, self.gains)  # fmt: skip
+
+    @property
     def model_args(self) -> tuple:
         """The geometry and field arguments in the order :func:`evaluate` takes them."""
         return (
@@ -264,7 +273,12 @@ class Kernel:
         return out
 
     def motion_check(
-        self, qa: NDArray, qb: NDArray, resolution: float, stop_early: bool = True
+        self,
+        qa: NDArray,
+        qb: NDArray,
+        resolution: float,
+        stop_early: bool = True,
+        extra_margin: float = 0.0,
     ) -> tuple[bool, float]:
         """(certified free?, lowest sampled clearance [mm]) of the motion qa -> qb."""
         return motion_check(
@@ -279,4 +293,5 @@ class Kernel:
             self.limits,
             self.scratch,
             stop_early,
+            extra_margin,
         )

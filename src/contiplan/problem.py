@@ -54,6 +54,9 @@ class Problem:
         goal: goal position of the tip [mm], shape (3,).
         tolerance: ``r_th`` [mm]: the goal is reached when the tip is within it.
         resolution: spacing [mm] of the certified motion check (see :meth:`motion_is_free`).
+        goal_configuration: a free configuration [rad] (2N,) whose tip is at the goal, when
+            one is known (the scenario's ``goal.angles``); planners that need a goal
+            configuration use it.
     """
 
     robot: Robot
@@ -63,6 +66,7 @@ class Problem:
     goal: NDArray[np.float64]
     tolerance: float = 0.5
     resolution: float = DEFAULT_RESOLUTION
+    goal_configuration: NDArray[np.float64] | None = None
     kernel: Kernel = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -74,6 +78,9 @@ class Problem:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise InputError(name, value, "must be a finite number > 0")
+        if self.goal_configuration is not None:
+            hint = self.robot.check_configuration(self.goal_configuration, "goal.angles")
+            object.__setattr__(self, "goal_configuration", hint.reshape(-1).copy())
         start.setflags(write=False)
         goal.setflags(write=False)
         object.__setattr__(self, "start", start)
@@ -91,6 +98,9 @@ class Problem:
             goal=np.asarray(scenario.goal.position, dtype=float),
             tolerance=scenario.goal.tolerance,
             resolution=resolution,
+            goal_configuration=None
+            if scenario.goal.angles is None
+            else np.asarray(scenario.goal.angles, dtype=float),
         )
 
     @property

@@ -4,7 +4,7 @@ rng) -> PlanResult``."""
 from __future__ import annotations
 
 from contiplan.errors import InputError
-from contiplan.planners import apf_traverse, bas_apf
+from contiplan.planners import apf_traverse, bas_apf, rrt_connect
 from contiplan.planners.base import PlannerSpec
 
 PLANNERS: dict[str, PlannerSpec] = {
@@ -28,6 +28,12 @@ PLANNERS: dict[str, PlannerSpec] = {
             "APF by traversal of the coordinate neighbours (Fig. 6)",
             apf_traverse.TraverseOptions,
             apf_traverse.plan,
+        ),
+        PlannerSpec(
+            "rrt-connect",
+            "RRT-Connect to the goal configuration (goal.angles): sampling peer",
+            rrt_connect.RrtConnectOptions,
+            rrt_connect.plan,
         ),
     )
 }

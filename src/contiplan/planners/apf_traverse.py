@@ -63,31 +63,16 @@ def plan(problem: Problem, options: TraverseOptions, rng: np.random.Generator) -
     values[0] = problem.evaluate(problem.start)[:2]
     stamps[0] = 0
     state = np.array([1, 0, _RUNNING, 0], dtype=np.int64)  # n_path, t, status, refinements
-    kernel = problem.kernel
+    bounds = (problem.lower, problem.upper)
+    # a zero-length chunk loads (or compiles) the loop, so the clock times planning alone
+    _traverse_loop(path, values, stamps, state, options.step, options.refinements,
+                   options.max_iterations, problem.tolerance, problem.resolution, bounds,
+                   problem.kernel.args, 0)  # fmt: skip
     started = time.perf_counter()
     while True:
-        _traverse_loop(
-            path,
-            values,
-            stamps,
-            state,
-            options.step,
-            options.refinements,
-            options.max_iterations,
-            problem.tolerance,
-            problem.resolution,
-            problem.lower,
-            problem.upper,
-            kernel.lengths,
-            kernel.k,
-            kernel.chain,
-            kernel.half,
-            kernel.centers,
-            kernel.limits,
-            kernel.target,
-            kernel.gains,
-            CHUNK,
-        )
+        _traverse_loop(path, values, stamps, state, options.step, options.refinements,
+                       options.max_iterations, problem.tolerance, problem.resolution, bounds,
+                       problem.kernel.args, CHUNK)  # fmt: skip
         elapsed = time.perf_counter() - started
         if state[2] != _RUNNING or elapsed > options.time_limit:
             break
@@ -117,28 +102,11 @@ def plan(problem: Problem, options: TraverseOptions, rng: np.random.Generator) -
 
 
 @numba.njit(cache=True, nogil=True)
-def _traverse_loop(
-    path,
-    values,
-    stamps,
-    state,
-    step0,
-    refinements,
-    budget,
-    tol,
-    res,
-    lower,
-    upper,
-    lengths,
-    k,
-    chain,
-    half,
-    centers,
-    limits,
-    target,
-    gains,
-    chunk,
-):
+def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol, res, bounds,
+                   model, chunk):  # fmt: skip
+    """Run up to ``chunk`` traversal iterations, resuming from ``state`` (see plan)."""
+    lengths, k, chain, half, centers, limits, target, gains = model
+    lower, upper = bounds
     dof = lower.shape[0]
     scratch = np.empty((lengths.shape[0] * k, 3))
     n, t, halved = state[0], state[1], state[3]

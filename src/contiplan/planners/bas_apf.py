@@ -17,7 +17,8 @@ Two modes:
     (about ``lambda_0 rho / a1`` close in), so it closes the last millimetre geometrically;
     a rejected move is retried at half the length (``halvings`` times); and a stall (no
     progress in ``patience`` iterations) starts an escape: back to the best point found so
-    far, then a random walk of collision-free steps, then descent again.
+    far, then ``escape_steps`` iterations of the same search pulled towards a virtual goal,
+    the tip of a random configuration, then descent to the goal again.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from typing import Literal
 import numba
 import numpy as np
 
-from contiplan.kernels import clearance_of, disk_centers_into, evaluate, motion_check
+from contiplan.kernels import disk_centers_into, evaluate, motion_check
 from contiplan.planners.base import check_options
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
 
@@ -53,9 +54,13 @@ class BasApfOptions:
         max_iterations: iteration budget of the default mode.
         halvings: default mode: times a rejected move is retried at half its length.
         patience: default mode: iterations without progress before an escape.
-        escape_steps: default mode: random collision-free steps per escape.
-        escape_step: default mode: length [rad] of an escape step.
+        escape_steps: default mode: iterations of an escape, spent descending towards a
+            virtual goal (the tip of a random configuration).
         max_escapes: default mode: escapes before the run ends as a local minimum.
+        posture_weight: w [1/rad^2] of an extra term ``w |q - q_start|^2`` in U. It is flat
+            where the attraction is steep but decides among the configurations the
+            attraction cannot tell apart, so the robot's redundancy is spent close to the
+            start; used by line tracking, 0 (off) for planning.
         time_limit: wall-time budget [s].
     """
 
@@ -64,18 +69,18 @@ class BasApfOptions:
     a1: float = 10.0
     a2: float = 1.0
     t_max: int = 2000
-    max_iterations: int = 20000
+    max_iterations: int = 50000
     halvings: int = 3
     patience: int = 200
-    escape_steps: int = 20
-    escape_step: float = 0.1
-    max_escapes: int = 30
+    escape_steps: int = 100
+    max_escapes: int = 100
+    posture_weight: float = 0.0
     time_limit: float = 10.0
 
     def __post_init__(self) -> None:
         check_options(
             self,
-            positive=("step0", "a1", "a2", "escape_step", "time_limit"),
+            positive=("step0", "a1", "a2", "time_limit"),
             counts=("t_max", "max_iterations", "patience", "escape_steps"),
             non_negative=("halvings", "max_escapes"),
             choices={"mode": ("default", "paper")},
@@ -90,59 +95,29 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
         return invalid(problem, name, *rejected)
     paper = options.mode == "paper"
     budget = 2 * options.t_max if paper else options.max_iterations
-    capacity = budget + options.max_escapes * options.escape_steps + 2
-    kernel = problem.kernel
+    capacity = budget + 2
     path = np.empty((capacity, problem.robot.dof))
-    stamps = np.empty(capacity, dtype=np.int64)
+    stamps = np.zeros(capacity, dtype=np.int64)  # the iteration that added each waypoint
     values = np.empty((capacity, 2))  # potential, rho
     path[0] = problem.start
-    stamps[0] = 0
-    state = np.zeros(6, dtype=np.int64)  # n_path, t, status, since, escapes, best_index
+    values[0] = problem.evaluate(problem.start)[:2]  # the posture term is 0 at the start
+    state = np.zeros(7, dtype=np.int64)  # n, t, status, since, escapes, best, escaping
     state[0] = 1
-    u, rho, _ = problem.evaluate(problem.start)
-    values[0] = u, rho
-    params = np.array(
-        [
-            options.step0,
-            options.a1,
-            options.a2,
-            problem.tolerance,
-            problem.resolution,
-            options.escape_step,
-            float(paper),
-            float(options.t_max),
-            float(options.halvings),
-            float(options.patience),
-            float(options.escape_steps),
-            float(options.max_escapes),
-            float(budget),
-        ]
-    )
+    params = np.array([
+        options.step0, options.a1, options.a2, problem.tolerance, problem.resolution,
+        float(paper), options.t_max, options.halvings, options.patience,
+        options.escape_steps, options.max_escapes, budget, options.posture_weight,
+    ], dtype=np.float64)  # fmt: skip
+    limits = (problem.lower, problem.upper)
+    aim = problem.goal.copy()
+    model = problem.kernel.args
+    # a zero-length chunk loads (or compiles) the loop, so the clock times planning alone
+    _bas_loop(rng, path, stamps, values, state, aim, params, limits, model, 0)
     started = time.perf_counter()
     while True:
-        _bas_loop(
-            rng,
-            path,
-            stamps,
-            values,
-            state,
-            params,
-            problem.lower,
-            problem.upper,
-            kernel.lengths,
-            kernel.k,
-            kernel.chain,
-            kernel.half,
-            kernel.centers,
-            kernel.limits,
-            kernel.target,
-            kernel.gains,
-            CHUNK,
-        )
+        _bas_loop(rng, path, stamps, values, state, aim, params, limits, model, CHUNK)
         elapsed = time.perf_counter() - started
-        if state[2] != _RUNNING:
-            break
-        if elapsed > options.time_limit:
+        if state[2] != _RUNNING or elapsed > options.time_limit:
             break
     n = int(state[0])
     status, reason = _outcome(int(state[2]), options, budget, float(values[n - 1, 1]))
@@ -151,7 +126,8 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
         "potential": values[:n, 0].copy(),
         "rho": values[:n, 1].copy(),
     }
-    return finish(problem, name, path[:n].copy(), int(state[1]), elapsed, status, reason, history)
+    waypoints = path[:n].copy()
+    return finish(problem, name, waypoints, int(state[1]), elapsed, status, reason, history)
 
 
 def _outcome(code: int, options: BasApfOptions, budget: int, rho: float) -> tuple[Status, str]:
@@ -172,43 +148,25 @@ def _outcome(code: int, options: BasApfOptions, budget: int, rho: float) -> tupl
 
 
 @numba.njit(cache=True, nogil=True)
-def _bas_loop(
-    rng,
-    path,
-    stamps,
-    values,
-    state,
-    params,
-    lower,
-    upper,
-    lengths,
-    k,
-    chain,
-    half,
-    centers,
-    limits,
-    target,
-    gains,
-    chunk,
-):
-    """Run up to ``chunk`` iterations of BAS-APF, resuming from ``state`` (see plan)."""
-    step0, a1, a2, tol, res, esc_step = (
-        params[0],
-        params[1],
-        params[2],
-        params[3],
-        params[4],
-        params[5],
-    )
-    paper = params[6] > 0.5
-    t_max, halvings, patience = int(params[7]), int(params[8]), int(params[9])
-    escape_steps, max_escapes, budget = int(params[10]), int(params[11]), int(params[12])
+def _bas_loop(rng, path, stamps, values, state, aim, params, bounds, model, chunk):
+    """Run up to ``chunk`` iterations of BAS-APF, resuming from ``state`` (see plan).
+
+    ``aim`` is the point the attraction pulls the tip to: the goal, or during an escape a
+    virtual goal (the tip of a random configuration).
+    """
+    lengths, k, chain, half, centers, limits, target, gains = model
+    lower, upper = bounds
+    step0, a1, a2, tol = params[0], params[1], params[2], params[3]
+    paper = params[5] > 0.5
+    t_max, patience = int(params[6]), int(params[8])
+    escape_steps, max_escapes, budget = int(params[9]), int(params[10]), int(params[11])
     dof = lower.shape[0]
     scratch = np.empty((lengths.shape[0] * k, 3))
-    n, t, since, escapes, best = state[0], state[1], state[3], state[4], state[5]
+    n, t, since, escapes, best, escaping = state[0], state[1], state[3], state[4], state[5], \
+        state[6]  # fmt: skip
     q = path[n - 1].copy()
-    u, rho = values[n - 1, 0], values[n - 1, 1]
-    trial = np.empty(dof)
+    rho = values[n - 1, 1]  # distance to the goal
+    u, gap = _potential_at(q, aim, params, model, path[0], scratch)  # gap: distance to aim
     end = t + chunk
     while t < end:
         if rho <= tol:
@@ -217,119 +175,149 @@ def _bas_loop(
         if t >= budget:
             state[2] = _ITERATIONS
             break
-        b = rng.standard_normal(dof)
-        b /= math.sqrt(np.sum(b * b))
-        lam = step0 * (math.exp(-a1 / rho) if paper else 1.0 - math.exp(-rho / a1))
-        u_left = _antenna(
-            q,
-            b,
-            lam,
-            u,
-            lower,
-            upper,
-            lengths,
-            k,
-            chain,
-            centers,
-            limits,
-            target,
-            gains,
-            scratch,
-            trial,
-        )
-        u_right = _antenna(
-            q,
-            b,
-            -lam,
-            u,
-            lower,
-            upper,
-            lengths,
-            k,
-            chain,
-            centers,
-            limits,
-            target,
-            gains,
-            scratch,
-            trial,
-        )
         t += 1
-        direction = 0.0 if u_left == u_right else (1.0 if u_left < u_right else -1.0)
-        step = a2 * lam * direction
-        for _ in range(halvings + 1):
-            if direction == 0.0:
-                break
-            for j in range(dof):
-                trial[j] = min(max(q[j] + step * b[j], lower[j]), upper[j])
-            u_new, rho_new, clear = evaluate(
-                trial, lengths, k, chain, centers, limits, target, gains, scratch
-            )
-            if clear > 0.0 and u_new < u:
-                free, _ = motion_check(
-                    q, trial, res, lengths, k, chain, half, centers, limits, scratch, True
-                )
-                if free:
-                    q[:] = trial
-                    u, rho = u_new, rho_new
-                    path[n] = q
-                    stamps[n] = t
-                    values[n, 0], values[n, 1] = u, rho
-                    n += 1
-                    break
-            step *= 0.5
+        lam = step0 * (math.exp(-a1 / gap) if paper else 1.0 - math.exp(-gap / a1))
+        moved, u, gap = _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, path[0],
+                                  scratch)  # fmt: skip
+        if moved:
+            rho = gap if escaping == 0 else _distance_to(q, target, model, scratch)
+            n = _record(path, stamps, values, n, q, t, u, rho)
         if paper:
             if t == t_max and rho > tol and n > 1:
                 n -= 1  # the trap rule: back to the previous position
                 q[:] = path[n - 1]
-                u, rho = values[n - 1, 0], values[n - 1, 1]
+                rho = values[n - 1, 1]
+                u, gap = _potential_at(q, aim, params, model, path[0], scratch)
+            continue
+        if escaping > 0:
+            escaping -= 1
+            if escaping == 0:  # the escape is over: back to the goal
+                aim[:] = target
+                u, gap = _potential_at(q, aim, params, model, path[0], scratch)
+                since = 0
+                if rho < values[best, 1]:
+                    best = n - 1
             continue
         if rho < values[best, 1] * (1.0 - 1e-3):
             best = n - 1
             since = 0
         else:
             since += 1
-        if since >= patience:
-            if escapes >= max_escapes:
-                state[2] = _LOCAL_MINIMUM
-                break
-            escapes += 1
-            since = 0
-            if rho > values[best, 1]:
-                n = best + 1  # rewind along the path to the best point found
-                q[:] = path[best]
-                u, rho = values[best, 0], values[best, 1]
-            for _ in range(escape_steps):
-                b = rng.standard_normal(dof)
-                b /= math.sqrt(np.sum(b * b))
-                for j in range(dof):
-                    trial[j] = min(max(q[j] + esc_step * b[j], lower[j]), upper[j])
-                disk_centers_into(trial, lengths, k, chain, scratch)
-                if clearance_of(scratch, centers, limits) <= 0.0:
-                    continue
-                free, _ = motion_check(
-                    q, trial, res, lengths, k, chain, half, centers, limits, scratch, True
-                )
-                if free:
-                    q[:] = trial
-                    u, rho, _ = evaluate(
-                        q, lengths, k, chain, centers, limits, target, gains, scratch
-                    )
-                    path[n] = q
-                    stamps[n] = t
-                    values[n, 0], values[n, 1] = u, rho
-                    n += 1
-            if rho < values[best, 1]:
-                best = n - 1
-    state[0], state[1], state[3], state[4], state[5] = n, t, since, escapes, best
+        if since < patience:
+            continue
+        if escapes >= max_escapes:
+            state[2] = _LOCAL_MINIMUM
+            break
+        escapes += 1
+        if rho > values[best, 1]:
+            n = best + 1  # rewind along the path to the best point found
+            q[:] = path[best]
+            rho = values[best, 1]
+        # escape: descend towards the tip of a random configuration for a while
+        virtual = lower + (upper - lower) * rng.random(dof)
+        disk_centers_into(virtual, lengths, k, chain, scratch)
+        aim[:] = scratch[scratch.shape[0] - 1]
+        u, gap = _potential_at(q, aim, params, model, path[0], scratch)
+        escaping = escape_steps
+    state[0], state[1], state[3], state[4], state[5], state[6] = n, t, since, escapes, best, \
+        escaping  # fmt: skip
 
 
 @numba.njit(cache=True, nogil=True)
-def _antenna(
-    q, b, lam, u_here, lower, upper, lengths, k, chain, centers, limits, target, gains, scratch, out
-):
-    """U at the antenna ``Lambda(q + lam b)`` (eq. 13, 15): U(q) when the antenna collides."""
+def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, scratch):
+    """One beetle step from q (updated in place) on the field pulling to ``aim``.
+
+    Antennae at ``q +- lam b`` (eq. 13-15), a move of ``a2 lam`` towards the better one
+    (eq. 16), kept if it lowers U and its motion is certified free (eq. 17, SPEC §4); in
+    the default mode a rejected move is retried at half its length. Returns (moved, U,
+    distance of the tip to ``aim``).
+    """
+    lower, upper = bounds
+    dof = q.shape[0]
+    b = _unit(rng, dof)
+    trial = np.empty(dof)
+    u_left = _antenna(q, lam, b, u, aim, params, bounds, model, origin, scratch, trial)
+    u_right = _antenna(q, -lam, b, u, aim, params, bounds, model, origin, scratch, trial)
+    if u_left == u_right:
+        return False, u, gap
+    step = a2 * lam * (1.0 if u_left < u_right else -1.0)
+    for _ in range(int(params[7]) + 1):
+        _clipped_move(q, step, b, lower, upper, trial)
+        u_new, gap_new = _potential_at(trial, aim, params, model, origin, scratch)
+        if u_new < u and _motion_free(q, trial, params[4], model, scratch):
+            q[:] = trial
+            return True, u_new, gap_new
+        step *= 0.5
+    return False, u, gap
+
+
+@numba.njit(cache=True, nogil=True)
+def _potential_at(q, aim, params, model, origin, scratch):
+    """(U of q pulled to ``aim``, with the posture term; distance of the tip to ``aim``)."""
+    lengths, k, chain, _, centers, limits, _, gains = model
+    u, gap, _ = evaluate(q, lengths, k, chain, centers, limits, aim, gains, scratch)
+    return u + _posture(q, origin, params[12]), gap
+
+
+@numba.njit(cache=True, nogil=True)
+def _distance_to(q, point, model, scratch):
+    """|tip(q) - point| [mm]."""
+    lengths, k, chain = model[0], model[1], model[2]
+    disk_centers_into(q, lengths, k, chain, scratch)
+    tip = scratch[scratch.shape[0] - 1]
+    return math.sqrt((tip[0] - point[0]) ** 2 + (tip[1] - point[1]) ** 2
+                     + (tip[2] - point[2]) ** 2)  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True)
+def _unit(rng, dof):
+    """An isotropic random unit vector in R^dof (eq. 14)."""
+    b = rng.standard_normal(dof)
+    return b / math.sqrt(np.sum(b * b))
+
+
+@numba.njit(cache=True, nogil=True)
+def _clipped_move(q, step, b, lower, upper, out):
+    """``out = clip(q + step b)`` into the joint limits."""
     for j in range(q.shape[0]):
-        out[j] = min(max(q[j] + lam * b[j], lower[j]), upper[j])
-    u, _, clear = evaluate(out, lengths, k, chain, centers, limits, target, gains, scratch)
-    return u if clear > 0.0 else u_here
+        out[j] = min(max(q[j] + step * b[j], lower[j]), upper[j])
+
+
+@numba.njit(cache=True, nogil=True)
+def _motion_free(qa, qb, res, model, scratch):
+    lengths, k, chain, half, centers, limits, _, _ = model
+    free, _ = motion_check(qa, qb, res, lengths, k, chain, half, centers, limits, scratch, True)
+    return free
+
+
+@numba.njit(cache=True, nogil=True)
+def _record(path, stamps, values, n, q, t, u, rho):
+    """Append waypoint q (found at iteration t, potential u, distance rho); new count."""
+    path[n] = q
+    stamps[n] = t
+    values[n, 0] = u
+    values[n, 1] = rho
+    return n + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _antenna(q, lam, b, u_here, aim, params, bounds, model, origin, scratch, out):
+    """U at the antenna ``Lambda(q + lam b)`` (eq. 13, 15): U(q) when the antenna collides.
+
+    A colliding antenna has U = +inf, which is what eq. 15's replacement by q amounts to
+    once compared: it is never the better side unless both collide.
+    """
+    _clipped_move(q, lam, b, bounds[0], bounds[1], out)
+    u, _ = _potential_at(out, aim, params, model, origin, scratch)
+    return u if math.isfinite(u) else u_here
+
+
+@numba.njit(cache=True, nogil=True)
+def _posture(q, origin, weight):
+    """``weight |q - origin|^2``: the posture term of the potential."""
+    if weight == 0.0:
+        return 0.0
+    total = 0.0
+    for j in range(q.shape[0]):
+        total += (q[j] - origin[j]) ** 2
+    return weight * total

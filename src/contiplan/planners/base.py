@@ -85,6 +85,7 @@ def check_options(
     positive: Iterable[str] = (),
     counts: Iterable[str] = (),
     non_negative: Iterable[str] = (),
+    non_negative_numbers: Iterable[str] = (),
     choices: Mapping[str, Iterable[str]] | None = None,
 ) -> None:
     """Validate an options dataclass; raises InputError naming ``planner.<field>``."""
@@ -100,6 +101,10 @@ def check_options(
         value = getattr(options, name)
         if not (_is_int(value) and value >= 0):
             raise InputError(f"planner.{name}", value, "must be a whole number >= 0")
+    for name in non_negative_numbers:
+        value = getattr(options, name)
+        if not (_is_number(value) and math.isfinite(value) and value >= 0):
+            raise InputError(f"planner.{name}", value, "must be a finite number >= 0")
     for name, allowed in (choices or {}).items():
         value = getattr(options, name)
         allowed = tuple(allowed)

@@ -1,0 +1,162 @@
+"""Random scenario suites of controlled difficulty, for success rates and benchmarks.
+
+A suite scenario has N segments (from a given set), a free start and a free goal
+configuration; the goal position is the goal configuration's tip, and the configuration is
+kept as the ``goal.angles`` hint. Obstacles are spheres placed near the disks' path along the
+straight joint-space motion from start to goal, so that they get in the way of the obvious
+motion; every obstacle keeps the start and the goal configuration clear by ``margin``.
+With ``verify`` each scenario is kept only once RRT-Connect, which owes nothing to the
+potential field, has found a certified path: the suite is then solvable by construction.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from contiplan.planners import get_planner
+from contiplan.problem import Problem
+from contiplan.robot import Robot, disk_centers, tip
+from contiplan.scenario import Scenario, scenario_from_dict, scenario_to_dict
+from contiplan.scene import Obstacle
+
+
+@dataclass(frozen=True)
+class SuiteSpec:
+    """What a suite is made of.
+
+    Attributes:
+        segments: the segment counts N to draw from.
+        obstacles: (fewest, most) obstacles per scenario.
+        disks_per_segment: k.
+        segment_length: L_i [mm] of every segment.
+        body_radius, cable_radius: d and r [mm].
+        obstacle_radius: (smallest, largest) D [mm].
+        max_bend: largest |beta| [rad] of the goal configuration.
+        margin: clearance [mm] kept at the start and goal configurations.
+        tolerance: goal tolerance [mm].
+        verify: keep only scenarios RRT-Connect solves.
+    """
+
+    segments: tuple[int, ...] = (2, 3)
+    obstacles: tuple[int, int] = (1, 5)
+    disks_per_segment: int = 5
+    segment_length: float = 250.0
+    body_radius: float = 20.0
+    cable_radius: float = 15.0
+    obstacle_radius: tuple[float, float] = (10.0, 30.0)
+    max_bend: float = 1.2
+    margin: float = 3.0
+    tolerance: float = 0.5
+    verify: bool = True
+
+
+#: Built-in suites by name: (spec, count, seed).
+BUILTIN_SUITES: dict[str, tuple[SuiteSpec, int, int]] = {
+    "random-100": (SuiteSpec(), 100, 0),
+    "random-200": (SuiteSpec(), 200, 1),
+    "random-2seg": (SuiteSpec(segments=(2,)), 100, 2),
+    "random-3seg": (SuiteSpec(segments=(3,)), 100, 3),
+}
+
+
+def generate(spec: SuiteSpec, count: int, seed: int) -> list[Scenario]:
+    """``count`` scenarios drawn with ``numpy.random.default_rng(seed)``."""
+    return list(_scenarios(spec, count, seed))
+
+
+def _scenarios(spec: SuiteSpec, count: int, seed: int) -> Iterator[Scenario]:
+    rng = np.random.default_rng(seed)
+    made = 0
+    while made < count:
+        scenario = _draw(spec, rng, f"suite-{seed}-{made:04d}")
+        if scenario is None:
+            continue
+        if spec.verify and not _solvable(scenario, rng):
+            continue
+        made += 1
+        yield scenario
+
+
+def _draw(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | None:
+    n = int(rng.choice(spec.segments))
+    robot = Robot((spec.segment_length,) * n, spec.disks_per_segment, spec.body_radius,
+                  spec.cable_radius)  # fmt: skip
+    start = np.zeros(robot.dof)
+    start[0::2] = rng.uniform(-0.2, 0.2, n)
+    start[1::2] = rng.uniform(-np.pi, np.pi, n)
+    goal = np.zeros(robot.dof)
+    goal[0::2] = rng.uniform(0.3, spec.max_bend, n) * rng.choice([-1, 1], n)
+    goal[1::2] = rng.uniform(-np.pi, np.pi, n)
+    t = np.linspace(0.0, 1.0, 41)[:, None]
+    sweep = disk_centers(robot, start + t * (goal - start)).reshape(-1, 3)
+    ends = np.concatenate([disk_centers(robot, start), disk_centers(robot, goal)])
+    obstacles: list[Obstacle] = []
+    wanted = int(rng.integers(spec.obstacles[0], spec.obstacles[1] + 1))
+    for _ in range(20 * wanted):
+        if len(obstacles) == wanted:
+            break
+        radius = float(rng.uniform(*spec.obstacle_radius))
+        near = sweep[rng.integers(len(sweep))]
+        # up to one envelope radius off the swept disk centres: in the way, or close to it
+        offset = rng.normal(size=3)
+        offset *= rng.uniform(0.0, radius + spec.body_radius) / np.linalg.norm(offset)
+        center = near + offset
+        envelope = radius + spec.body_radius
+        if np.min(np.linalg.norm(ends - center, axis=1)) - envelope < spec.margin:
+            continue
+        obstacles.append(Obstacle(tuple(center.tolist()), radius))
+    if len(obstacles) < spec.obstacles[0]:
+        return None
+    data = {
+        "name": name,
+        "description": f"random suite scenario, N = {n}, {len(obstacles)} obstacles",
+        "robot": {
+            "segment_lengths": list(robot.segment_lengths),
+            "disks_per_segment": robot.disks_per_segment,
+            "body_radius": robot.body_radius,
+            "cable_radius": robot.cable_radius,
+            "model": "fixed-arc",
+            "angle_min": list(robot.angle_min),
+            "angle_max": list(robot.angle_max),
+        },
+        "start": {"angles": start.tolist()},
+        "goal": {"position": tip(robot, goal).tolist(), "tolerance": spec.tolerance,
+                 "angles": goal.tolist()},  # fmt: skip
+        "obstacles": [{"center": list(o.center), "radius": o.radius} for o in obstacles],
+    }
+    return scenario_from_dict(data, source=name)
+
+
+def _solvable(scenario: Scenario, rng: np.random.Generator) -> bool:
+    spec = get_planner("rrt-connect")
+    options = spec.make_options({"max_iterations": 5000, "time_limit": 5.0})
+    return spec.plan(Problem.from_scenario(scenario), options, rng).reached
+
+
+def builtin_suite(name: str) -> list[Scenario]:
+    """A built-in suite by name (see BUILTIN_SUITES)."""
+    spec, count, seed = BUILTIN_SUITES[name]
+    return generate(spec, count, seed)
+
+
+def write_jsonl(scenarios: Iterable[Scenario], path: str | os.PathLike) -> None:
+    """One SPEC §10 scenario object a line."""
+    with open(path, "w", encoding="utf-8") as out:
+        for scenario in scenarios:
+            out.write(json.dumps(scenario_to_dict(scenario)) + "\n")
+
+
+def read_jsonl(path: str | os.PathLike) -> list[Scenario]:
+    """The scenarios of a JSON-lines file (blank lines skipped)."""
+    out = []
+    with open(path, encoding="utf-8") as lines:
+        for number, line in enumerate(lines, 1):
+            if line.strip():
+                out.append(scenario_from_dict(json.loads(line), source=f"{path}:{number}"))
+    return out
+
