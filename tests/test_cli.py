@@ -140,7 +140,7 @@ def test_fk_without_obstacles_gives_null_clearance(tmp_path):
 
 
 def test_fk_reports_angles_outside_the_limits():
-    out = json.loads(invoke("fk", "paper-single", "--angles", "2,0,0,0", "--json").stdout)
+    out = json.loads(invoke("fk", "paper-single", "--angles", "3.5,0,0,0", "--json").stdout)
     assert out["within_limits"] is False
 
 
@@ -170,7 +170,7 @@ def test_show_paper_single():
     for expected in (
         "N = 2 segments, k = 5 disks each, L = [250, 250] mm",
         "d = 30 mm, cable radius r = 20 mm, model fixed-arc",
-        "beta in [-1.5708, 1.5708], gamma in [-3.1416, 3.1416] rad",
+        "beta in [-3.1416, 3.1416], gamma in [-3.1416, 3.1416] rad",
         "1: centre [150, 0, 490] mm, radius 20 mm",
         "[207.96, 0, 431.75] mm, tolerance 0.5 mm",
         "not obviously unreachable",
@@ -247,6 +247,6 @@ def test_readme_python_example_runs(capsys):
 def test_readme_commands_exist():
     commands = set(main.commands)
     for line in README.read_text().splitlines():
-        found = re.match(r"\s*contiplan (\w+)", line)
+        found = re.match(r"\s*contiplan ([\w-]+)", line)
         if found:
             assert found.group(1) in commands, line

@@ -92,3 +92,21 @@ def test_kernel_motion_check_equals_numpy(data):
     assert free == scene.motion_is_free(robot, a, b, 1.5)
     expected = scene.motion_clearance(robot, a, b, 1.5)
     assert lowest == pytest.approx(expected, abs=1e-9) or math.isinf(expected)
+
+
+@given(st.data())
+def test_compiled_batch_equals_numpy(data):
+    robot = data.draw(robots(max_segments=3))
+    scene = data.draw(scenes())
+    field = PotentialField()
+    target = np.array([10.0, -20.0, 300.0])
+    qs = np.array([data.draw(configurations(robot)) for _ in range(5)])
+    out = Kernel.pack(robot, scene, field, target).evaluate_batch(qs)
+    np.testing.assert_allclose(out[:, 1], np.linalg.norm(tip(robot, qs) - target, axis=1),
+                               atol=1e-9)  # fmt: skip
+    expected_u = np.asarray(field.potential(robot, scene, target, qs))
+    finite = np.isfinite(expected_u)
+    np.testing.assert_array_equal(np.isfinite(out[:, 0]), finite)
+    np.testing.assert_allclose(out[finite, 0], expected_u[finite], rtol=1e-9, atol=1e-9)
+    if scene.obstacles:
+        np.testing.assert_allclose(out[:, 2], scene.clearance(robot, qs), atol=1e-9)

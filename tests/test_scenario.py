@@ -62,8 +62,8 @@ def test_builtin_holds_spec_section_8(name):
     assert r.disks_per_segment == 5
     assert r.body_radius == 30.0 and r.cable_radius == 20.0
     assert r.model == "fixed-arc" and r.disk_half_spacing is None
-    assert r.angle_min == (-1.5708, -3.1416, -1.5708, -3.1416)
-    assert r.angle_max == (1.5708, 3.1416, 1.5708, 3.1416)
+    assert r.angle_min == (-3.1416,) * 4
+    assert r.angle_max == (3.1416,) * 4
     assert s.start == (0.0, 0.0, 0.0, 0.0)
     assert s.goal.position == PAPER_GOAL and s.goal.tolerance == 0.5
     assert s.field == contiplan.PotentialField(
@@ -515,13 +515,13 @@ BAD = [
     # limits and start
     (
         "min above max",
-        _set("robot.angle_min[2]", 2.0),
-        "robot.angle_min[2] = 2.0: must be <= angle_max[2] = 1.5708",
+        _set("robot.angle_min[2]", 3.5),
+        "robot.angle_min[2] = 3.5: must be <= angle_max[2] = 3.1416",
     ),
     (
         "start above",
-        _set("start.angles[2]", 1.7),
-        "start.angles[2] = 1.7: outside the limits [-1.5708, 1.5708]",
+        _set("start.angles[2]", 3.2),
+        "start.angles[2] = 3.2: outside the limits [-3.1416, 3.1416]",
     ),
     (
         "start below",
@@ -530,8 +530,8 @@ BAD = [
     ),
     (
         "goal angles off limits",
-        _set("goal.angles[0]", 1.6),
-        "goal.angles[0] = 1.6: outside the limits",
+        _set("goal.angles[0]", 3.2),
+        "goal.angles[0] = 3.2: outside the limits",
     ),
     (
         "goal angles elsewhere",

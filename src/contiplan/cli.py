@@ -14,6 +14,7 @@ Commands are registered on the :func:`main` group. Shared pieces for them:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -500,3 +501,41 @@ def _print_track(record: Mapping[str, Any]) -> None:
     else:
         lines.append(f"tracking         FAILED - {record['reason']}")
     click.echo("\n".join(lines))
+
+
+# --------------------------------------------------------------------------------------------
+# Benchmarks of the hot path
+# --------------------------------------------------------------------------------------------
+
+
+@main.command(name="bench-kernels")
+@click.option("--repeats", type=click.IntRange(min=3), default=15, show_default=True,
+              help="Repeats per figure (the median is reported).")  # fmt: skip
+@click.option(
+    "--scaling/--no-scaling",
+    default=False,
+    help="Also time a BAS-APF iteration over N x k x M (2,4,8 x 5,10,20 x 1,10,100).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def bench_kernels(repeats: int, scaling: bool, as_json: bool) -> None:
+    """Time FK + clearance + potential and BAS-APF planning (medians, one process)."""
+    from contiplan import perf
+
+    timings = [*perf.kernel_timings(repeats), perf.planning_timing("paper-single"),
+               perf.planning_timing("paper-double")]  # fmt: skip
+    rows = perf.scaling_table() if scaling else []
+    if as_json:
+        echo_json({"timings": [dataclasses.asdict(t) for t in timings], "scaling": rows})
+        return
+    for t in timings:
+        scale, unit = (1e6, "us") if t.median_s < 1e-3 else (1e3, "ms")
+        click.echo(f"{t.name:<60} {t.median_s * scale:9.3f} {unit}  "
+                   f"({t.unit}, median of {t.repeats})")  # fmt: skip
+    if rows:
+        click.echo("\nBAS-APF time per iteration [us]   (N segments, k disks, M obstacles)")
+        for row in rows:
+            per_iteration = row["time_per_iteration_s"] * 1e6
+            per_pair = row["per_disk_obstacle_s"] * 1e9
+            click.echo(f"  N={row['segments']:<2} k={row['disks_per_segment']:<3} "
+                       f"M={row['obstacles']:<4} {per_iteration:10.2f}  "
+                       f"per disk-obstacle pair {per_pair:8.2f} ns")  # fmt: skip

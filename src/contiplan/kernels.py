@@ -148,6 +148,28 @@ def evaluate(
     return potential_of(scratch, centers, limits, target, gains)
 
 
+@numba.njit(cache=True, nogil=True, parallel=True)
+def evaluate_batch(
+    qs: NDArray,
+    lengths: NDArray,
+    k: int,
+    chain: bool,
+    centers: NDArray,
+    limits: NDArray,
+    target: NDArray,
+    gains: NDArray,
+    out: NDArray,
+) -> None:
+    """(U, rho, clearance) of every configuration qs (n, 2N) into out (n, 3), in parallel."""
+    for i in numba.prange(qs.shape[0]):
+        scratch = np.empty((lengths.shape[0] * k, 3))
+        disk_centers_into(qs[i], lengths, k, chain, scratch)
+        u, rho, clear = potential_of(scratch, centers, limits, target, gains)
+        out[i, 0] = u
+        out[i, 1] = rho
+        out[i, 2] = clear
+
+
 @_jit
 def motion_rate_sum(qa: NDArray, qb: NDArray, lengths: NDArray, chain: bool, half: float) -> float:
     """Bound [mm] on any disk's displacement along qa -> qb (as robot.motion_bound)."""
@@ -265,6 +287,13 @@ class Kernel:
     def evaluate(self, q: NDArray[np.float64]) -> tuple[float, float, float]:
         """(U, rho [mm], clearance [mm]) of one configuration q (2N,)."""
         return evaluate(q, *self.model_args, self.scratch)
+
+    def evaluate_batch(self, qs: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(U, rho [mm], clearance [mm]) of configurations qs (n, 2N), shape (n, 3)."""
+        qs = np.ascontiguousarray(qs, dtype=np.float64)
+        out = np.empty((qs.shape[0], 3))
+        evaluate_batch(qs, *self.model_args, out)
+        return out
 
     def disk_centers(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Disk centres [mm], shape (N*k, 3), of one configuration q (2N,)."""

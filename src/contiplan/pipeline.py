@@ -8,6 +8,8 @@ scenario's line with the tip. ``plan_record`` and ``track_record`` are their JSO
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -19,11 +21,12 @@ from contiplan.errors import InputError
 from contiplan.planners import get_planner
 from contiplan.problem import PlanResult, Problem
 from contiplan.robot import tip
-from contiplan.scenario import Scenario, scenario_to_dict
+from contiplan.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from contiplan.trajectory import (
     TrackingResult,
     Trajectory,
     first_collision,
+    rebuild,
     sample,
     smooth,
     track,
@@ -202,3 +205,26 @@ def joint_path_length(waypoints: NDArray[np.float64]) -> float:
     """Euclidean length [rad] of a joint-space path (n, 2N)."""
     path = np.atleast_2d(waypoints)
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def trajectory_of(record: Mapping[str, Any]) -> Trajectory:
+    """The exact trajectory of a plan record (its ``spline`` entry)."""
+    spline = record.get("spline")
+    if not isinstance(spline, Mapping):
+        raise InputError("spline", None, "the plan has no smoothed trajectory")
+    return rebuild(spline["knots"], spline["points"], spline["method"])
+
+
+def read_plan(path: str | os.PathLike) -> tuple[Scenario, dict[str, Any], Trajectory]:
+    """(scenario, record, trajectory) of a plan saved by ``contiplan plan --json``."""
+    try:
+        with open(path, encoding="utf-8") as handle:
+            record = json.load(handle)
+    except OSError as exc:
+        raise InputError("plan", str(path), f"cannot be read ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise InputError("plan", str(path), f"is not JSON (line {exc.lineno}: {exc.msg})") from None
+    if not isinstance(record, dict) or "scenario" not in record:
+        raise InputError("plan", str(path), "is not a contiplan plan (no 'scenario' key)")
+    scenario = scenario_from_dict(record["scenario"], source=str(path))
+    return scenario, record, trajectory_of(record)

@@ -125,8 +125,11 @@ def _draw(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | No
             "angle_max": list(robot.angle_max),
         },
         "start": {"angles": start.tolist()},
-        "goal": {"position": tip(robot, goal).tolist(), "tolerance": spec.tolerance,
-                 "angles": goal.tolist()},  # fmt: skip
+        "goal": {
+            "position": tip(robot, goal).tolist(),
+            "tolerance": spec.tolerance,
+            "angles": goal.tolist(),
+        },  # fmt: skip
         "obstacles": [{"center": list(o.center), "radius": o.radius} for o in obstacles],
     }
     return scenario_from_dict(data, source=name)
@@ -159,4 +162,3 @@ def read_jsonl(path: str | os.PathLike) -> list[Scenario]:
             if line.strip():
                 out.append(scenario_from_dict(json.loads(line), source=f"{path}:{number}"))
     return out
-

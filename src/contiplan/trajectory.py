@@ -235,14 +235,25 @@ def _knot_times(points: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _fit_spline(points: NDArray[np.float64], max_speed: float) -> Trajectory:
-    knots = _knot_times(points)
     if len(points) < 3:
         return _fit_blend(points, max_speed)
-    at_rest = ([(1, np.zeros(points.shape[1])), (2, np.zeros(points.shape[1]))],) * 2
-    spline = make_interp_spline(knots, points, k=5, bc_type=at_rest)
-    speed = np.abs(spline.derivative(1)(np.linspace(0, knots[-1], 40 * len(knots)))).max()
+    draft = rebuild(_knot_times(points), points, "quintic-spline")
+    speed = np.abs(draft.velocity(np.linspace(0, draft.duration, 40 * len(points)))).max()
     scale = max(speed / max_speed, 1e-12)  # time stretch so the fastest joint hits max_speed
-    knots = knots * scale
+    return rebuild(draft.knots * scale, points, "quintic-spline")
+
+
+def rebuild(knots: ArrayLike, points: ArrayLike, method: str) -> Trajectory:
+    """The trajectory through ``points`` (m, 2N) [rad] at ``knots`` (m,) [s], by ``method``:
+    ``"quintic-spline"`` (C4, at rest at both ends) or ``"quintic-blend"``. Rebuilds a saved
+    trajectory exactly (plan records keep knots, points and method)."""
+    knots = np.asarray(knots, dtype=float)
+    points = np.asarray(points, dtype=float)
+    if method == "quintic-blend" or len(points) < 3:
+        return Trajectory(knots, points, _Blend(knots, points), "quintic-blend")
+    if method != "quintic-spline":
+        raise InputError("spline.method", method, "must be quintic-spline or quintic-blend")
+    at_rest = ([(1, np.zeros(points.shape[1])), (2, np.zeros(points.shape[1]))],) * 2
     spline = make_interp_spline(knots, points, k=5, bc_type=at_rest)
     return Trajectory(knots, points, spline, "quintic-spline")
 
@@ -353,7 +364,7 @@ def track(
             configs.append(q)
     for _ in range(max_refinements + 1):
         knots = np.array(times)
-        traj = _still(configs[0]) if len(knots) < 2 else _timed_spline(knots, np.array(configs))
+        traj = _still(configs[0]) if len(knots) < 2 else rebuild(knots, configs, "quintic-spline")
         t = np.linspace(
             0.0, knots[-1], max(2, int(round(knots[-1] / step_time)) * samples_per_step + 1)
         )
@@ -394,11 +405,3 @@ def track(
         max_line_error_mm=float(line_err),
         bound_mm=bound,
     )
-
-
-def _timed_spline(knots: NDArray[np.float64], points: NDArray[np.float64]) -> Trajectory:
-    if len(points) < 3:
-        return Trajectory(knots, points, _Blend(knots, points), "quintic-blend")
-    at_rest = ([(1, np.zeros(points.shape[1])), (2, np.zeros(points.shape[1]))],) * 2
-    spline = make_interp_spline(knots, points, k=5, bc_type=at_rest)
-    return Trajectory(knots, points, spline, "quintic-spline")

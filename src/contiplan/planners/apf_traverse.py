@@ -82,7 +82,7 @@ def plan(problem: Problem, options: TraverseOptions, rng: np.random.Generator) -
         _REACHED: (Status.REACHED, ""),
         _LOCAL_MINIMUM: (
             Status.LOCAL_MINIMUM,
-            f"stuck at a lattice minimum {rho:.3f} mm from the goal",
+            f"trapped in a local minimum of the lattice {rho:.3f} mm from the goal",
         ),
         _ITERATIONS: (
             Status.ITERATION_LIMIT,

@@ -83,6 +83,7 @@ class BasApfOptions:
             positive=("step0", "a1", "a2", "time_limit"),
             counts=("t_max", "max_iterations", "patience", "escape_steps"),
             non_negative=("halvings", "max_escapes"),
+            non_negative_numbers=("posture_weight",),
             choices={"mode": ("default", "paper")},
         )
 
