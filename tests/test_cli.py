@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import click
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -245,7 +246,7 @@ def test_readme_python_example_runs(capsys):
 
 
 def test_readme_commands_exist():
-    commands = set(main.commands)
+    commands = set(main.list_commands(click.Context(main)))
     for line in README.read_text().splitlines():
         found = re.match(r"\s*contiplan ([\w-]+)", line)
         if found:

@@ -15,6 +15,8 @@ Commands are registered on the :func:`main` group. Shared pieces for them:
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import importlib.util
 import json
 import math
 import re
@@ -38,8 +40,25 @@ EXIT_BAD_INPUT = 2
 # --------------------------------------------------------------------------------------------
 
 
+#: Commands that live in :mod:`contiplan.commands` modules, imported only when used (so
+#: plotting, serial ports or physics are never imported for ``contiplan fk``): name ->
+#: "module:attribute" of a click command.
+LAZY_COMMANDS: dict[str, str] = {
+    "demo": "contiplan.commands.report:demo",
+    "plot": "contiplan.commands.report:plot",
+    "export": "contiplan.commands.control:export",
+    "stream": "contiplan.commands.control:stream",
+    "controller-sim": "contiplan.commands.control:controller_sim",
+    "suite": "contiplan.commands.bench:suite",
+    "bench": "contiplan.commands.bench:bench",
+    "ik": "contiplan.commands.bench:ik",
+    "simulate": "contiplan.commands.simulate:simulate",
+}
+
+
 class ContiplanGroup(click.Group):
-    """A click group that turns ContiplanError into a one-line message and exit status 2.
+    """A click group that turns ContiplanError into a one-line message and exit status 2,
+    and loads the commands of :data:`LAZY_COMMANDS` on first use.
 
     The subcommand's arguments are converted inside :meth:`invoke`, so errors from
     :data:`SCENARIO` and :data:`ANGLES` are caught here as well as errors from the command.
@@ -50,6 +69,25 @@ class ContiplanGroup(click.Group):
             return super().invoke(ctx)
         except ContiplanError as exc:
             fail(exc)
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        lazy = [name for name in LAZY_COMMANDS if _lazy_module_exists(name)]
+        return sorted({*super().list_commands(ctx), *lazy})
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        command = super().get_command(ctx, name)
+        if command is not None or name not in LAZY_COMMANDS or not _lazy_module_exists(name):
+            return command
+        module, _, attribute = LAZY_COMMANDS[name].partition(":")
+        return getattr(importlib.import_module(module), attribute)
+
+
+def _lazy_module_exists(name: str) -> bool:
+    module = LAZY_COMMANDS[name].partition(":")[0]
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
 
 
 def fail(exc: ContiplanError | str) -> NoReturn:
