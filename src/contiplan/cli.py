@@ -51,7 +51,7 @@ LAZY_COMMANDS: dict[str, str] = {
     "controller-sim": "contiplan.commands.control:controller_sim",
     "suite": "contiplan.commands.bench:suite",
     "bench": "contiplan.commands.bench:bench",
-    "ik": "contiplan.commands.bench:ik",
+    "ik": "contiplan.commands.ik:ik",
     "simulate": "contiplan.commands.simulate:simulate",
 }
 
