@@ -1,0 +1,259 @@
+"""Benchmarks: every planner on every scenario and seed, verified, summarised, compared.
+
+A run is a pure function of (scenario, planner, seed): :func:`run_one` takes JSON-able input
+and returns a JSON-able record, so runs can go to local worker processes or to a Dask
+cluster and come back identical (timing fields aside). Every reached plan is re-verified
+here with the certified motion check and the tip error, independently of the planner's own
+bookkeeping; a reached plan that fails is counted as a *wrong answer*.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
+from contiplan.pipeline import joint_path_length, tip_path_length
+from contiplan.planners import get_planner
+from contiplan.problem import Problem
+from contiplan.scenario import Scenario, load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.suites import BUILTIN_SUITES, builtin_suite, read_jsonl
+from contiplan.trajectory import shortcut
+
+#: Fields of a run record that measure time and so differ between identical runs.
+TIMING_FIELDS = ("planning_time_s",)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run to do: a scenario (as its dict), a planner name and a seed."""
+
+    scenario: dict[str, Any]
+    planner: str
+    seed: int
+
+
+def load_suite(name: str | os.PathLike) -> list[Scenario]:
+    """A suite: a built-in suite's name, a JSON-lines file, or a single scenario (file or
+    built-in scenario name) as a suite of one."""
+    text = str(name)
+    if text in BUILTIN_SUITES:
+        return builtin_suite(text)
+    if text.endswith(".jsonl"):
+        if not os.path.isfile(text):
+            raise InputError("SUITE", text, "no such file")
+        scenarios = read_jsonl(text)
+        if not scenarios:
+            raise InputError("SUITE", text, "holds no scenario")
+        return scenarios
+    try:
+        return [load_scenario(text)]
+    except ScenarioNotFound:
+        valid = ", ".join([*BUILTIN_SUITES])
+        raise InputError(
+            "SUITE", text, f"not a suite file (.jsonl), scenario or built-in suite ({valid})"
+        ) from None
+
+
+def tasks(scenarios: Sequence[Scenario], planners: Sequence[str], seeds: int) -> list[Task]:
+    """Every scenario x planner x seed; seeds are 0..seeds-1."""
+    for planner in planners:
+        get_planner(planner)  # fail on a bad name before any work
+    return [
+        Task(scenario_to_dict(s), planner, seed)
+        for s in scenarios
+        for planner in planners
+        for seed in range(seeds)
+    ]
+
+
+def run_one(task: Task) -> dict[str, Any]:
+    """Plan one task and verify the result; a JSON-able record (see SPEC §10 ``runs``)."""
+    scenario = scenario_from_dict(task.scenario, source=task.scenario.get("name", "<suite>"))
+    problem = Problem.from_scenario(scenario)
+    spec = get_planner(task.planner)
+    table = {k: v for k, v in scenario.planner.items() if k not in ("name", "seed")}
+    try:
+        options = spec.make_options(table if scenario.planner.get("name") == task.planner
+                                    else {})  # fmt: skip
+        result = spec.plan(problem, options, np.random.default_rng(task.seed))
+    except ContiplanError as exc:  # e.g. an optional back-end that is not installed
+        return _record(scenario, task, status="failed", reason=str(exc), error=True)
+    reached = result.reached
+    verified = bool(problem.path_is_free(result.waypoints)) and (
+        problem.tip_error(result.waypoints[-1]) <= problem.tolerance
+    )
+    return _record(
+        scenario,
+        task,
+        status="reached" if reached else "failed",
+        reason=result.reason,
+        outcome=str(result.status),
+        planning_time_s=result.planning_time_s,
+        iterations=result.iterations,
+        tip_error_mm=result.tip_error_mm,
+        min_clearance_mm=result.min_clearance_mm,
+        tip_path_mm=tip_path_length(problem, result.waypoints) if reached else None,
+        # the same post-processing for every planner: contiplan's certified shortcut
+        shortcut_tip_path_mm=tip_path_length(problem, shortcut(problem, result.waypoints))
+        if reached
+        else None,
+        joint_path_rad=joint_path_length(result.waypoints) if reached else None,
+        verified=verified if reached else None,
+        wrong_answer=reached and not verified,
+        waypoints=result.waypoints.tolist(),
+    )
+
+
+def _record(scenario: Scenario, task: Task, **fields: Any) -> dict[str, Any]:
+    base = {
+        "scenario": scenario.name,
+        "planner": task.planner,
+        "seed": task.seed,
+        "status": "failed",
+        "reason": "",
+        "outcome": "",
+        "planning_time_s": None,
+        "iterations": 0,
+        "tip_error_mm": None,
+        "min_clearance_mm": None,
+        "tip_path_mm": None,
+        "shortcut_tip_path_mm": None,
+        "joint_path_rad": None,
+        "verified": None,
+        "wrong_answer": False,
+        "error": False,
+        "waypoints": [],
+    }
+    return base | fields
+
+
+def run_tasks(
+    work: Sequence[Task],
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run every task; records come back in the order of ``work``.
+
+    Args:
+        work: the tasks.
+        workers: local worker processes (1: in this process).
+        scheduler: address of a Dask scheduler (``tcp://host:8786``) or a
+            ``distributed.LocalCluster``/``Client`` object; overrides ``workers``.
+        progress: called with the number of runs finished so far.
+    """
+    if scheduler is not None:
+        return _run_dask(work, scheduler, progress)
+    if workers <= 1:
+        out = []
+        for task in work:
+            out.append(run_one(task))
+            if progress:
+                progress(len(out))
+        return out
+    results: list[dict[str, Any] | None] = [None] * len(work)
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(run_one, task): i for i, task in enumerate(work)}
+        for done, future in enumerate(as_completed(futures), 1):
+            results[futures[future]] = future.result()
+            if progress:
+                progress(done)
+    return [r for r in results if r is not None]
+
+
+def _run_dask(work: Sequence[Task], scheduler: Any,
+              progress: Callable[[int], None] | None) -> list[dict[str, Any]]:  # fmt: skip
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError:
+        raise InputError(
+            "--scheduler", str(scheduler),
+            "needs the optional 'distributed' package: pip install 'contiplan[distributed]'",
+        ) from None  # fmt: skip
+    own = isinstance(scheduler, str)
+    try:
+        client = Client(scheduler, timeout=5) if own else scheduler
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError("--scheduler", str(scheduler), f"cannot connect ({exc})") from None
+    try:
+        futures = client.map(run_one, list(work), pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[dict[str, Any] | None] = [None] * len(work)
+        for done, future in enumerate(dask_completed(futures), 1):
+            results[index[future.key]] = future.result()
+            if progress:
+                progress(done)
+        return [r for r in results if r is not None]
+    finally:
+        if own:
+            client.close()
+
+
+def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dict[str, dict]:
+    """Per planner: SPEC §10's summary fields, plus ratios against the first planner."""
+    out: dict[str, dict] = {}
+    for planner in planners:
+        mine = [r for r in runs if r["planner"] == planner]
+        reached = [r for r in mine if r["status"] == "reached" and not r["wrong_answer"]]
+        times = [r["planning_time_s"] for r in mine if r["planning_time_s"] is not None]
+        out[planner] = {
+            "success_rate": len(reached) / len(mine) if mine else 0.0,
+            "median_time_s": _median(times),
+            "p90_time_s": _percentile(times, 90),
+            "median_tip_path_mm": _median([r["tip_path_mm"] for r in reached]),
+            "median_shortcut_tip_path_mm": _median([r["shortcut_tip_path_mm"] for r in reached]),
+            "median_joint_path_rad": _median([r["joint_path_rad"] for r in reached]),
+            "min_clearance_mm": min((r["min_clearance_mm"] for r in reached), default=None),
+            "wrong_answers": sum(bool(r["wrong_answer"]) for r in mine),
+            "runs": len(mine),
+            "reached": len(reached),
+            "errors": sum(bool(r["error"]) for r in mine),
+            "median_time_reached_s": _median([r["planning_time_s"] for r in reached]),
+        }
+    first = out[planners[0]] if planners else None
+    for stats in out.values():
+        stats["ratios_to_first"] = {
+            key: _ratio(stats[key], first[key])
+            for key in ("median_time_s", "p90_time_s", "median_tip_path_mm",
+                        "median_joint_path_rad", "success_rate")
+        }  # fmt: skip
+    return out
+
+
+def bench_record(runs: Sequence[Mapping[str, Any]], planners: Sequence[str],
+                 suite: str, seeds: int) -> dict[str, Any]:  # fmt: skip
+    """The JSON object of ``contiplan bench --json`` (SPEC §10)."""
+    return {
+        "suite": suite,
+        "seeds": seeds,
+        "planners": summarise(runs, planners),
+        "runs": [dict(r) for r in runs],
+    }
+
+
+def without_timing(runs: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Run records with the timing fields removed (for comparing identical runs)."""
+    return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in runs]
+
+
+def _median(values: Sequence[float | None]) -> float | None:
+    clean = [v for v in values if v is not None]
+    return statistics.median(clean) if clean else None
+
+
+def _percentile(values: Sequence[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    if a is None or b is None or b == 0:
+        return None
+    return a / b

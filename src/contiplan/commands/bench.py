@@ -1,0 +1,202 @@
+"""``contiplan suite`` and ``contiplan bench``: random suites, planners compared on them."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import click
+
+from contiplan.cli import echo_json, jsonable
+from contiplan.errors import InputError
+
+
+def _int_list(flag: str, text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise InputError(flag, text, "must be comma-separated whole numbers") from None
+    if not values or any(v < 1 for v in values):
+        raise InputError(flag, text, "must be whole numbers >= 1")
+    return values
+
+
+def _range(flag: str, text: str) -> tuple[int, int]:
+    low, sep, high = text.partition("-")
+    try:
+        pair = (int(low), int(high) if sep else int(low))
+    except ValueError:
+        raise InputError(flag, text, "must be a count or a range like 1-5") from None
+    if pair[0] < 0 or pair[1] < pair[0]:
+        raise InputError(flag, text, "must be a range low-high with 0 <= low <= high")
+    return pair
+
+
+@click.command(name="suite")
+@click.option("--n", "count", type=int, default=100, show_default=True,
+              help="Number of scenarios.")  # fmt: skip
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the draw.")
+@click.option("--segments", default="2,3", show_default=True, help="Segment counts N to draw.")
+@click.option("--obstacles", default="1-5", show_default=True, help="Obstacles per scenario.")
+@click.option("--out", type=click.Path(dir_okay=False), required=True,
+              help="The JSON-lines file to write.")  # fmt: skip
+def suite(count: int, seed: int, segments: str, obstacles: str, out: str) -> None:
+    """Write a suite of random solvable scenarios, one SPEC §10 scenario a line.
+
+    Obstacles are placed near the disks' path along the straight joint-space motion from
+    start to goal; the goal configuration is kept as `goal.angles`; every scenario is kept
+    only once RRT-Connect has solved it.
+    """
+    from contiplan.suites import SuiteSpec, generate, write_jsonl
+
+    if count < 1:
+        raise InputError("--n", count, "must be >= 1")
+    if seed < 0:
+        raise InputError("--seed", seed, "must be >= 0")
+    spec = SuiteSpec(segments=_int_list("--segments", segments),
+                     obstacles=_range("--obstacles", obstacles))  # fmt: skip
+    scenarios = generate(spec, count, seed)
+    _atomic_write(Path(out), lambda path: write_jsonl(scenarios, path))
+    click.echo(f"wrote {len(scenarios)} scenarios to {out}", err=True)
+
+
+@click.command(name="bench")
+@click.argument("suite_name", metavar="SUITE")
+@click.option("--planners", default="bas-apf", show_default=True,
+              help="Comma-separated planner names; ratios are against the first.")  # fmt: skip
+@click.option("--seeds", type=int, default=1, show_default=True,
+              help="Seeds per scenario and planner (0..N-1).")  # fmt: skip
+@click.option("--workers", type=int, default=None,
+              help="Local worker processes [default: the number of cores].")  # fmt: skip
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run on a Dask cluster at this scheduler address instead.")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Write bench.json, runs.csv and box plots (PNG, SVG) into this folder.",
+)
+def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
+          scheduler: str | None, as_json: bool, out: str | None) -> None:  # fmt: skip
+    """Run every planner on every scenario of SUITE and seed; verify and compare.
+
+    SUITE is a JSON-lines file, a built-in suite (random-100, random-200, ...) or a single
+    scenario. Every reached plan is re-verified with the certified motion check.
+    """
+    from contiplan import bench as lib
+
+    names = [p.strip() for p in planners.split(",") if p.strip()]
+    if not names:
+        raise InputError("--planners", planners, "needs at least one planner name")
+    if seeds < 1:
+        raise InputError("--seeds", seeds, "must be >= 1")
+    if workers is not None and workers < 1:
+        raise InputError("--workers", workers, "must be >= 1")
+    scenarios = lib.load_suite(suite_name)
+    work = lib.tasks(scenarios, names, seeds)
+    runs = _with_progress(work, lambda report: lib.run_tasks(
+        work, workers or os.cpu_count() or 1, scheduler, report))  # fmt: skip
+    record = lib.bench_record(runs, names, suite_name, seeds)
+    if out:
+        _write_report(Path(out), record, names)
+    if as_json:
+        echo_json(record)
+    else:
+        _print_table(record, names)
+
+
+def _with_progress(work, run):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    columns = ("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+               TimeElapsedColumn())  # fmt: skip
+    with Progress(*columns, console=_stderr(), transient=True) as progress:
+        bar = progress.add_task("planning", total=len(work))
+        return run(lambda done: progress.update(bar, completed=done))
+
+
+def _stderr():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def _print_table(record: dict[str, Any], names: list[str]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{record['suite']}: {record['seeds']} seed(s) per scenario")
+    columns = ("planner", "success", "median time", "p90 time", "tip path", "joint path",
+               "min clearance", "wrong", "time ratio")  # fmt: skip
+    for column in columns:
+        table.add_column(column, justify="right")
+    for name in names:
+        s = record["planners"][name]
+        table.add_row(
+            name,
+            f"{s['reached']}/{s['runs']} ({100 * s['success_rate']:.1f}%)",
+            _ms(s["median_time_s"]), _ms(s["p90_time_s"]),
+            _fmt(s["median_tip_path_mm"], "mm"), _fmt(s["median_joint_path_rad"], "rad"),
+            _fmt(s["min_clearance_mm"], "mm"), str(s["wrong_answers"]),
+            _fmt(s["ratios_to_first"]["median_time_s"], "x"),
+        )  # fmt: skip
+    width = max(120, shutil.get_terminal_size().columns)
+    Console(highlight=False, markup=False, width=width).print(table)
+
+
+def _ms(seconds: float | None) -> str:
+    return "-" if seconds is None else f"{seconds * 1e3:.2f} ms"
+
+
+def _fmt(value: float | None, unit: str) -> str:
+    return "-" if value is None else f"{value:.3g} {unit}"
+
+
+def _write_report(folder: Path, record: dict[str, Any], names: list[str]) -> None:
+    from contiplan.viz.bench import box_plots
+
+    def build(tmp: Path) -> None:
+        (tmp / "bench.json").write_text(json.dumps(jsonable(record), allow_nan=False))
+        fields = [k for k in record["runs"][0] if k != "waypoints"] if record["runs"] else []
+        with open(tmp / "runs.csv", "w", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, fields, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(record["runs"])
+        figure = box_plots(record["runs"], names)
+        figure.savefig(tmp / "boxplots.png", dpi=120)
+        figure.savefig(tmp / "boxplots.svg")
+
+    _atomic_folder(folder, build)
+
+
+def _atomic_write(path: Path, write) -> None:
+    """write(temp path) then rename over ``path``: never a half-written file."""
+    handle, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=".tmp")
+    os.close(handle)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def _atomic_folder(folder: Path, build) -> None:
+    """build(temp folder) beside ``folder``, then swap it in."""
+    folder = folder.resolve()
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
+    try:
+        build(tmp)
+        if folder.exists():
+            shutil.rmtree(folder)
+        os.replace(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
