@@ -555,15 +555,25 @@ def _print_track(record: Mapping[str, Any]) -> None:
     help="Also time a BAS-APF iteration over N x k x M (2,4,8 x 5,10,20 x 1,10,100).",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def bench_kernels(repeats: int, scaling: bool, as_json: bool) -> None:
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="With --scaling: write scaling.json and the log-log plot (PNG, SVG) here.",
+)
+def bench_kernels(repeats: int, scaling: bool, as_json: bool, out: str | None) -> None:
     """Time FK + clearance + potential and BAS-APF planning (medians, one process)."""
     from contiplan import perf
 
     timings = [*perf.kernel_timings(repeats), perf.planning_timing("paper-single"),
                perf.planning_timing("paper-double")]  # fmt: skip
     rows = perf.scaling_table() if scaling else []
+    fit = perf.fit_scaling(rows) if rows else {}
+    record = {"timings": [dataclasses.asdict(t) for t in timings], "scaling": rows, "fit": fit}
+    if out and rows:
+        _write_scaling(out, record)
     if as_json:
-        echo_json({"timings": [dataclasses.asdict(t) for t in timings], "scaling": rows})
+        echo_json(record)
         return
     for t in timings:
         scale, unit = (1e6, "us") if t.median_s < 1e-3 else (1e3, "ms")
@@ -577,3 +587,19 @@ def bench_kernels(repeats: int, scaling: bool, as_json: bool) -> None:
             click.echo(f"  N={row['segments']:<2} k={row['disks_per_segment']:<3} "
                        f"M={row['obstacles']:<4} {per_iteration:10.2f}  "
                        f"per disk-obstacle pair {per_pair:8.2f} ns")  # fmt: skip
+        click.echo(f"fit: t = {fit['intercept_s'] * 1e6:.2f} us + {fit['slope_s'] * 1e9:.3f} ns"
+                   f" x NkM, R^2 = {fit['r2']:.4f}; log-log slope at large NkM "
+                   f"{fit['exponent']:.3f}")  # fmt: skip
+
+
+def _write_scaling(out: str, record: Mapping[str, Any]) -> None:
+    from pathlib import Path
+
+    from contiplan.viz.bench import scaling_plot
+
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "scaling.json").write_text(json.dumps(jsonable(record), allow_nan=False))
+    figure = scaling_plot(record["scaling"], record["fit"])
+    figure.savefig(folder / "scaling.png", dpi=120)
+    figure.savefig(folder / "scaling.svg")

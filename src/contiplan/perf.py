@@ -127,3 +127,23 @@ def scaling_table(segments=(2, 4, 8), disks=(5, 10, 20), obstacles=(1, 10, 100))
                              "time_per_iteration_s": seconds,
                              "per_disk_obstacle_s": seconds / (n * k * m)})  # fmt: skip
     return rows
+
+
+def fit_scaling(rows: list[dict]) -> dict[str, float]:
+    """Fits of time per iteration t against the work w = N k M of the paper's Remark 3.
+
+    Returns ``intercept_s`` and ``slope_s`` of the least-squares line ``t = a + b w``, its
+    coefficient of determination ``r2``, and ``exponent``: the slope of log t against
+    log w over the upper half of w, where the fixed cost per iteration no longer dominates
+    (1 means linear).
+    """
+    work = np.array([r["segments"] * r["disks_per_segment"] * r["obstacles"] for r in rows],
+                    dtype=float)  # fmt: skip
+    seconds = np.array([r["time_per_iteration_s"] for r in rows])
+    slope, intercept = np.polyfit(work, seconds, 1)
+    predicted = intercept + slope * work
+    r2 = 1.0 - np.sum((seconds - predicted) ** 2) / np.sum((seconds - seconds.mean()) ** 2)
+    upper = work >= np.median(work)
+    exponent = np.polyfit(np.log(work[upper]), np.log(seconds[upper]), 1)[0]
+    return {"intercept_s": float(intercept), "slope_s": float(slope), "r2": float(r2),
+            "exponent": float(exponent)}  # fmt: skip

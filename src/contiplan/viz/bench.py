@@ -31,3 +31,26 @@ def box_plots(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> Fig
     figure.suptitle("  ".join(f"{p}: {s}/{c} reached" for p, s, c in
                               zip(planners, success, counts, strict=True)))  # fmt: skip
     return figure
+
+
+def scaling_plot(rows: Sequence[Mapping[str, Any]], fit: Mapping[str, float]) -> Figure:
+    """Log-log time per BAS-APF iteration [us] against N k M, with the linear fit."""
+    figure = Figure(figsize=(7.5, 5.2), layout="constrained")
+    axis = figure.subplots()
+    work = [r["segments"] * r["disks_per_segment"] * r["obstacles"] for r in rows]
+    for n in sorted({r["segments"] for r in rows}):
+        picked = [(w, r["time_per_iteration_s"] * 1e6)
+                  for w, r in zip(work, rows, strict=True) if r["segments"] == n]  # fmt: skip
+        axis.scatter(*zip(*picked, strict=True), label=f"N = {n}", s=28)
+    line = sorted(set(work))
+    axis.plot(line, [(fit["intercept_s"] + fit["slope_s"] * w) * 1e6 for w in line], "k--",
+              label=f"t = {fit['intercept_s'] * 1e6:.2f} us + {fit['slope_s'] * 1e9:.2f} ns "
+                    f"x NkM (R² {fit['r2']:.3f})")  # fmt: skip
+    axis.set_xscale("log")
+    axis.set_yscale("log")
+    axis.set_xlabel("N k M (segments x disks per segment x obstacles)")
+    axis.set_ylabel("time per BAS-APF iteration [us]")
+    axis.set_title(f"Remark 3, O(kMN): log-log slope {fit['exponent']:.2f} at large NkM")
+    axis.grid(True, which="both", alpha=0.3)
+    axis.legend()
+    return figure
