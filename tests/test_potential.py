@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from contiplan import PotentialField, disk_centers, tip
 from contiplan.kernels import Kernel
+from contiplan.robot import motion_bound
 from tests.conftest import DOUBLE, PAPER_GOAL, PAPER_ROBOT, configurations, robots
 from tests.test_scene import scenes
 
@@ -82,16 +83,30 @@ def test_kernel_equals_numpy(data):
 
 
 @given(st.data())
-def test_kernel_motion_check_equals_numpy(data):
+def test_kernel_motion_check_is_sound_and_complete(data):
+    """The compiled check (adaptive samples) never calls a colliding motion free, calls free
+    every motion that clears by more than the margin, and its lowest clearance is within
+    resolution/2 of the true minimum."""
     robot = data.draw(robots(max_segments=3))
     scene = data.draw(scenes())
     a = data.draw(configurations(robot, special=False))
     b = data.draw(configurations(robot, special=False))
+    resolution = 1.5
     kernel = Kernel.pack(robot, scene, PotentialField(), np.zeros(3))
-    free, lowest = kernel.motion_check(a, b, 1.5, stop_early=False)
-    assert free == scene.motion_is_free(robot, a, b, 1.5)
-    expected = scene.motion_clearance(robot, a, b, 1.5)
-    assert lowest == pytest.approx(expected, abs=1e-9) or math.isinf(expected)
+    free, lowest = kernel.motion_check(a, b, resolution, stop_early=False)
+    samples = 3001
+    dense = np.asarray(scene.clearance(robot, a + np.linspace(0, 1, samples)[:, None] * (b - a)))
+    if math.isinf(dense.min()):
+        assert free and math.isinf(lowest)
+        return
+    slack = motion_bound(robot, a, b) / (samples - 1) / 2  # the dense grid's own blind spot
+    true_min_low, true_min_high = dense.min() - slack, dense.min()
+    if free:
+        assert dense.min() > 0
+    if true_min_low > resolution / 2:
+        assert free
+    assert lowest >= true_min_low - 1e-9  # a sampled value is never below the true minimum
+    assert true_min_high >= lowest - resolution / 2 - 1e-9
 
 
 @given(st.data())

@@ -33,6 +33,8 @@ from contiplan.scenario import Scenario, builtin_names, load_scenario
 
 #: Exit status for bad input (SPEC §10), the same as click's usage errors.
 EXIT_BAD_INPUT = 2
+#: Exit status after Ctrl-C (128 + SIGINT), as shells report it.
+EXIT_INTERRUPTED = 130
 
 
 # --------------------------------------------------------------------------------------------
@@ -69,6 +71,10 @@ class ContiplanGroup(click.Group):
             return super().invoke(ctx)
         except ContiplanError as exc:
             fail(exc)
+        except KeyboardInterrupt:
+            # outputs are written to temporary names and renamed, so nothing is left half-done
+            click.echo("contiplan: interrupted", err=True)
+            raise SystemExit(EXIT_INTERRUPTED) from None
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         lazy = [name for name in LAZY_COMMANDS if _lazy_module_exists(name)]
@@ -443,6 +449,9 @@ def planner_options(function):
 @click.argument("scenario", type=SCENARIO)
 @planner_options
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="Also write a report folder: plan.json (the --json object), "
+                   "trajectory.csv, figures, animation, index.html.")  # fmt: skip
 def plan(
     scenario: Scenario,
     planner: str | None,
@@ -450,16 +459,23 @@ def plan(
     options: tuple[str, ...],
     time_limit: float | None,
     as_json: bool,
+    out: str | None = None,
 ) -> None:
     """Plan a collision-free motion of SCENARIO's robot to its goal.
 
-    Exit status 0 when the goal is reached, 1 when it is not (the result is still printed),
-    2 for bad input.
+    Exit status 0 when the goal is reached, 1 when it is not (the result is still printed,
+    and the report written), 2 for bad input.
     """
     from contiplan.pipeline import plan_record, plan_scenario
 
     outcome = plan_scenario(scenario, planner, seed, _planner_overrides(options, time_limit))
     record = plan_record(outcome)
+    if out is not None:
+        from contiplan.report import write_plan_report
+
+        # before printing, so a report that cannot be written is exit 2 with stdout empty
+        folder = write_plan_report(out, outcome.scenario, record)
+        click.echo(f"report: {folder}", err=True)
     if as_json:
         echo_json(record)
     else:

@@ -12,6 +12,11 @@ compiled planner loops, can take it as arguments:
   disk-chain model, ``half`` its disk half-spacing l [mm];
 - ``centers`` (M, 3) obstacle centres [mm], ``limits`` (M,) their ``D + d`` [mm];
 - ``target`` (3,) [mm] and ``gains`` = [k_a, k_r, d_att, d_0, paper attraction? 1 : 0].
+
+Compiled code is cached on disk per source file (numba ``cache=True``). Numba does not see
+that compiled callers in other modules (the planners) inlined these functions: after
+editing this file in a working copy, delete the ``*.nbi``/``*.nbc`` files under ``src/``.
+Installed releases replace every file, which renews every cache.
 """
 
 from __future__ import annotations
@@ -84,25 +89,61 @@ def disk_centers_into(q: NDArray, lengths: NDArray, k: int, chain: bool, out: ND
 
 
 @_jit
-def clearance_of(disks: NDArray, centers: NDArray, limits: NDArray) -> float:
-    """min |p - Q| - (D + d) [mm] over disks (n, 3) and obstacles; +inf with none."""
+def _segment_base(disks: NDArray, i: int, k: int) -> tuple[float, float, float]:
+    """Base point of segment i: the origin, or the last disk of segment i - 1."""
+    if i == 0:
+        return 0.0, 0.0, 0.0
+    return disks[i * k - 1, 0], disks[i * k - 1, 1], disks[i * k - 1, 2]
+
+
+@_jit
+def _lower_gap(disks: NDArray, i: int, k: int, reach: NDArray, q: NDArray) -> float:
+    """A lower bound [mm] on the distance from point q to any disk of segment i: every disk
+    lies within the segment's arc length (at most ``reach[i]``) of the segment's base."""
+    bx, by, bz = _segment_base(disks, i, k)
+    dx, dy, dz = q[0] - bx, q[1] - by, q[2] - bz
+    return math.sqrt(dx * dx + dy * dy + dz * dz) - reach[i]
+
+
+@_jit
+def clearance_of(
+    disks: NDArray, k: int, reach: NDArray, centers: NDArray, limits: NDArray
+) -> float:
+    """min |p - Q| - (D + d) [mm] over disks (N*k, 3) and obstacles; +inf with none.
+
+    A segment is skipped for an obstacle when the bound of :func:`_lower_gap` shows none of
+    its disks can lower the minimum: exact, and k times less work for far obstacles.
+    """
     best = np.inf
     for m in range(centers.shape[0]):
-        for i in range(disks.shape[0]):
-            dx = disks[i, 0] - centers[m, 0]
-            dy = disks[i, 1] - centers[m, 1]
-            dz = disks[i, 2] - centers[m, 2]
-            gap = math.sqrt(dx * dx + dy * dy + dz * dz) - limits[m]
-            if gap < best:
-                best = gap
+        for i in range(reach.shape[0]):
+            if _lower_gap(disks, i, k, reach, centers[m]) - limits[m] >= best:
+                continue
+            for row in range(i * k, (i + 1) * k):
+                dx = disks[row, 0] - centers[m, 0]
+                dy = disks[row, 1] - centers[m, 1]
+                dz = disks[row, 2] - centers[m, 2]
+                gap = math.sqrt(dx * dx + dy * dy + dz * dz) - limits[m]
+                if gap < best:
+                    best = gap
     return best
 
 
 @_jit
 def potential_of(
-    disks: NDArray, centers: NDArray, limits: NDArray, target: NDArray, gains: NDArray
+    disks: NDArray,
+    k: int,
+    reach: NDArray,
+    centers: NDArray,
+    limits: NDArray,
+    target: NDArray,
+    gains: NDArray,
 ) -> tuple[float, float, float]:
-    """(U, rho, clearance) for the disk centres (n, 3): eq. 9-12 and SPEC §4-5."""
+    """(U, rho, clearance) for the disk centres (N*k, 3): eq. 9-12 and SPEC §4-5.
+
+    Segments that provably neither repel, collide nor set the clearance are skipped, as in
+    :func:`clearance_of`.
+    """
     ka, kr, d_att, d_0, paper = gains[0], gains[1], gains[2], gains[3], gains[4]
     n = disks.shape[0]
     tx = disks[n - 1, 0] - target[0]
@@ -117,17 +158,22 @@ def potential_of(
         u = ka * (2.0 * d_att * rho - d_att * d_att)
     clear = np.inf
     for m in range(centers.shape[0]):
-        for i in range(n):
-            dx = disks[i, 0] - centers[m, 0]
-            dy = disks[i, 1] - centers[m, 1]
-            dz = disks[i, 2] - centers[m, 2]
-            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if dist - limits[m] < clear:
-                clear = dist - limits[m]
-            if dist <= limits[m]:
-                u = np.inf
-            elif dist <= d_0:
-                u += kr * (1.0 / dist - 1.0 / d_0)
+        influence = max(d_0, limits[m])
+        for i in range(reach.shape[0]):
+            lower = _lower_gap(disks, i, k, reach, centers[m])
+            if lower > influence and lower - limits[m] >= clear:
+                continue
+            for row in range(i * k, (i + 1) * k):
+                dx = disks[row, 0] - centers[m, 0]
+                dy = disks[row, 1] - centers[m, 1]
+                dz = disks[row, 2] - centers[m, 2]
+                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if dist - limits[m] < clear:
+                    clear = dist - limits[m]
+                if dist <= limits[m]:
+                    u = np.inf
+                elif dist <= d_0:
+                    u += kr * (1.0 / dist - 1.0 / d_0)
     return u, rho, clear
 
 
@@ -145,7 +191,7 @@ def evaluate(
 ) -> tuple[float, float, float]:
     """(U, rho [mm], clearance [mm]) of configuration q (2N,); scratch is (N*k, 3)."""
     disk_centers_into(q, lengths, k, chain, scratch)
-    return potential_of(scratch, centers, limits, target, gains)
+    return potential_of(scratch, k, lengths, centers, limits, target, gains)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -164,7 +210,7 @@ def evaluate_batch(
     for i in numba.prange(qs.shape[0]):
         scratch = np.empty((lengths.shape[0] * k, 3))
         disk_centers_into(qs[i], lengths, k, chain, scratch)
-        u, rho, clear = potential_of(scratch, centers, limits, target, gains)
+        u, rho, clear = potential_of(scratch, k, lengths, centers, limits, target, gains)
         out[i, 0] = u
         out[i, 1] = rho
         out[i, 2] = clear
@@ -202,31 +248,41 @@ def motion_check(
 ) -> tuple[bool, float]:
     """(certified free?, lowest sampled clearance [mm]) of the straight motion qa -> qb.
 
-    Samples are spaced so no disk moves more than ``resolution`` [mm] between neighbours;
-    the motion is certified free when every sample clears by more than ``resolution / 2``
-    (every configuration in between is within that distance of a sample), plus
-    ``extra_margin`` [mm] for callers whose true motion strays that far from the straight
-    one. With ``stop_early`` the scan ends at the first sample that fails, and the
-    clearance returned is the lowest seen so far.
+    Conservative advancement: along the motion no disk moves faster than the bound B of
+    :func:`motion_rate_sum` (mm per unit of the motion parameter), so from a sample with
+    clearance c the next sample is placed ``max(c - margin, resolution / 2) / B`` further,
+    with ``margin = resolution / 2 + extra_margin``. Everything in between then clears by
+    more than ``extra_margin`` as long as every sample clears by more than ``margin``: the
+    motion is certified free, however thin the obstacle. ``extra_margin`` [mm] is for
+    callers whose true motion strays that far from the straight one. Far from obstacles the
+    samples are sparse; close to them they are ``resolution / 2`` of disk travel apart.
+
+    With ``stop_early`` the scan ends at the first sample that fails and the clearance
+    returned is the lowest seen so far; without it, steps are also kept below
+    ``(c - lowest) / B``, so the true minimum is at least the returned one minus
+    ``resolution / 2``.
     """
     bound = motion_rate_sum(qa, qb, lengths, chain, half)
-    steps = max(1, int(math.ceil(bound / resolution)))
     q = np.empty_like(qa)
     lowest = np.inf
     margin = 0.5 * resolution + extra_margin
     free = True
-    for s in range(steps + 1):
-        t = s / steps
+    t = 0.0
+    while True:
         for j in range(qa.shape[0]):
             q[j] = qa[j] + t * (qb[j] - qa[j])
         disk_centers_into(q, lengths, k, chain, scratch)
-        c = clearance_of(scratch, centers, limits)
+        c = clearance_of(scratch, k, lengths, centers, limits)
         if c < lowest:
             lowest = c
         if c <= margin:
             free = False
             if stop_early:
                 break
+        if t >= 1.0 or bound == 0.0:
+            break
+        gap = c - margin if stop_early else min(c - margin, c - lowest)
+        t = min(1.0, t + max(gap, 0.5 * resolution) / bound)
     return free, lowest
 
 

@@ -9,17 +9,15 @@ minimum. No randomness: the generator is accepted for the common interface only.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
 from contiplan.kernels import evaluate, motion_check
-from contiplan.planners.base import check_options
+from contiplan.planners.base import check_options, run_chunked
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
 
-CHUNK = 512
 _RUNNING, _REACHED, _LOCAL_MINIMUM, _ITERATIONS = 0, 1, 2, 3
 
 
@@ -68,14 +66,14 @@ def plan(problem: Problem, options: TraverseOptions, rng: np.random.Generator) -
     _traverse_loop(path, values, stamps, state, options.step, options.refinements,
                    options.max_iterations, problem.tolerance, problem.resolution, bounds,
                    problem.kernel.args, 0)  # fmt: skip
-    started = time.perf_counter()
-    while True:
+
+    def step(chunk: int) -> bool:
         _traverse_loop(path, values, stamps, state, options.step, options.refinements,
                        options.max_iterations, problem.tolerance, problem.resolution, bounds,
-                       problem.kernel.args, CHUNK)  # fmt: skip
-        elapsed = time.perf_counter() - started
-        if state[2] != _RUNNING or elapsed > options.time_limit:
-            break
+                       problem.kernel.args, chunk)  # fmt: skip
+        return state[2] != _RUNNING
+
+    elapsed = run_chunked(step, options.time_limit)
     n = int(state[0])
     rho = float(values[n - 1, 1])
     status, reason = {

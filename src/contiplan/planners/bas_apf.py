@@ -24,7 +24,6 @@ Two modes:
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from typing import Literal
 
@@ -32,11 +31,8 @@ import numba
 import numpy as np
 
 from contiplan.kernels import disk_centers_into, evaluate, motion_check
-from contiplan.planners.base import check_options
+from contiplan.planners.base import check_options, run_chunked
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
-
-#: Iterations run by the compiled loop between two checks of the time limit.
-CHUNK = 512
 
 _RUNNING, _REACHED, _LOCAL_MINIMUM, _ITERATIONS = 0, 1, 2, 3
 
@@ -114,12 +110,12 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
     model = problem.kernel.args
     # a zero-length chunk loads (or compiles) the loop, so the clock times planning alone
     _bas_loop(rng, path, stamps, values, state, aim, params, limits, model, 0)
-    started = time.perf_counter()
-    while True:
-        _bas_loop(rng, path, stamps, values, state, aim, params, limits, model, CHUNK)
-        elapsed = time.perf_counter() - started
-        if state[2] != _RUNNING or elapsed > options.time_limit:
-            break
+
+    def step(chunk: int) -> bool:
+        _bas_loop(rng, path, stamps, values, state, aim, params, limits, model, chunk)
+        return state[2] != _RUNNING
+
+    elapsed = run_chunked(step, options.time_limit)
     n = int(state[0])
     status, reason = _outcome(int(state[2]), options, budget, float(values[n - 1, 1]))
     history = {

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Mapping
+import time
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -118,3 +119,30 @@ def _is_number(value: object) -> bool:
 
 def _is_int(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
+
+
+#: Wall time [s] a compiled chunk of iterations should take: the time limit is checked
+#: between chunks, so it is kept to about this much whatever an iteration costs.
+CHUNK_SECONDS = 0.02
+
+
+def run_chunked(step: Callable[[int], bool], time_limit: float) -> float:
+    """Call ``step(n)`` — run up to n more iterations, True when the run is over — until the
+    run is over or ``time_limit`` [s] has passed; returns the elapsed wall time [s].
+
+    Chunks are sized from the measured cost of an iteration so that the limit is overrun
+    by at most about CHUNK_SECONDS (or one iteration, if one takes longer). The size of the
+    chunks does not change the result: the compiled loops resume where they stopped.
+    """
+    started = time.perf_counter()
+    chunk = 8
+    while True:
+        before = time.perf_counter()
+        over = step(chunk)
+        now = time.perf_counter()
+        elapsed = now - started
+        if over or elapsed > time_limit:
+            return elapsed
+        per_iteration = max((now - before) / chunk, 1e-9)
+        budget = min(CHUNK_SECONDS, time_limit - elapsed)
+        chunk = int(min(max(budget / per_iteration, 1), 4096))
