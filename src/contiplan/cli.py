@@ -468,11 +468,13 @@ def plan(
     """
     from contiplan.pipeline import plan_record, plan_scenario
 
+    if out is not None:
+        from contiplan.report import check_target, write_plan_report
+
+        check_target(out)  # a bad --out fails before the planning, not after
     outcome = plan_scenario(scenario, planner, seed, _planner_overrides(options, time_limit))
     record = plan_record(outcome)
     if out is not None:
-        from contiplan.report import write_plan_report
-
         # before printing, so a report that cannot be written is exit 2 with stdout empty
         folder = write_plan_report(out, outcome.scenario, record)
         click.echo(f"report: {folder}", err=True)

@@ -1,0 +1,124 @@
+"""``contiplan demo`` and ``contiplan plot``: report folders for people to look at.
+
+Thin: parse, call :mod:`contiplan.report`, print. Progress goes to stderr (rich), the
+results table and the report's location to stdout.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import click
+
+from contiplan.cli import echo_json
+from contiplan.report import DEMO_FRAMES, DEMO_PLANNERS, DEMO_SCENARIOS
+
+
+def _cell(value: Any, fmt: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return fmt.format(value)
+
+
+def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
+    """The results table: per scenario and planner, status, iterations, planning time, tip
+    error, min clearance, tip path length and the tracking max error."""
+    from rich.console import Console
+    from rich.table import Table
+
+    # markup=False: "[mm]" in the headers is a unit, not a rich style tag
+    console = Console(highlight=False, markup=False)
+    table = Table(title=title)
+    for name in ("scenario", "planner", "status"):
+        table.add_column(name)
+    for name in ("iterations", "planning time [ms]", "tip error [mm]", "min clearance [mm]",
+                 "tip path [mm]", "tracking max error [mm]"):  # fmt: skip
+        table.add_column(name, justify="right")
+    for row in rows:
+        table.add_row(
+            row["scenario"],
+            row["planner"],
+            row["status"],
+            _cell(row["iterations"], "{:d}"),
+            _cell(row["planning_time_ms"], "{:.2f}"),
+            _cell(row["tip_error_mm"], "{:.3f}"),
+            _cell(row["min_clearance_mm"], "{:.3f}"),
+            _cell(row["tip_path_mm"], "{:.1f}"),
+            _cell(row["tracking_max_error_mm"], "{:.3f}"),
+        )
+    console.print(table)
+
+
+@click.command(name="demo")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("contiplan-demo"), show_default=True,
+              help="Report folder to write (replaced when it is a contiplan report).")  # fmt: skip
+@click.option("--frames", type=click.IntRange(min=2, max=2000), default=DEMO_FRAMES,
+              show_default=True,
+              help="Animation and viewer frames per scenario (fewer is faster).")  # fmt: skip
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the planners' random generators.")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the results as one JSON object instead of the table.")  # fmt: skip
+def demo(out: Path, frames: int, seed: int, as_json: bool) -> None:
+    """Plan the paper's scenarios with BAS-APF and traversal APF, track the line, and write a
+    report folder: figures (PNG, SVG), animation, data files and an interactive index.html.
+
+    Traversal APF stopping in a local minimum is the paper's point (its Fig. 6), not an
+    error: the exit status is 0 whenever the report was written.
+    """
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        SpinnerColumn,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    from contiplan.report import check_target, demo_steps, write_demo
+
+    check_target(out)
+    total = demo_steps(DEMO_SCENARIOS, DEMO_PLANNERS)
+    columns = (SpinnerColumn(), TextColumn("{task.description:<44}"), BarColumn(),
+               MofNCompleteColumn(), TimeElapsedColumn())  # fmt: skip
+    with Progress(*columns, console=Console(stderr=True)) as bar:
+        task = bar.add_task("starting", total=total)
+        begun = False
+
+        def step(description: str) -> None:
+            nonlocal begun
+            if begun:
+                bar.advance(task)
+            bar.update(task, description=description)
+            begun = True
+
+        result = write_demo(out, DEMO_SCENARIOS, DEMO_PLANNERS, seed, frames, step)
+        bar.update(task, completed=total, description="done")
+    if as_json:
+        echo_json({"report": str(result.path), "seconds": result.seconds,
+                   "results": result.rows})  # fmt: skip
+        return
+    index = result.path / "index.html"
+    click.echo(f"report: {result.path}  (open {index}; {result.seconds:.1f} s)")
+    print_results(result.rows, "contiplan demo")
+
+
+@click.command(name="plot")
+@click.argument("plan_file", metavar="PLAN_JSON",
+                type=click.Path(dir_okay=False, path_type=Path))  # fmt: skip
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Folder of the figures (default: <plan>-figures beside PLAN_JSON).")  # fmt: skip
+def plot(plan_file: Path, out: Path | None) -> None:
+    """Redraw the figures (PNG and SVG) of a plan saved by `contiplan plan --json`
+    (or a report's plan.json; a track.json beside it adds the tracking figure)."""
+    from contiplan.report import redraw
+
+    folder = redraw(plan_file, out)
+    click.echo(f"figures: {folder}")
+    for path in sorted(folder.glob("*.png")):
+        click.echo(f"  {path.name}")

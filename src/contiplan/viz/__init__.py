@@ -1,0 +1,180 @@
+"""Figures, animation and the interactive viewer of saved results (imported lazily).
+
+Everything here draws *records*: the JSON objects of :func:`contiplan.pipeline.plan_record`
+and :func:`contiplan.pipeline.track_record` (or the files they were saved to) and the
+trajectory rebuilt from them; nothing here plans. The drawing modules are
+
+* :mod:`contiplan.viz.figures` — matplotlib figures, the equivalents of the paper's
+  Fig. 6-13 and a clearance plot;
+* :mod:`contiplan.viz.animation` — the robot moving along its trajectory (GIF, MP4);
+* :mod:`contiplan.viz.viewer` — a self-contained interactive HTML page (plotly).
+
+This module holds what they share and imports neither matplotlib nor plotly: the robot's
+drawable geometry (backbone curve, spacer-disk rings, sphere meshes) computed with the
+library's own kinematics (:func:`contiplan.robot.disk_frames`), and the motion samples that
+the animation and the viewer both show.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from contiplan.robot import Robot, disk_centers, disk_frames, tip
+from contiplan.scene import Scene
+from contiplan.trajectory import Trajectory
+
+#: Points per segment of the drawn backbone curve of a fixed-arc robot.
+BACKBONE_POINTS = 24
+#: Points on each drawn spacer-disk ring.
+RING_POINTS = 25
+
+#: Planner names as figure legends show them.
+PLANNER_LABELS = {
+    "bas-apf": "BAS-APF",
+    "bas-apf-paper": "BAS-APF (paper's rule)",
+    "apf-traverse": "traversal APF",
+    "rrt-connect": "RRT-Connect",
+}
+
+
+def planner_label(name: str) -> str:
+    """The legend name of a planner (its registry name when it has none)."""
+    return PLANNER_LABELS.get(name, name)
+
+
+def backbone(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
+    """Points of the robot's backbone [mm], shape (..., P, 3), base first, tip last.
+
+    A fixed-arc segment is a circular arc, so it is drawn through ``BACKBONE_POINTS`` points
+    per segment: the same robot with that many disks gives them, by the same kinematics. A
+    disk-chain robot is drawn as the polyline through its disk centres (its links are
+    straight), since more disks would change its arc length.
+    """
+    q = robot.check_configuration(q)
+    if robot.model == "fixed-arc":
+        fine = dataclasses.replace(robot, disks_per_segment=BACKBONE_POINTS)
+        points = disk_centers(fine, q)
+    else:
+        points = disk_centers(robot, q)
+    base = np.zeros(q.shape[:-1] + (1, 3))
+    return np.concatenate([base, points], axis=-2)
+
+
+def disk_rings(robot: Robot, q: ArrayLike, radius: float | None = None) -> NDArray[np.float64]:
+    """Rings of the spacer disks [mm], shape (..., N*k, RING_POINTS, 3), closed (last = first).
+
+    Each ring lies in its disk's x-y plane (SPEC §2 disk frames) with radius ``radius``,
+    by default the body radius d.
+    """
+    q = robot.check_configuration(q)
+    r = robot.body_radius if radius is None else radius
+    frames = disk_frames(robot, q)  # (..., N*k, 4, 4)
+    angle = np.linspace(0.0, 2.0 * np.pi, RING_POINTS)
+    local = r * np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=-1)
+    rot, origin = frames[..., :3, :3], frames[..., :3, 3]
+    return origin[..., None, :] + np.einsum("...ij,pj->...pi", rot, local)
+
+
+def sphere(center: ArrayLike, radius: float, n: int = 24) -> tuple[NDArray, NDArray, NDArray]:
+    """Grid (x, y, z) [mm] of a sphere's surface, each of shape (n, n), for surface plots."""
+    c = np.asarray(center, dtype=float)
+    u = np.linspace(0.0, 2.0 * np.pi, n)
+    v = np.linspace(0.0, np.pi, n)
+    x = c[0] + radius * np.outer(np.cos(u), np.sin(v))
+    y = c[1] + radius * np.outer(np.sin(u), np.sin(v))
+    z = c[2] + radius * np.outer(np.ones_like(u), np.cos(v))
+    return x, y, z
+
+
+def edge_tip_path(robot: Robot, waypoints: ArrayLike, step: float = 0.01) -> NDArray[np.float64]:
+    """The tip's path [mm], shape (n, 3), along the straight joint-space edges of a path.
+
+    Each edge (waypoints (m, 2N) [rad]) is cut so no joint moves more than ``step`` [rad],
+    as :func:`contiplan.pipeline.tip_path_length` measures it.
+    """
+    path = np.atleast_2d(np.asarray(waypoints, dtype=float))
+    if len(path) < 2:
+        return tip(robot, path)
+    pieces = []
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        count = max(1, int(np.ceil(np.abs(b - a).max() / step)))
+        pieces.append(a + np.linspace(0.0, 1.0, count + 1)[:-1, None] * (b - a))
+    pieces.append(path[-1:])
+    return tip(robot, np.concatenate(pieces))
+
+
+@dataclass(frozen=True)
+class Motion:
+    """The configurations the animation and the viewer show, one per frame.
+
+    Attributes:
+        t: time of each frame [s], shape (F,), increasing; the tracking phase continues the
+            approach's clock.
+        angles: configurations [rad], shape (F, 2N).
+        phase: ``"approach"`` or ``"tracking"`` per frame, length F.
+    """
+
+    t: NDArray[np.float64]
+    angles: NDArray[np.float64]
+    phase: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def motion_samples(
+    trajectory: Trajectory, tracking: Mapping[str, Any] | None = None, frames: int = 60
+) -> Motion:
+    """``frames`` samples of the approach trajectory, then of the tracking motion if any.
+
+    Args:
+        trajectory: the smoothed approach (rebuilt from a plan record).
+        tracking: a track record (``pipeline.track_record``); its sampled ``trajectory`` is
+            used as stored, at evenly spaced sample indices, so no frame is interpolated.
+        frames: total frames F >= 2. With tracking, two thirds go to the approach (it is
+            where the robot goes around the obstacles) and the rest to the tracking line.
+    """
+    frames = max(int(frames), 2)
+    track_t = track_q = None
+    if tracking is not None and "trajectory" in tracking and frames >= 4:
+        track_t = np.asarray(tracking["trajectory"]["t"], dtype=float)
+        track_q = np.asarray(tracking["trajectory"]["angles"], dtype=float)
+        if len(track_t) < 2:
+            track_t = track_q = None
+    n_track = 0 if track_t is None else frames // 3
+    n_approach = frames - n_track
+    t = trajectory.times(n_approach)
+    q = trajectory.angles(t)
+    phase = ["approach"] * n_approach
+    if track_t is not None and track_q is not None and n_track:
+        index = np.linspace(0, len(track_t) - 1, n_track + 1).round().astype(int)[1:]
+        t = np.concatenate([t, trajectory.duration + track_t[index]])
+        q = np.concatenate([q, track_q[index]])
+        phase += ["tracking"] * n_track
+    return Motion(t, q, tuple(phase))
+
+
+def scene_bounds(
+    robot: Robot, scene: Scene, *point_sets: ArrayLike, margin: float = 20.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(low, high) corners [mm], shape (3,) each, of a box that holds the base, the given
+    robot points (n, 3) grown by the body radius (the disks stick out of the backbone by d)
+    and the obstacles' ``D + d`` envelopes, with ``margin`` [mm] around."""
+    low = np.zeros(3)
+    high = np.zeros(3)
+    for points in point_sets:
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        if len(p):
+            low = np.minimum(low, p.min(axis=0) - robot.body_radius)
+            high = np.maximum(high, p.max(axis=0) + robot.body_radius)
+    if scene.obstacles:
+        envelope = (scene.radii + robot.body_radius)[:, None]
+        low = np.minimum(low, (scene.centers - envelope).min(axis=0))
+        high = np.maximum(high, (scene.centers + envelope).max(axis=0))
+    return low - margin, high + margin
