@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contiplan.errors import ContiplanError, FileFormatError
 from contiplan.planners import get_planner
 from contiplan.problem import Problem
 from contiplan.robot import Robot, disk_centers, tip
@@ -155,10 +156,32 @@ def write_jsonl(scenarios: Iterable[Scenario], path: str | os.PathLike) -> None:
 
 
 def read_jsonl(path: str | os.PathLike) -> list[Scenario]:
-    """The scenarios of a JSON-lines file (blank lines skipped)."""
+    """The scenarios of a JSON-lines file (blank lines skipped).
+
+    Raises FileFormatError naming the file and line for a line that is not a JSON object,
+    and the scenario's own error, prefixed with the file and line, for a bad scenario.
+    """
     out = []
-    with open(path, encoding="utf-8") as lines:
-        for number, line in enumerate(lines, 1):
-            if line.strip():
-                out.append(scenario_from_dict(json.loads(line), source=f"{path}:{number}"))
+    try:
+        with open(path, encoding="utf-8") as lines:
+            for number, line in enumerate(lines, 1):
+                if line.strip():
+                    out.append(_scenario_line(f"{path}:{number}", line))
+    except OSError as exc:
+        raise FileFormatError(str(path), f"cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise FileFormatError(str(path), "is not UTF-8 text") from None
     return out
+
+
+def _scenario_line(where: str, line: str) -> Scenario:
+    try:
+        data = json.loads(line)
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(where, f"not JSON ({exc.msg})") from None
+    if not isinstance(data, dict):
+        raise FileFormatError(where, "each line must be one scenario object")
+    try:
+        return scenario_from_dict(data, source=where)
+    except ContiplanError as exc:
+        raise FileFormatError(where, str(exc)) from None
