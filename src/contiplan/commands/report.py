@@ -31,11 +31,14 @@ def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
 
     # markup=False: "[mm]" in the headers is a unit, not a rich style tag
     console = Console(highlight=False, markup=False)
+    if not console.is_terminal:
+        # piped or captured: rich would assume 80 columns and squeeze the names
+        console = Console(highlight=False, markup=False, width=140)
     table = Table(title=title)
     for name in ("scenario", "planner", "status"):
-        table.add_column(name)
-    for name in ("iterations", "planning time [ms]", "tip error [mm]", "min clearance [mm]",
-                 "tip path [mm]", "tracking max error [mm]"):  # fmt: skip
+        table.add_column(name, no_wrap=True)
+    for name in ("iterations", "planning\ntime [ms]", "tip error\n[mm]", "min clear-\nance [mm]",
+                 "tip path\n[mm]", "tracking max\nerror [mm]"):  # fmt: skip
         table.add_column(name, justify="right")
     for row in rows:
         table.add_row(

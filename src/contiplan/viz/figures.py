@@ -388,7 +388,7 @@ def clearance_figure(scenario: Scenario, plans: Sequence[Record], samples: int =
             ax.plot(t, clearance, color=color, label=f"{name} (min {clearance.min():.2f} mm)")
             if j == 0 and per_obstacle.shape[1] > 1:
                 for m in range(per_obstacle.shape[1]):
-                    ax.plot(t, per_obstacle[:, m], color=color, lw=1, alpha=0.6,
+                    ax.plot(t, per_obstacle[:, m], color=color, lw=1.4, alpha=0.8,
                             ls=(0, (1 + m, 2)), label=f"{name}, obstacle {m + 1}")  # fmt: skip
             k = int(np.argmin(clearance))
             ax.plot(t[k], clearance[k], "v", color=color, ms=9)
@@ -397,12 +397,12 @@ def clearance_figure(scenario: Scenario, plans: Sequence[Record], samples: int =
         if scene.obstacles:
             start_rep = scenario.field.d_0 - (scene.radii.min() + robot.body_radius)
             if start_rep > 0:
-                label = f"repulsion range |p - Q| < d_0 = {scenario.field.d_0:g} mm"
+                label = f"repulsion acts below (|p - Q| < d_0 = {scenario.field.d_0:g} mm)"
                 ax.axhline(start_rep, color="gray", lw=1.2, ls=":", label=label)
             ax.set_ylim(min(-2.0, lowest - 2.0), None)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("clearance [mm]")
-        ax.legend(loc="upper right")
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5))
         ax.set_title(f"{scenario.name}: clearance along the smoothed trajectories")
     return fig
 

@@ -194,7 +194,7 @@ body { font-family: system-ui, -apple-system, Segoe UI, Roboto, sans-serif; marg
 h1 { font-size: 1.7em; } h2 { margin-top: 2em; border-bottom: 2px solid #ddd; }
 table { border-collapse: collapse; margin: 1em 0; }
 th, td { border: 1px solid #ccc; padding: 0.3em 0.7em; text-align: right; }
-th { background: #f0f0f0; } td.text { text-align: left; }
+th { background: #f0f0f0; } td.text { text-align: left; white-space: nowrap; }
 .reached { color: #186a1e; font-weight: 600; } .failed { color: #a51c1c; font-weight: 600; }
 .figures { display: grid; grid-template-columns: repeat(auto-fill, minmax(560px, 1fr));
            gap: 1.2em; }
@@ -279,6 +279,11 @@ def page(title: str, rows: Sequence[dict[str, Any]], sections: Sequence[Section]
     needs_plotly = any(s.view is not None for s in sections)
     script = f"<script>{get_plotlyjs()}</script>" if needs_plotly else ""
     body = "\n".join(_section_html(s, i) for i, s in enumerate(sections))
+    contents = ""
+    if len(sections) > 1:
+        links = " · ".join(f'<a href="#s{i}">{html.escape(s.title)}</a>'
+                           for i, s in enumerate(sections))  # fmt: skip
+        contents = f"<p>Scenarios: {links}</p>"
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>{html.escape(title)}</title>"
@@ -286,7 +291,7 @@ def page(title: str, rows: Sequence[dict[str, Any]], sections: Sequence[Section]
         f"<style>{_CSS}</style>{script}</head>\n<body>"
         f"<h1>{html.escape(title)}</h1>"
         "<p>Units: millimetres, radians, seconds. Made by contiplan from saved results.</p>"
-        f"{results_table(rows)}\n{body}\n</body></html>\n"
+        f"{results_table(rows)}\n{contents}\n{body}\n</body></html>\n"
     )
 
 
