@@ -4,7 +4,7 @@ rng) -> PlanResult``."""
 from __future__ import annotations
 
 from contiplan.errors import InputError
-from contiplan.planners import apf_traverse, bas_apf, rrt_connect
+from contiplan.planners import apf_traverse, bas_apf, ompl_adapter, rrt_connect
 from contiplan.planners.base import PlannerSpec
 
 PLANNERS: dict[str, PlannerSpec] = {
@@ -34,6 +34,17 @@ PLANNERS: dict[str, PlannerSpec] = {
             "RRT-Connect to the goal configuration (goal.angles): sampling peer",
             rrt_connect.RrtConnectOptions,
             rrt_connect.plan,
+        ),
+        # OMPL's planners (optional package, imported when they run): goal from contiplan's
+        # IK, contiplan's certified motion check
+        *(
+            PlannerSpec(
+                options.name,
+                f"OMPL's {options.ompl_class} to an IK goal (needs the 'ompl' package)",
+                options,
+                ompl_adapter.plan,
+            )
+            for options in ompl_adapter.OPTIONS
         ),
     )
 }
