@@ -232,7 +232,7 @@ def test_readme_starts_with_the_two_setup_commands():
     first = _code_blocks(text)[0]
     assert text.lstrip().startswith("```")
     assert first[1].splitlines() == [
-        "python3 -m pip install . && contiplan show paper-single",
+        "python3 -m pip install . && contiplan demo",
         "python3 -m pip install '.[test]' && python3 -m pytest",
     ]
 
