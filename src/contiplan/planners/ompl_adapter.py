@@ -298,12 +298,15 @@ def plan(problem: Problem, options: OmplOptions, rng: np.random.Generator) -> Pl
 
     remaining = options.time_limit - run.elapsed()
     solve_started = time.perf_counter()
-    status = setup.solve(remaining) if remaining > 0 else None
+    # A termination condition that reads the clock when the planner asks: solve(seconds)
+    # would start a thread to watch the clock for budgets of 1 s or more, whose start and
+    # wake-ups cost up to a millisecond on a busy machine - as much as a whole search here.
+    status = setup.solve(ob.timedPlannerTerminationCondition(remaining)) if remaining > 0 else None
     kind = ob.PlannerStatus.PlannerStatusType
     exact = status is not None and status.getStatus() == kind.EXACT_SOLUTION
     if exact and objective is not None and options.optimize_time > 0:
         objective.setCostThreshold(ob.Cost(0.0))  # now no path is good enough: optimise
-        setup.solve(options.optimize_time)
+        setup.solve(ob.timedPlannerTerminationCondition(options.optimize_time))
         exact = setup.haveExactSolutionPath()
     run.extra["solve_time_s"] = time.perf_counter() - solve_started
     run.extra["ompl_status"] = "not run: no time left" if status is None else status.asString()
