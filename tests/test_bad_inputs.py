@@ -120,7 +120,45 @@ CASES = [
     ("suite: bad segments", lambda t: ["suite", "--segments", "x", "--out", str(t / "s.jsonl")],
      "--segments = 'x'"),
     ("show: unknown built-in", lambda t: ["show", "nowhere"], "nowhere"),
+    ("export: negative rate", lambda t: ["export", plan_file(t), "--rate", "-5"], "--rate = -5"),
+    ("export: unknown format", lambda t: ["export", plan_file(t), "--rate", "100", "--format",
+                                          "xml"], "--format"),
+    ("export: zero speed limit", lambda t: ["export", plan_file(t), "--rate", "100",
+                                            "--max-cable-speed", "0"], "--max-cable-speed = 0"),
+    ("export: missing plan", lambda t: ["export", str(t / "none.json"), "--rate", "100"],
+     "none.json"),
+    ("export: plan not JSON", lambda t: ["export", scenario_file(t, "s", text="{",
+                                                                 suffix=".json"), "--rate",
+                                         "100"], "s.json"),
+    ("export: not a plan", lambda t: ["export", scenario_file(t, "u", text='{"a": 1}',
+                                                              suffix=".json"), "--rate", "100"],
+     "u.json"),
+    ("stream: missing device", lambda t: ["stream", plan_file(t), "--port",
+                                          str(t / "ttyNONE")], "--port"),
+    ("stream: negative baud", lambda t: ["stream", plan_file(t), "--dry-run", "--baud", "-1"],
+     "--baud = -1"),
+    ("stream: zero rate", lambda t: ["stream", plan_file(t), "--dry-run", "--rate", "0"],
+     "--rate = 0"),
+    ("stream: unknown template field", lambda t: ["stream", plan_file(t), "--dry-run",
+                                                  "--format", "{bogus}"], "--format = '{bogus}'"),
+    ("stream: negative timeout", lambda t: ["stream", plan_file(t), "--dry-run", "--timeout",
+                                            "-1"], "--timeout = -1"),
+    ("controller-sim: missing device", lambda t: ["controller-sim", "--port",
+                                                  str(t / "ttyNONE")], "--port"),
 ]  # fmt: skip
+
+_PLAN: dict[str, str] = {}
+
+
+def plan_file(tmp: Path) -> str:
+    """A real plan.json (made once per session), copied into the case's folder."""
+    if "text" not in _PLAN:
+        done = subprocess.run([sys.executable, "-m", "contiplan", "plan", "paper-single",
+                               "--json"], capture_output=True, text=True, timeout=120)  # fmt: skip
+        _PLAN["text"] = done.stdout
+    path = tmp / "plan.json"
+    path.write_text(_PLAN["text"])
+    return str(path)
 
 
 @pytest.mark.parametrize(("case", "argv", "needle"), CASES, ids=[c[0] for c in CASES])
@@ -141,7 +179,8 @@ def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, case, argv, nee
 def test_matrix_covers_at_least_30_inputs_across_commands(tmp_path):
     assert len(CASES) >= 30
     commands = {argv(tmp_path)[0] for _, argv, _ in CASES}
-    assert {"plan", "fk", "track", "bench", "suite", "show"} <= commands
+    assert {"plan", "fk", "track", "bench", "suite", "show", "export", "stream",
+            "controller-sim"} <= commands  # fmt: skip
 
 
 def test_ctrl_c_exits_130_and_leaves_no_partial_output(tmp_path):

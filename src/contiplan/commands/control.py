@@ -61,6 +61,11 @@ def _rate(rate: float) -> float:
     return rate
 
 
+def _check_baud(baud: int) -> None:
+    if baud <= 0:
+        raise InputError("--baud", baud, "must be a whole number > 0")
+
+
 def _open_port(device: str, baud: int, timeout: float) -> Any:
     """A pyserial port for a device path or a pyserial URL (``socket://host:port``, ...).
 
@@ -69,8 +74,7 @@ def _open_port(device: str, baud: int, timeout: float) -> Any:
     """
     import serial
 
-    if baud <= 0:
-        raise InputError("--baud", baud, "must be a whole number > 0")
+    _check_baud(baud)
     options: dict[str, Any] = {"baudrate": baud, "timeout": 0, "write_timeout": timeout}
     if "://" not in device:
         options["exclusive"] = True  # two streams to one robot must not interleave
@@ -204,6 +208,7 @@ def stream(
 
     template = DEFAULT_TEMPLATE if template is None else template
     _positive("--timeout", timeout, "s")
+    _check_baud(baud)  # even for --dry-run: a bad value is bad whatever else is asked
     if port is None and not dry_run:
         raise InputError("--port", None, "is required (or use --dry-run)")
     limits = _limits(max_cable_speed, max_cable_accel)
