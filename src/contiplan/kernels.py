@@ -56,36 +56,41 @@ def _arc_length(length: float, beta: float, k: int, chain: bool) -> float:
 
 @_jit
 def disk_centers_into(q: NDArray, lengths: NDArray, k: int, chain: bool, out: NDArray) -> None:
-    """Write the disk centres [mm] of configuration q (2N,) into out (N*k, 3)."""
-    rot = np.eye(3)
-    nxt = np.empty((3, 3))
+    """Write the disk centres [mm] of configuration q (2N,) into out (N*k, 3).
+
+    Constant curvature makes every disk the previous one moved by the same relative
+    transform ``T(beta/k, gamma, L/k)``, so each segment costs one set of trigonometric
+    calls and k small matrix products.
+    """
+    # the frame's rotation, row by row, and origin
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
     px, py, pz = 0.0, 0.0, 0.0
     row = 0
     for i in range(lengths.shape[0]):
         beta, gamma = q[2 * i], q[2 * i + 1]
-        arc = _arc_length(lengths[i], beta, k, chain)
+        step = _arc_length(lengths[i], beta, k, chain) / k
+        x = beta / k
         cg, sg = math.cos(gamma), math.sin(gamma)
-        for j in range(1, k + 1):
-            u = j / k
-            f, h = _quotients(u * beta)
-            lx, ly, lz = u * arc * cg * f, u * arc * sg * f, u * arc * h
-            out[row, 0] = px + rot[0, 0] * lx + rot[0, 1] * ly + rot[0, 2] * lz
-            out[row, 1] = py + rot[1, 0] * lx + rot[1, 1] * ly + rot[1, 2] * lz
-            out[row, 2] = pz + rot[2, 0] * lx + rot[2, 1] * ly + rot[2, 2] * lz
+        f, h = _quotients(x)
+        lx, ly, lz = step * cg * f, step * sg * f, step * h
+        sx = math.sin(0.5 * x)
+        vers = 2.0 * sx * sx
+        sb, cb = math.sin(x), math.cos(x)
+        a00, a01, a02 = 1.0 - cg * cg * vers, -cg * sg * vers, cg * sb
+        a10, a11, a12 = -cg * sg * vers, 1.0 - sg * sg * vers, sg * sb
+        a20, a21, a22 = -cg * sb, -sg * sb, cb
+        for _ in range(k):
+            px += r00 * lx + r01 * ly + r02 * lz
+            py += r10 * lx + r11 * ly + r12 * lz
+            pz += r20 * lx + r21 * ly + r22 * lz
+            out[row, 0], out[row, 1], out[row, 2] = px, py, pz
             row += 1
-        px, py, pz = out[row - 1, 0], out[row - 1, 1], out[row - 1, 2]
-        cb, sb = math.cos(beta), math.sin(beta)
-        s = math.sin(0.5 * beta)
-        vers = 2.0 * s * s
-        seg00, seg01, seg02 = 1.0 - cg * cg * vers, -cg * sg * vers, cg * sb
-        seg10, seg11, seg12 = -cg * sg * vers, 1.0 - sg * sg * vers, sg * sb
-        seg20, seg21, seg22 = -cg * sb, -sg * sb, cb
-        for a in range(3):
-            r0, r1, r2 = rot[a, 0], rot[a, 1], rot[a, 2]
-            nxt[a, 0] = r0 * seg00 + r1 * seg10 + r2 * seg20
-            nxt[a, 1] = r0 * seg01 + r1 * seg11 + r2 * seg21
-            nxt[a, 2] = r0 * seg02 + r1 * seg12 + r2 * seg22
-        rot[:, :] = nxt
+            r00, r01, r02 = (r00 * a00 + r01 * a10 + r02 * a20, r00 * a01 + r01 * a11 + r02 * a21,
+                             r00 * a02 + r01 * a12 + r02 * a22)  # fmt: skip
+            r10, r11, r12 = (r10 * a00 + r11 * a10 + r12 * a20, r10 * a01 + r11 * a11 + r12 * a21,
+                             r10 * a02 + r11 * a12 + r12 * a22)  # fmt: skip
+            r20, r21, r22 = (r20 * a00 + r21 * a10 + r22 * a20, r20 * a01 + r21 * a11 + r22 * a21,
+                             r20 * a02 + r21 * a12 + r22 * a22)  # fmt: skip
 
 
 @_jit

@@ -237,11 +237,12 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, scrat
     u_right = _antenna(q, -lam, b, u, aim, params, bounds, model, origin, scratch, trial)
     if u_left == u_right:
         return False, u, gap
+    res = params[4]
     step = a2 * lam * (1.0 if u_left < u_right else -1.0)
     for _ in range(int(params[7]) + 1):
         _clipped_move(q, step, b, lower, upper, trial)
         u_new, gap_new = _potential_at(trial, aim, params, model, origin, scratch)
-        if u_new < u and _motion_free(q, trial, params[4], model, scratch):
+        if u_new < u and _motion_free(q, trial, res, model, scratch):
             q[:] = trial
             return True, u_new, gap_new
         step *= 0.5
