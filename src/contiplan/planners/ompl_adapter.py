@@ -287,6 +287,7 @@ def plan(problem: Problem, options: OmplOptions, rng: np.random.Generator) -> Pl
             rejected = (Status.INVALID_GOAL, "the goal configuration is in collision")
     if rejected is not None:
         return invalid(problem, name, *rejected)
+    _load_compiled(problem)
     run = _Run(problem, name, {"ompl_seed": _seed_process(seed)})
     goals = _goal_configurations(problem, options, rng, run)
     if goals is None:
@@ -364,6 +365,13 @@ class Checks:
         self.motions += 1
         qa, qb = np.array(a, dtype=np.float64), np.array(b, dtype=np.float64)
         return bool(self.kernel.motion_check(qa, qb, self.resolution)[0])
+
+
+def _load_compiled(problem: Problem) -> None:
+    """Load (or, in a fresh checkout, compile) the compiled IK and motion check before the
+    clock starts, so that planning time is planning, as for contiplan's own planners."""
+    solve_ik(problem, np.random.default_rng(0), IKOptions(max_iterations=1, restarts=1))
+    problem.kernel.motion_check(problem.start, problem.start, problem.resolution)
 
 
 class _Run:

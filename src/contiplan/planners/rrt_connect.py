@@ -76,6 +76,8 @@ def plan(problem: Problem, options: RrtConnectOptions, rng: np.random.Generator)
         rejected = (Status.INVALID_GOAL, "the goal configuration is in collision")
     if rejected is not None:
         return invalid(problem, name, *rejected)
+    # load (or compile) the motion check first, so the clock times planning alone
+    problem.kernel.motion_check(problem.start, problem.start, problem.resolution)
     started = time.perf_counter()
     trees = (_Tree(problem.start), _Tree(problem.goal_configuration))
     lo, hi = problem.lower, problem.upper
