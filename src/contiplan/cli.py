@@ -440,7 +440,8 @@ def planner_options(function):
     )(function)  # fmt: skip
     function = click.option(
         "--planner", "planner", default=None, metavar="NAME",
-        help="bas-apf (default), bas-apf-paper or apf-traverse.",
+        help="bas-apf (default), bas-apf-paper, apf-traverse, rrt-connect, ompl-rrtconnect, "
+        "ompl-rrtstar, ompl-bitstar or ompl-kpiece.",
     )(function)  # fmt: skip
     return function
 
