@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from hypothesis import settings
@@ -21,6 +23,19 @@ DOUBLE = Scene([Obstacle((150.0, 0.0, 490.0), 20.0), Obstacle((100.0, -100.0, 45
 @pytest.fixture
 def paper_robot() -> Robot:
     return PAPER_ROBOT
+
+
+@pytest.fixture(scope="session")
+def plan_path(tmp_path_factory):
+    """A reached paper-single plan, saved as `contiplan plan --json` saves it."""
+    from contiplan import load_scenario
+    from contiplan.pipeline import plan_record, plan_scenario
+
+    record = plan_record(plan_scenario(load_scenario("paper-single"), seed=0))
+    assert record["status"] == "reached"
+    path = tmp_path_factory.mktemp("plan") / "plan.json"
+    path.write_text(json.dumps(record, default=float))
+    return path
 
 
 @st.composite

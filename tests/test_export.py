@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from contiplan import cable_length_changes, load_scenario
+from contiplan import cable_length_changes
 from contiplan.cables import straight_cable_lengths
 from contiplan.errors import InputError
 from contiplan.export import (
@@ -22,20 +22,10 @@ from contiplan.export import (
     read_csv,
     write_atomically,
 )
-from contiplan.pipeline import plan_record, plan_scenario, read_plan
+from contiplan.pipeline import read_plan
 from tests.test_cli import invoke
 
 RATE = 100.0
-
-
-@pytest.fixture(scope="module")
-def plan_path(tmp_path_factory):
-    """A reached paper-single plan, saved as `contiplan plan --json` saves it."""
-    record = plan_record(plan_scenario(load_scenario("paper-single"), seed=0))
-    assert record["status"] == "reached"
-    path = tmp_path_factory.mktemp("plan") / "plan.json"
-    path.write_text(json.dumps(record, default=float))
-    return path
 
 
 @pytest.fixture(scope="module")

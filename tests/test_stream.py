@@ -17,9 +17,7 @@ import numpy as np
 import pytest
 import serial
 
-from contiplan import load_scenario
 from contiplan.export import commands_from_plan
-from contiplan.pipeline import plan_record, plan_scenario
 from contiplan.stream import (
     ActuatorModel,
     Faults,
@@ -75,16 +73,6 @@ class SimThread:
     def commands(self):
         """Sequence numbers of the CMD lines the controller received, in order."""
         return [int(line.split()[1]) for line in self.controller.received if line.startswith("CMD")]
-
-
-@pytest.fixture(scope="module")
-def plan_path(tmp_path_factory):
-    """A reached paper-single plan, saved as `contiplan plan --json` saves it."""
-    record = plan_record(plan_scenario(load_scenario("paper-single"), seed=0))
-    assert record["status"] == "reached"
-    path = tmp_path_factory.mktemp("plan") / "plan.json"
-    path.write_text(json.dumps(record, default=float))
-    return path
 
 
 @pytest.fixture(scope="module")
