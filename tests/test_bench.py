@@ -107,11 +107,14 @@ def test_bench_writes_its_report(tmp_path):
 
 @pytest.mark.parametrize(
     ("args", "needle"),
-    [(["nosuch.jsonl"], "SUITE = 'nosuch.jsonl'"), (["nosuite"], "SUITE = 'nosuite'"),
-     (["paper-single", "--planners", "warp"], "planner = 'warp'"),
-     (["paper-single", "--seeds", "0"], "--seeds = 0"),
-     (["paper-single", "--workers", "0"], "--workers = 0"),
-     (["paper-single", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler")],  # fmt: skip
+    [
+        (["nosuch.jsonl"], "SUITE = 'nosuch.jsonl'"),
+        (["nosuite"], "SUITE = 'nosuite'"),
+        (["paper-single", "--planners", "warp"], "planner = 'warp'"),
+        (["paper-single", "--seeds", "0"], "--seeds = 0"),
+        (["paper-single", "--workers", "0"], "--workers = 0"),
+        (["paper-single", "--scheduler", "tcp://127.0.0.1:1"], "--scheduler"),
+    ],  # fmt: skip
 )
 def test_bad_bench_input_exits_2(args, needle):
     result = invoke("bench", *args, "--workers", "1") if "--workers" not in args else invoke(
@@ -132,8 +135,11 @@ def test_suite_command_writes_scenarios(tmp_path):
 
 @pytest.mark.parametrize(
     ("args", "needle"),
-    [(["--n", "0"], "--n = 0"), (["--segments", "two"], "--segments = 'two'"),
-     (["--obstacles", "5-1"], "--obstacles = '5-1'")],  # fmt: skip
+    [
+        (["--n", "0"], "--n = 0"),
+        (["--segments", "two"], "--segments = 'two'"),
+        (["--obstacles", "5-1"], "--obstacles = '5-1'"),
+    ],  # fmt: skip
 )
 def test_bad_suite_input_exits_2_and_writes_nothing(tmp_path, args, needle):
     out = tmp_path / "s.jsonl"
