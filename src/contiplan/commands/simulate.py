@@ -1,0 +1,167 @@
+"""``contiplan simulate``: execute a saved plan on the simulated robot (MuJoCo, extra ``sim``).
+
+The paper's experiment (§4.2, Figs. 16-17) in physics: the plan's cable-length commands,
+at the control rate, drive a MuJoCo model of the robot (:mod:`contiplan.sim`); the executed
+tip is compared with the planned one and every contact with an obstacle is counted.
+
+Exit statuses: 0 the simulation ran (contacts or not: they are a result); 1 the integration
+became unstable (the JSON is still printed); 2 bad input, or ``mujoco`` not installed
+(``contiplan: error: simulate needs the optional 'mujoco' package: ...``).
+
+This module imports neither ``mujoco`` nor matplotlib at import time: ``contiplan --help``
+lists the command without them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import click
+
+from contiplan.cli import echo_json
+from contiplan.errors import InputError
+
+#: Exit status when the integration blew up.
+EXIT_DIVERGED = 1
+
+
+def _physics_overrides(items: tuple[str, ...]) -> dict[str, Any]:
+    """``--physics KEY=VALUE`` items as a dict; VALUE is JSON when it parses (numbers, lists)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError("--physics", item, "must be KEY=VALUE")
+        try:
+            out[key.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            out[key.strip()] = text
+    return out
+
+
+@click.command(name="simulate")
+@click.argument("plan_file", metavar="PLAN_JSON",
+                type=click.Path(dir_okay=False, path_type=Path))  # fmt: skip
+@click.option("--gravity/--no-gravity", default=None,
+              help="Gravity on or off (default: the plan scenario's [physics] table, "
+                   "else on, along -z).")  # fmt: skip
+@click.option("--rate", type=float, default=None, metavar="HZ",
+              help="Control rate of the cable commands [Hz] (default 100).")  # fmt: skip
+@click.option("--max-cable-speed", type=float, default=None, metavar="MM_S",
+              help="Cable speed limit [mm/s]: the commands slow the plan down to respect "
+                   "it (as `contiplan export` does).")  # fmt: skip
+@click.option("--max-cable-accel", type=float, default=None, metavar="MM_S2",
+              help="Cable acceleration limit [mm/s^2].")  # fmt: skip
+@click.option("--physics", "physics", multiple=True, metavar="KEY=VALUE",
+              help="A physics parameter (repeatable), e.g. cable_stiffness=200; wins over "
+                   "the scenario's [physics] table.")  # fmt: skip
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Folder for simulate.json and the figures (written atomically).")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (SPEC §10) with the tip series.")  # fmt: skip
+def simulate(
+    plan_file: Path,
+    gravity: bool | None,
+    rate: float | None,
+    max_cable_speed: float | None,
+    max_cable_accel: float | None,
+    physics: tuple[str, ...],
+    out: Path | None,
+    as_json: bool,
+) -> None:
+    """Execute PLAN_JSON (saved by `contiplan plan --json`) on the simulated robot.
+
+    The cable commands of the plan drive a MuJoCo model of the robot (spacer disks on
+    universal joints, an elastic backbone, position-controlled cables through the disks'
+    holes) among the scenario's obstacles. Reported: the tip's error against the plan per
+    axis, its maximum and its ratio to the robot's length (the paper's Figs. 16-17), the
+    contacts with obstacles and the real-time factor.
+
+    Exit status 0 when the simulation ran (contacts are a result, not an error), 1 when
+    it became unstable, 2 for bad input or when the optional mujoco is not installed.
+    """
+    from contiplan.pipeline import read_plan
+    from contiplan.sim.model import require_mujoco
+
+    require_mujoco()  # the one-line install hint before any work
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise InputError("--rate", rate, "must be a finite number > 0 [Hz]")
+    for flag, value in (("--max-cable-speed", max_cable_speed),
+                        ("--max-cable-accel", max_cable_accel)):  # fmt: skip
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise InputError(flag, value, "must be a finite number > 0")
+    scenario, record, trajectory = read_plan(plan_file)
+    from contiplan.sim import simulate_trajectory
+    from contiplan.sim.report import result_record, write_simulation_report
+
+    if out is not None:
+        from contiplan.report import check_target
+
+        check_target(out)  # a bad --out fails before the simulation, not after
+    from contiplan.export import CableLimits
+
+    limits = CableLimits(max_cable_speed, max_cable_accel)
+    overrides = _physics_overrides(physics)
+    result = simulate_trajectory(scenario, trajectory, gravity, rate, overrides, limits)
+    extra = {"plan": str(plan_file), "plan_status": record.get("status"),
+             "scenario": scenario.name}  # fmt: skip
+    folder = write_simulation_report(result, out, extra) if out is not None else None
+    if as_json:
+        echo_json({**result_record(result, "tip"), **extra,
+                   "out": None if folder is None else str(folder)})  # fmt: skip
+    else:
+        _print(result.summary(), extra, folder)
+    if record.get("status") != "reached":
+        click.echo(f"contiplan: warning: the plan did not reach its goal "
+                   f"({record.get('reason') or 'no reason given'})", err=True)  # fmt: skip
+    if result.status != "completed":
+        raise SystemExit(EXIT_DIVERGED)
+
+
+def _print(summary: dict[str, Any], extra: dict[str, Any], folder: Path | None) -> None:
+    axis = ", ".join(
+        f"{a} {v:.2f}" for a, v in zip("xyz", summary["max_axis_error_mm"], strict=True)
+    )
+    low, high = summary["axis_error_range_mm"]
+    spread = ", ".join(
+        f"{a} [{lo:+.2f}, {hi:+.2f}]" for a, lo, hi in zip("xyz", low, high, strict=True)
+    )
+    gravity = "on" if any(summary["gravity_mm_s2"]) else "off"
+    contacts = summary["contacts"]
+    lines = [
+        f"{extra['scenario']}: {summary['status']}"
+        + (f" - {summary['reason']}" if summary["reason"] else "")
+        + f" (gravity {gravity}; cable commands at {summary['command_rate_hz']:g} Hz from "
+        f"contiplan.export, plan time x {summary['time_scale']:.4g})",
+        f"  max tip error     {summary['max_error_mm']:.3f} mm at t = "
+        f"{summary['max_error_time_s']:.2f} s; relative {100 * summary['relative_error']:.2f} % "
+        f"of {summary['robot_length_mm']:g} mm",
+        f"  per axis (max)    {axis} mm",
+        f"  per axis (range)  {spread} mm",
+        f"  start / final     {summary['start_error_mm']:.3f} mm / "
+        f"{summary['final_error_mm']:.3f} mm",
+        f"  contacts          {contacts} " + _contact_note(summary),
+        f"  clearance         planned {_mm(summary['planned_min_clearance_mm'])}, executed "
+        f"{_mm(summary['executed_min_clearance_mm'])} (disk centres, SPEC §4); body tube "
+        f"planned {_mm(summary['planned_min_body_clearance_mm'])}, executed "
+        f"{_mm(summary['executed_min_body_clearance_mm'])}",
+        f"  cable tension     {summary['min_tension_n']:.1f} .. {summary['max_tension_n']:.1f} N",
+        f"  speed             {summary['sim_time_s']:.2f} s simulated in "
+        f"{summary['wall_time_s']:.2f} s: real-time factor {summary['real_time_factor']:.1f}",
+    ]
+    if folder is not None:
+        lines.append(f"  saved             {folder}")
+    click.echo("\n".join(lines))
+
+
+def _contact_note(summary: dict[str, Any]) -> str:
+    if summary["contacts"] == 0:
+        return "(none: the planned clearance survived)"
+    return f"({summary['contact_time_s']:.2f} s in contact)"
+
+
+def _mm(value: float | None) -> str:
+    return "n/a" if value is None or value == float("inf") else f"{value:.2f} mm"

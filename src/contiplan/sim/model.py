@@ -1,0 +1,433 @@
+"""The MuJoCo model of a scenario's robot and obstacles (MJCF built from the scenario).
+
+One body per spacer disk, chained from the base; each carries the universal joint below it
+(see :mod:`contiplan.sim.geometry`; a fixed-arc robot's gaps have two joints, with a light
+link body between them), the spring and damper that stand for the elastic backbone, the
+disk's mass and inertia, capsules of radius d along the chain's axis (the body tube) and the
+holes of the cables that pass it. The 4N cables are spatial tendons through their holes on
+the base and on every disk up to the last disk of their segment (SPEC §3), each pulled by a
+position servo on its length that can only pull. Obstacles are spheres of their true radius D, so a
+contact means the body tube touches an obstacle.
+
+MuJoCo works in SI units here (m, kg, s): the model is built from millimetres and every
+length read back is converted to millimetres.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass, replace
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import null_space
+
+from contiplan.cables import cable_angles, cable_length_changes, straight_cable_lengths
+from contiplan.errors import ContiplanError, InputError
+from contiplan.robot import Robot
+from contiplan.scenario import Scenario
+from contiplan.scene import Scene
+from contiplan.sim.geometry import (
+    HINGE_AXES,
+    gap_links,
+    gap_segments,
+    hinge_angles,
+    joints_per_gap,
+)
+from contiplan.sim.options import PhysicsOptions
+
+#: Metres per millimetre.
+M = 1e-3
+#: Rotor inertia of the joints that need one, as a fraction of the disk's (see mjcf).
+ARMATURE = 0.01
+#: The longest physics step [s] the automatic choice tries, and how often it halves it.
+MAX_AUTO_STEP = 1e-3
+AUTO_HALVINGS = 8
+
+MISSING_MUJOCO = "simulate needs the optional 'mujoco' package: pip install 'contiplan[sim]'"
+
+
+class MujocoMissing(ContiplanError):
+    """The optional ``mujoco`` package is not installed."""
+
+    def __init__(self) -> None:
+        super().__init__(MISSING_MUJOCO)
+
+
+def require_mujoco() -> ModuleType:
+    """The ``mujoco`` module; raises :class:`MujocoMissing` when it cannot be imported."""
+    try:
+        return importlib.import_module("mujoco")
+    except ImportError:
+        raise MujocoMissing() from None
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A compiled MuJoCo model of a scenario and how its parts map to contiplan's.
+
+    Attributes:
+        robot: the robot; scene: its obstacles; options: the physics parameters.
+        model: the ``mujoco.MjModel``; xml: the MJCF it was compiled from.
+        disk_bodies: MuJoCo body ids of disks 1..N*k, shape (N*k,).
+        pivots: ids of the first hinge of every joint, whose anchor is the joint's centre,
+            shape (N*k, G), gap by gap (G joints a gap).
+        tendons: tendon ids of the 4N cables, segment-major (SPEC §9 order), shape (4N,).
+        actuators: actuator ids pulling them, same order, shape (4N,).
+        obstacle_geoms: geom ids of the obstacles, shape (M,).
+        geom_disk: for every geom id, the disk (1..N*k) it belongs to, 0 for others.
+        straight_lengths: cable lengths [mm] of the straight robot, shape (4N,).
+    """
+
+    robot: Robot
+    scene: Scene
+    options: PhysicsOptions
+    model: Any
+    xml: str
+    disk_bodies: NDArray[np.int64]
+    pivots: NDArray[np.int64]
+    tendons: NDArray[np.int64]
+    actuators: NDArray[np.int64]
+    obstacle_geoms: NDArray[np.int64]
+    geom_disk: NDArray[np.int64]
+    straight_lengths: NDArray[np.float64]
+
+    def qpos(self, q: ArrayLike) -> NDArray[np.float64]:
+        """MuJoCo joint angles [rad], shape (..., nq), of configuration q [rad] (..., 2N).
+
+        The hinges bend every gap as q does, so the disks are at
+        :func:`contiplan.robot.disk_frames` (SPEC §2) up to the chain's fit
+        (:mod:`contiplan.sim.geometry`).
+        """
+        angles = hinge_angles(self.robot, q, self.options.joint)
+        return angles.reshape(angles.shape[:-3] + (-1,))
+
+    def data_at(self, q: ArrayLike) -> Any:
+        """A fresh ``mujoco.MjData`` posed at configuration q [rad] (2N,), at rest, with
+        kinematics, tendons and contacts computed (``mj_forward``)."""
+        mujoco = require_mujoco()
+        data = mujoco.MjData(self.model)
+        data.qpos[:] = self.qpos(q)
+        mujoco.mj_forward(self.model, data)
+        return data
+
+    def cable_lengths(self, data: Any) -> NDArray[np.float64]:
+        """Current cable (tendon) lengths [mm], shape (4N,)."""
+        return np.asarray(data.ten_length)[self.tendons] / M
+
+    def commanded_lengths(self, changes: ArrayLike) -> NDArray[np.float64]:
+        """Servo targets [mm], shape (..., 4N), for cable-length changes (..., 4N) [mm].
+
+        ``straight length - change``, shortened by the pretension's stretch and lengthened by
+        the configured slack (SPEC §3: a positive change shortens the cable).
+        """
+        o = self.options
+        pre = o.pretension / o.cable_stiffness
+        return self.straight_lengths - np.asarray(changes, dtype=float) - pre + o.cable_slack
+
+    def tensions(self, data: Any) -> NDArray[np.float64]:
+        """Cable tensions [N], shape (4N,), >= 0 (the servos' pulling force)."""
+        return -np.asarray(data.actuator_force)[self.actuators]
+
+    def disk_frames(self, data: Any) -> NDArray[np.float64]:
+        """Disk frames [mm], shape (N*k, 4, 4), as :func:`contiplan.robot.disk_frames`."""
+        out = np.zeros((len(self.disk_bodies), 4, 4))
+        out[:, :3, :3] = np.asarray(data.xmat)[self.disk_bodies].reshape(-1, 3, 3)
+        out[:, :3, 3] = np.asarray(data.xpos)[self.disk_bodies] / M
+        out[:, 3, 3] = 1.0
+        return out
+
+    def body_polyline(self, data: Any) -> NDArray[np.float64]:
+        """The body's axis [mm], shape ((G + 1) N*k + 1, 3): base, the joints of gap 1,
+        disk 1, ... (as :func:`contiplan.sim.geometry.body_polyline`)."""
+        per_gap = self.pivots.shape[1]
+        stacked = np.empty((len(self.disk_bodies), per_gap + 1, 3))
+        stacked[:, :per_gap] = np.asarray(data.xanchor)[self.pivots] / M
+        stacked[:, per_gap] = np.asarray(data.xpos)[self.disk_bodies] / M
+        return np.concatenate([np.zeros((1, 3)), stacked.reshape(-1, 3)])
+
+
+def build_model(
+    scenario: Scenario, options: PhysicsOptions | None = None, check_step: bool = True
+) -> RobotModel:
+    """Compile the MuJoCo model of a scenario's robot and obstacles.
+
+    Args:
+        scenario: the scenario (its robot and obstacles).
+        options: physics parameters; default those of the scenario's ``[physics]`` table.
+            A ``timestep`` of None is chosen here (the model's ``options`` hold the one
+            used): the longest of ``MAX_AUTO_STEP`` and its halvings, in whole fractions of
+            the control period, whose linearised step is stable (:func:`step_growth`).
+        check_step: False skips the stability analysis (a None timestep becomes
+            ``MAX_AUTO_STEP``): for kinematics only, or to watch an unstable step fail.
+
+    Raises:
+        MujocoMissing: the ``mujoco`` package is not installed.
+        InputError: a bad physics parameter, or a given timestep that is unstable.
+    """
+    if options is None:
+        options = PhysicsOptions.from_table(scenario.physics)
+    period = 1.0 / options.control_rate
+    count = max(1, math.ceil(period / MAX_AUTO_STEP - 1e-9))  # steps of the first trial
+    if not check_step:
+        return _compile(scenario, replace(options, timestep=options.timestep or period / count))
+    if options.timestep is not None:
+        model = _compile(scenario, options)
+        growth = step_growth(model, options.timestep)
+        if growth > 1.0 + 1e-9:
+            safe = build_model(scenario, replace(options, timestep=None)).options.timestep
+            raise InputError(
+                "physics.timestep", options.timestep,
+                f"is unstable for these stiffnesses (a step grows the fastest vibration "
+                f"by {growth:.3g}x); use {safe:g} s or leave it out",
+            )  # fmt: skip
+        return model
+    for _ in range(AUTO_HALVINGS + 1):
+        trial = _compile(scenario, replace(options, timestep=period / count))
+        if step_growth(trial, period / count) <= 1.0 + 1e-9:
+            return trial
+        count *= 2
+    raise InputError(
+        "physics.timestep",
+        None,
+        f"no stable step down to {period / count:g} s: lower cable_stiffness or "
+        "bending_stiffness, or raise the damping",
+    )
+
+
+def _compile(scenario: Scenario, options: PhysicsOptions) -> RobotModel:
+    """The model at ``options.timestep`` (not None)."""
+    mujoco = require_mujoco()
+    robot, scene = scenario.robot, scenario.scene
+    xml = mjcf(robot, scene, options)
+    model = mujoco.MjModel.from_xml_string(xml)
+
+    def ids(kind: Any, names: list[str]) -> NDArray[np.int64]:
+        return np.array([mujoco.mj_name2id(model, kind, n) for n in names], dtype=np.int64)
+
+    obj = mujoco.mjtObj
+    disks = range(1, robot.n_disks + 1)
+    cables = _cable_names(robot)
+    geom_disk = np.zeros(model.ngeom, dtype=np.int64)
+    for j in disks:
+        for part in ("lo", "link", "hi"):
+            g = mujoco.mj_name2id(model, obj.mjOBJ_GEOM, f"tube{j}_{part}")
+            if g >= 0:
+                geom_disk[g] = j
+    pivot_bodies = ("link", "disk") if joints_per_gap(robot) == 2 else ("disk",)
+    pivots = [[f"{b}{j}_h0" for b in pivot_bodies] for j in disks]
+    return RobotModel(
+        robot=robot,
+        scene=scene,
+        options=options,
+        model=model,
+        xml=xml,
+        disk_bodies=ids(obj.mjOBJ_BODY, [f"disk{j}" for j in disks]),
+        pivots=ids(obj.mjOBJ_JOINT, sum(pivots, [])).reshape(len(disks), -1),
+        tendons=ids(obj.mjOBJ_TENDON, cables),
+        actuators=ids(obj.mjOBJ_ACTUATOR, [f"drive{c[5:]}" for c in cables]),
+        obstacle_geoms=ids(obj.mjOBJ_GEOM, [f"obstacle{m}" for m in range(len(scene.obstacles))]),
+        geom_disk=geom_disk,
+        straight_lengths=straight_cable_lengths(robot),
+    )
+
+
+def step_growth(model: RobotModel, timestep: float, q: ArrayLike | None = None) -> float:
+    """How much one physics step amplifies the fastest vibration: the spectral radius of
+    MuJoCo's ``implicitfast`` step linearised at configuration q (default straight).
+
+    The step is ``v' = v + h (M + h D)^-1 (-K x - D v)``, ``x' = x + h v'``, with M the
+    inertia matrix, K the joints' springs plus every cable's servo gain (``J^T kp J``, all
+    cables taut), D the joints' dampers plus the servos' velocity gains, h the step; the
+    cv joints' ties are taken as exact. Above 1 the simulation blows up (or rings at the
+    force limits, which is worse: it looks plausible); the damping is implicit in
+    ``implicitfast``, so heavily damped fast modes do not count against the step.
+    """
+    mujoco = require_mujoco()
+    m = model.model
+    data = model.data_at(np.zeros(model.robot.dof) if q is None else q)
+    nv = m.nv
+    eye = np.eye(nv)
+    inertia = np.empty((nv, nv))
+    jac = np.empty((m.ntendon, nv))
+    column = np.empty(nv)
+    for i in range(nv):
+        mujoco.mj_mulM(m, data, column, eye[i])
+        inertia[:, i] = column
+        data.qvel[:] = eye[i]
+        mujoco.mj_forward(m, data)  # tendon velocities J e_i: the tendon Jacobian's column
+        jac[:, i] = data.ten_velocity
+    o = model.options
+    jac = jac[model.tendons]
+    dof_joint = m.dof_jntid
+    stiffness = np.diag(m.jnt_stiffness[dof_joint]) + (o.cable_stiffness / M) * jac.T @ jac
+    damping = np.diag(m.dof_damping) + (o.cable_damping / M) * jac.T @ jac
+    ties = np.zeros((m.neq, nv))
+    for e in range(m.neq):
+        ties[e, m.jnt_dofadr[m.eq_obj1id[e]]] = 1.0
+        ties[e, m.jnt_dofadr[m.eq_obj2id[e]]] = -1.0
+    basis = null_space(ties) if m.neq else eye
+    mass, k, d = (basis.T @ a @ basis for a in (inertia, stiffness, damping))
+    n, h = len(mass), timestep
+    accel = np.linalg.solve(mass + h * d, np.hstack([-k, -d]))  # (n, 2n): on [x, v]
+    step = np.zeros((2 * n, 2 * n))
+    step[n:] = np.eye(2 * n)[n:] + h * accel
+    step[:n] = np.eye(2 * n)[:n] + h * step[n:]
+    return float(np.abs(np.linalg.eigvals(step)).max())
+
+
+def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
+    """The MJCF document of the model (SI units); see the module docstring.
+
+    Args:
+        robot: the robot; scene: its obstacles; options: physics parameters.
+    """
+    o = options
+    k, n_disks = robot.disks_per_segment, robot.n_disks
+    d, r = robot.body_radius * M, robot.cable_radius * M
+    links = gap_links(robot, o.reference_angles)[gap_segments(robot)] * M  # (N*k, 2): a, w
+    per_gap = joints_per_gap(robot)
+    psi = cable_angles(robot.n_segments)
+    cables = _cable_names(robot)
+    holes = [(r * np.cos(p), r * np.sin(p)) for p in psi]
+    axes = HINGE_AXES[o.joint]
+    # Bending stiffness per joint: each of a gap's G joints stands for 1/G of the backbone
+    # between two disks, K = EI G / gap [N m/rad]. A cv joint's bend vector is (2u, v) for
+    # hinge angles (u, v, u), so its two x hinges take 2K each and its y hinge K:
+    # (1/2) K |b|^2 = 2 (1/2) 2K u^2 + (1/2) K v^2 to second order. Damping alike.
+    share = (2.0, 1.0, 2.0) if o.joint == "cv" else (1.0, 1.0)
+    mass = o.disk_mass
+    radius, thick = robot.body_radius * M, o.disk_thickness * M
+    inertia = np.array([(3 * radius**2 + thick**2) / 12] * 2 + [radius**2 / 2]) * mass
+    light = ARMATURE * mass  # a link between two joints: a short piece of backbone
+
+    def hinges(indent: str, body: str, pivot: float, gap: float) -> list[str]:
+        stiffness = o.bending_stiffness * M**2 * per_gap / gap  # EI: N mm^2 -> N m^2
+        damping = o.bending_damping * M  # N mm s -> N m s
+        # Straight, a cv joint's two x hinges are collinear: the inertia matrix is singular
+        # (the equality ties them, but MuJoCo factorises it first). A rotor inertia of 1 %
+        # of the disk's about the joint regularises it.
+        rotor = ARMATURE * mass * (pivot**2 + radius**2) if o.joint == "cv" else 0.0
+        return [
+            f'{indent}<joint name="{body}_h{a}" type="hinge" axis="{_v(axis)}" '
+            f'pos="0 0 {_f(-pivot)}" stiffness="{_f(weight * stiffness)}" '
+            f'damping="{_f(weight * damping)}" armature="{_f(rotor)}"/>'
+            for a, (axis, weight) in enumerate(zip(axes, share, strict=True))
+        ]
+
+    def tube(indent: str, name: str, z0: float, z1: float) -> str:
+        return (f'{indent}<geom name="{name}" type="capsule" fromto="0 0 {_f(z0)} 0 0 {_f(z1)}" '
+                f'size="{_f(d)}" contype="1"/>')  # fmt: skip
+
+    lines = [
+        '<mujoco model="contiplan">',
+        '  <compiler angle="radian" autolimits="true"/>',
+        f'  <option timestep="{_f(o.timestep)}" gravity="{_v(np.asarray(o.gravity) * M)}" '
+        'integrator="implicitfast"/>',
+        "  <default>",
+        # Robot tubes collide with obstacles only (contype/conaffinity), never with each
+        # other: neighbouring tubes overlap at every joint by construction.
+        '    <geom contype="0" conaffinity="0" mass="0" rgba="0.55 0.6 0.7 0.6"/>',
+        '    <site size="0.001" rgba="0.9 0.2 0.1 1"/>',
+        "  </default>",
+        "  <worldbody>",
+        f'    <geom name="base_tube" type="capsule" fromto="0 0 0 0 0 {_f(links[0, 0])}" '
+        f'size="{_f(d)}"/>',
+    ]
+    for name, (x, y) in zip(cables, holes, strict=True):
+        lines.append(f'    <site name="{name}@0" pos="{_f(x)} {_f(y)} 0"/>')
+    for m, obstacle in enumerate(scene.obstacles):
+        lines.append(
+            f'    <geom name="obstacle{m}" type="sphere" '
+            f'pos="{_v(np.asarray(obstacle.center) * M)}" size="{_f(obstacle.radius * M)}" '
+            f'contype="0" conaffinity="1" solref="{_f(o.contact_timeconst)} 1" '
+            'rgba="0.8 0.3 0.3 0.5"/>'
+        )
+    depth, closing = "    ", []
+    for j in range(1, n_disks + 1):
+        a, w = links[j - 1]
+        gap = 2 * a + w
+        segment = (j - 1) // k  # 0-based segment of disk j
+        if per_gap == 2:
+            inner = depth + "  "
+            lines += [
+                f'{depth}<body name="link{j}" pos="0 0 {_f(a + w / 2)}">',
+                f'{inner}<inertial pos="0 0 0" mass="{_f(light)}" '
+                f'diaginertia="{_v(inertia * ARMATURE)}"/>',
+                *hinges(inner, f"link{j}", w / 2, gap),
+                tube(inner, f"tube{j}_link", -w / 2, w / 2),
+            ]
+            closing.append(depth)
+            depth, offset = inner, w / 2 + a
+        else:
+            offset = 2 * a
+        inner = depth + "  "
+        lines += [
+            f'{depth}<body name="disk{j}" pos="0 0 {_f(offset)}">',
+            f'{inner}<inertial pos="0 0 0" mass="{_f(mass)}" diaginertia="{_v(inertia)}"/>',
+            *hinges(inner, f"disk{j}", a, gap),
+            tube(inner, f"tube{j}_lo", -a, 0.0),
+        ]
+        closing.append(depth)
+        if j < n_disks:
+            lines.append(tube(inner, f"tube{j}_hi", 0.0, links[j, 0]))
+        for c, (name, (x, y)) in enumerate(zip(cables, holes, strict=True)):
+            if c // 4 >= segment:  # cables of segment i pass the disks of segments 1..i
+                lines.append(f'{inner}<site name="{name}@{j}" pos="{_f(x)} {_f(y)} 0"/>')
+        depth = inner
+    lines += [f"{indent}</body>" for indent in reversed(closing)]
+    lines.append("  </worldbody>")
+
+    if o.joint == "cv":
+        # The mirrored Hooke joints of a cv joint turn together; solref at the stiffest
+        # MuJoCo allows for the step (they stand for rigid parts).
+        bodies = [f"{b}{j}" for j in range(1, n_disks + 1)
+                  for b in (("link", "disk") if per_gap == 2 else ("disk",))]  # fmt: skip
+        lines.append("  <equality>")
+        lines += [
+            f'    <joint joint1="{b}_h2" joint2="{b}_h0" polycoef="0 1 0 0 0" '
+            f'solref="{_f(2 * o.timestep)} 1" solimp="0.9999 0.9999 0.001"/>'
+            for b in bodies
+        ]
+        lines.append("  </equality>")
+
+    lines.append("  <tendon>")
+    for c, name in enumerate(cables):
+        last = (c // 4 + 1) * k
+        lines.append(f'    <spatial name="{name}" width="0.0005">')
+        lines += [f'      <site site="{name}@{j}"/>' for j in range(last + 1)]
+        lines.append("    </spatial>")
+    lines.append("  </tendon>")
+
+    kp, kv = o.cable_stiffness / M, o.cable_damping / M  # N/mm -> N/m, N s/mm -> N s/m
+    lines.append("  <actuator>")
+    for name in cables:
+        # force = kp (target - length) - kv d(length)/dt, limited to [-max, 0]: a cable pulls
+        # (negative force along its length) and goes slack instead of pushing.
+        lines.append(
+            f'    <general name="drive{name[5:]}" tendon="{name}" gainprm="{_f(kp)}" '
+            f'biastype="affine" biasprm="0 {_f(-kp)} {_f(-kv)}" forcelimited="true" '
+            f'forcerange="{_f(-o.max_tension)} 0"/>'
+        )
+    lines += ["  </actuator>", "</mujoco>"]
+    return "\n".join(lines) + "\n"
+
+
+def spec_cable_lengths(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
+    """Cable lengths [mm] of SPEC §3 at configuration q (..., 2N): straight - change, (..., 4N)."""
+    return straight_cable_lengths(robot) - cable_length_changes(robot, q)
+
+
+def _cable_names(robot: Robot) -> list[str]:
+    return [f"cable{i + 1}_{m + 1}" for i in range(robot.n_segments) for m in range(4)]
+
+
+def _f(x: float) -> str:
+    return repr(float(x))
+
+
+def _v(values: ArrayLike) -> str:
+    return " ".join(_f(v) for v in np.asarray(values, dtype=float).ravel())
