@@ -107,6 +107,21 @@ def test_demo_writes_every_file(demo):
     assert [p.name for p in out.parent.iterdir()] == [out.name]
 
 
+def test_demo_runs_the_paper_experiment_in_physics(demo):
+    """With mujoco, the demo executes each BAS-APF plan on the physics model (gravity on)."""
+    pytest.importorskip("mujoco")
+    out, _ = demo
+    rows = json.loads((out / "summary.json").read_text())["results"]
+    for scenario in SCENARIOS:
+        folder = out / scenario / "simulation"
+        for name in ("simulate.json", "coordinates.png", "errors.png", "tensions.png"):
+            assert (folder / name).stat().st_size > 1000, name
+        saved = json.loads((folder / "simulate.json").read_text())
+        row = next(r for r in rows if r["scenario"] == scenario and r["planner"] == "bas-apf")
+        assert row["sim_max_error_mm"] == pytest.approx(saved["max_error_mm"])
+        assert 0 < row["sim_max_error_mm"] < 50 and row["sim_contacts"] >= 0
+
+
 def test_demo_results(demo):
     out, printed = demo
     rows = printed["results"]

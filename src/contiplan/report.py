@@ -467,8 +467,31 @@ def demo_steps(
     scenarios: Sequence[str] = DEMO_SCENARIOS, planners: Sequence[str] = DEMO_PLANNERS
 ) -> int:
     """How many times :func:`write_demo` calls its progress callback (for a progress bar)."""
-    per_scenario = len(planners) + 1 + 3  # plans, tracking, figures, animation, page
+    from contiplan.sim import mujoco_available
+
+    # plans, tracking, figures, animation, page, and the physics run when mujoco is there
+    per_scenario = len(planners) + 1 + 3 + int(mujoco_available())
     return len(scenarios) * per_scenario + 1  # + the overview page
+
+
+def simulate_primary(run: ScenarioRun, folder: Path, progress: Progress = _quiet) -> dict | None:
+    """Run the primary plan on the physics model, gravity on (the paper's experiment,
+    §4.2), into ``folder/simulation/``; its summary, or None without mujoco or a reached
+    plan."""
+    from contiplan.sim import mujoco_available, simulate_trajectory
+    from contiplan.sim.report import write_simulation_files
+
+    if not mujoco_available():
+        return None
+    progress(f"{run.scenario.name}: physics simulation (gravity on)")
+    primary = run.plans[0]
+    if primary["status"] != "reached":
+        return None
+    result = simulate_trajectory(run.scenario, trajectory_of(primary), gravity=True)
+    target = folder / "simulation"
+    target.mkdir()
+    write_simulation_files(result, target, {"scenario": run.scenario.name})
+    return result.summary()
 
 
 def write_demo(
@@ -508,7 +531,15 @@ def write_demo(
             folder = building / scenario.name
             folder.mkdir()
             write_scenario_files(folder, run, frames, progress)
-            rows += summary_rows(run)
+            simulated = simulate_primary(run, folder, progress)
+            scenario_rows = summary_rows(run)
+            if simulated is not None:
+                scenario_rows[0] |= {
+                    "sim_max_error_mm": simulated["max_error_mm"],
+                    "sim_relative_error": simulated["relative_error"],
+                    "sim_contacts": simulated["contacts"],
+                }
+            rows += scenario_rows
             runs.append((run, folder))
         progress("overview page")
         for run, folder in runs:

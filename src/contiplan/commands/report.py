@@ -33,12 +33,13 @@ def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
     console = Console(highlight=False, markup=False)
     if not console.is_terminal:
         # piped or captured: rich would assume 80 columns and squeeze the names
-        console = Console(highlight=False, markup=False, width=140)
+        console = Console(highlight=False, markup=False, width=170)
     table = Table(title=title)
     for name in ("scenario", "planner", "status"):
         table.add_column(name, no_wrap=True)
     for name in ("iterations", "planning\ntime [ms]", "tip error\n[mm]", "min clear-\nance [mm]",
-                 "tip path\n[mm]", "tracking max\nerror [mm]"):  # fmt: skip
+                 "tip path\n[mm]", "tracking max\nerror [mm]", "physics drift\n[mm]",
+                 "physics\ncontacts"):  # fmt: skip
         table.add_column(name, justify="right")
     for row in rows:
         table.add_row(
@@ -51,6 +52,8 @@ def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
             _cell(row["min_clearance_mm"], "{:.3f}"),
             _cell(row["tip_path_mm"], "{:.1f}"),
             _cell(row["tracking_max_error_mm"], "{:.3f}"),
+            _cell(row.get("sim_max_error_mm"), "{:.2f}"),
+            _cell(row.get("sim_contacts"), "{:d}"),
         )
     console.print(table)
 

@@ -256,6 +256,8 @@ def results_table(rows: Sequence[dict[str, Any]]) -> str:
         ("min_clearance_mm", "min clearance [mm]", "{:.3f}"),
         ("tip_path_mm", "tip path [mm]", "{:.1f}"),
         ("tracking_max_error_mm", "tracking max error [mm]", "{:.3f}"),
+        ("sim_max_error_mm", "physics: tip drift under gravity [mm]", "{:.2f}"),
+        ("sim_contacts", "physics: contacts", "{:d}"),
     ]  # fmt: skip
     head = "".join(f"<th>{html.escape(title)}</th>" for _, title, _ in columns)
     body = []
