@@ -130,6 +130,18 @@ def test_approximate_solutions_are_not_reached(ompl, name):
     assert result.planning_time_s < 2.0
 
 
+@pytest.mark.parametrize("name", ["ompl-rrtconnect", "ompl-kpiece"])
+def test_the_iteration_budget_ends_a_search(ompl, name):
+    problem = caged_start_problem()
+    result = plan(problem, name, time_limit=20.0, max_iterations=300)
+    assert result.status is Status.ITERATION_LIMIT and not result.reached
+    assert "300 motion checks" in result.reason
+    # checked between the planner's iterations: a few checks past the budget at most
+    assert 300 <= result.iterations < 1000
+    assert result.planning_time_s < 5.0
+    assert_path_free(problem.robot, problem.scene, result.waypoints)
+
+
 def test_an_ik_failure_is_an_invalid_goal(ompl):
     # within 500 mm of the base, but out of reach of the +-pi/2 bends
     problem = Problem(PAPER_ROBOT, Scene(), PotentialField(), np.zeros(4), [200, 0, 380.0], 0.5)

@@ -83,6 +83,8 @@ class OmplOptions:
         ik_solutions: distinct IK solutions sought; each becomes a goal state.
         twins: add each solution's twins of the same shape (:func:`contiplan.ik.twins`) as
             goal states too.
+        max_iterations: budget of motion checks (the peers' iterations, see ``_Run.done``);
+            the search ends as an iteration limit when it is spent.
     """
 
     time_limit: float = 10.0
@@ -94,6 +96,7 @@ class OmplOptions:
     ik_clearance: float = 5.0
     ik_solutions: int = 1
     twins: bool = True
+    max_iterations: int = 1_000_000
 
     #: The contiplan name and the class in ``ompl.geometric``.
     name: ClassVar[str] = ""
@@ -105,7 +108,7 @@ class OmplOptions:
         check_options(
             self,
             positive=("time_limit", "simplify_time"),
-            counts=("ik_restarts", "ik_solutions"),
+            counts=("ik_restarts", "ik_solutions", "max_iterations"),
             non_negative_numbers=("ik_clearance",),
             choices={"goal": ("ik", "hint")},
         )
@@ -302,7 +305,13 @@ def plan(problem: Problem, options: OmplOptions, rng: np.random.Generator) -> Pl
     # A termination condition that reads the clock when the planner asks: solve(seconds)
     # would start a thread to watch the clock for budgets of 1 s or more, whose start and
     # wake-ups cost up to a millisecond on a busy machine - as much as a whole search here.
-    status = setup.solve(ob.timedPlannerTerminationCondition(remaining)) if remaining > 0 else None
+    status = None
+    if remaining > 0:
+        spent = ob.PlannerTerminationCondition(lambda: checks.motions >= options.max_iterations)
+        ending = ob.plannerOrTerminationCondition(
+            ob.timedPlannerTerminationCondition(remaining), spent
+        )
+        status = setup.solve(ending)
     kind = ob.PlannerStatus.PlannerStatusType
     exact = status is not None and status.getStatus() == kind.EXACT_SOLUTION
     if exact and objective is not None and options.optimize_time > 0:
@@ -314,6 +323,9 @@ def plan(problem: Problem, options: OmplOptions, rng: np.random.Generator) -> Pl
     if not exact:
         partial = _states(setup.getSolutionPath(), dof) if setup.haveSolutionPath() else None
         outcome, reason = _failure(None if status is None else status.getStatus(), kind, options)
+        if checks.motions >= options.max_iterations:
+            outcome = Status.ITERATION_LIMIT
+            reason = f"{options.max_iterations} motion checks used without an exact solution"
         # an approximate path is kept as the partial result if it is certified free
         # (PlanResult promises certified edges whatever the status)
         keep = partial is not None and _anchored(problem, partial) and problem.path_is_free(partial)
