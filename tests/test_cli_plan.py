@@ -146,3 +146,15 @@ def test_reading_a_bad_plan_names_the_file(tmp_path, text):
     path.write_text(text)
     with pytest.raises(InputError, match="bad.json"):
         read_plan(path)
+
+
+def test_table_options_belong_to_the_table_planner(tmp_path):
+    """A [planner] table for bas-apf does not leak its options into another planner."""
+    path = write_scenario(tmp_path / "s.toml", planner={"name": "bas-apf", "seed": 0,
+                                                        "step0": 0.1})  # fmt: skip
+    other = invoke("plan", str(path), "--planner", "rrt-connect", "--json")
+    assert other.exit_code == 0, other.output
+    record = json.loads(other.stdout)
+    assert record["planner"] == "rrt-connect" and "step0" not in record["options"]
+    own = json.loads(invoke("plan", str(path), "--json").stdout)
+    assert own["options"]["step0"] == 0.1

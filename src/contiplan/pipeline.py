@@ -78,11 +78,16 @@ def plan_scenario(
         planner: planner name; default the table's ``name``, else ``bas-apf``.
         seed: seed of the planner's ``numpy.random.Generator``; default the table's, else 0.
         overrides: planner options that win over the table's.
+
+    The table's options are those of the table's planner: they apply only when that is the
+    planner used (``--planner`` naming another one does not inherit them).
     """
     table = dict(scenario.planner)
-    name = planner or table.pop("name", None) or DEFAULT_PLANNER
-    table.pop("name", None)
+    table_name = table.pop("name", None) or DEFAULT_PLANNER
+    name = planner or table_name
     table_seed = table.pop("seed", 0)
+    if name != table_name:
+        table = {}
     seed = table_seed if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError("seed", seed, "must be a whole number >= 0")
