@@ -232,11 +232,31 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, scrat
     lower, upper = bounds
     dof = q.shape[0]
     b = _unit(rng, dof)
-    trial = np.empty(dof)
-    u_left = _antenna(q, lam, b, u, aim, params, bounds, model, origin, scratch, trial)
-    u_right = _antenna(q, -lam, b, u, aim, params, bounds, model, origin, scratch, trial)
+    left, right, trial = np.empty(dof), np.empty(dof), np.empty(dof)
+    raw_left, gap_left = _antenna(q, lam, b, aim, params, bounds, model, origin, scratch, left)
+    raw_right, gap_right = _antenna(q, -lam, b, aim, params, bounds, model, origin, scratch,
+                                    right)  # fmt: skip
+    # eq. 15: an antenna in collision smells like q itself
+    u_left = raw_left if math.isfinite(raw_left) else u
+    u_right = raw_right if math.isfinite(raw_right) else u
     if u_left == u_right:
         return False, u, gap
+    res = params[4]
+    toward_left = u_left < u_right
+    step = a2 * lam * (1.0 if toward_left else -1.0)
+    for attempt in range(int(params[7]) + 1):
+        if attempt == 0 and a2 == 1.0:
+            # the first move lands exactly on the better antenna: reuse its evaluation
+            trial[:] = left if toward_left else right
+            u_new, gap_new = (raw_left, gap_left) if toward_left else (raw_right, gap_right)
+        else:
+            _clipped_move(q, step, b, lower, upper, trial)
+            u_new, gap_new = _potential_at(trial, aim, params, model, origin, scratch)
+        if u_new < u and _motion_free(q, trial, res, model, scratch):
+            q[:] = trial
+            return True, u_new, gap_new
+        step *= 0.5
+    return False, u, gap
     res = params[4]
     step = a2 * lam * (1.0 if u_left < u_right else -1.0)
     for _ in range(int(params[7]) + 1):
@@ -299,15 +319,11 @@ def _record(path, stamps, values, n, q, t, u, rho):
 
 
 @numba.njit(cache=True, nogil=True)
-def _antenna(q, lam, b, u_here, aim, params, bounds, model, origin, scratch, out):
-    """U at the antenna ``Lambda(q + lam b)`` (eq. 13, 15): U(q) when the antenna collides.
-
-    A colliding antenna has U = +inf, which is what eq. 15's replacement by q amounts to
-    once compared: it is never the better side unless both collide.
-    """
+def _antenna(q, lam, b, aim, params, bounds, model, origin, scratch, out):
+    """(U, tip distance to ``aim``) at the antenna ``out = Lambda(q + lam b)`` (eq. 13):
+    U is +inf when the antenna collides (the caller applies eq. 15)."""
     _clipped_move(q, lam, b, bounds[0], bounds[1], out)
-    u, _ = _potential_at(out, aim, params, model, origin, scratch)
-    return u if math.isfinite(u) else u_here
+    return _potential_at(out, aim, params, model, origin, scratch)
 
 
 @numba.njit(cache=True, nogil=True)
