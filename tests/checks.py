@@ -1,13 +1,17 @@
-"""Independent checks of planner output: numpy FK, dense sampling, no compiled kernels."""
+"""Independent checks of planner output: numpy FK, dense sampling, no compiled kernels and no
+closed-form distances (the body is sampled along its axis, SPEC §11)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from contiplan import Robot, Scene, tip
+from contiplan import Robot, Scene, disk_centers, tip
+from contiplan.backbone import backbone_samples
 
 #: Largest joint step [rad] between two checked configurations of an edge.
 JOINT_STEP = 0.002
+#: Points per piece (disk to disk) of the sampled backbone.
+PER_PIECE = 8
 
 
 def dense(path: np.ndarray, step: float = JOINT_STEP) -> np.ndarray:
@@ -21,10 +25,26 @@ def dense(path: np.ndarray, step: float = JOINT_STEP) -> np.ndarray:
     return np.concatenate(pieces)
 
 
+def sampled_clearance(robot: Robot, scene: Scene, q: np.ndarray) -> np.ndarray:
+    """Clearance [mm], shape (n,), of configurations q (n, 2N): of the disk centres, or of
+    points along the whole backbone for the body model."""
+    if not scene.obstacles:
+        return np.full(len(q), np.inf)
+    if robot.collision == "disks":
+        points = disk_centers(robot, q)
+    else:
+        points = backbone_samples(robot, q, PER_PIECE)
+    out = np.empty(len(q))
+    for start in range(0, len(q), 2000):  # in chunks, to keep memory bounded
+        chunk = points[start : start + 2000]
+        gaps = np.linalg.norm(chunk[:, :, None, :] - scene.centers, axis=-1) - scene.radii
+        out[start : start + 2000] = gaps.min(axis=(1, 2)) - robot.body_radius
+    return out
+
+
 def path_min_clearance(robot: Robot, scene: Scene, path: np.ndarray) -> float:
     """Lowest clearance [mm] over a dense sampling of the path's edges (numpy FK)."""
-    samples = dense(path)
-    return float(np.min(scene.clearance(robot, samples))) if scene.obstacles else np.inf
+    return float(np.min(sampled_clearance(robot, scene, dense(path))))
 
 
 def assert_path_free(robot: Robot, scene: Scene, path: np.ndarray) -> None:

@@ -15,6 +15,8 @@ settings.register_profile("ci", deadline=None, max_examples=60)
 settings.load_profile("ci")
 
 PAPER_ROBOT = Robot((250.0, 250.0), 5, 30.0, 20.0)
+#: The same robot with the paper's collision model (eq. 8: the disk centres only).
+PAPER_DISKS = Robot((250.0, 250.0), 5, 30.0, 20.0, collision="disks")
 PAPER_GOAL = np.array([207.96, 0.0, 431.75])
 SINGLE = Scene([Obstacle((150.0, 0.0, 490.0), 20.0)])
 DOUBLE = Scene([Obstacle((150.0, 0.0, 490.0), 20.0), Obstacle((100.0, -100.0, 450.0), 20.0)])
@@ -39,18 +41,23 @@ def plan_path(tmp_path_factory):
 
 
 @st.composite
-def robots(draw, max_segments: int = 4, chain: bool | None = None) -> Robot:
-    """Random robots: N in 1..max_segments, k in 1..8, lengths 20..400 mm."""
+def robots(
+    draw, max_segments: int = 4, chain: bool | None = None, collision: str | None = None
+) -> Robot:
+    """Random robots: N in 1..max_segments, k in 1..8, lengths 20..400 mm, either collision
+    model (SPEC §11) unless one is given."""
     n = draw(st.integers(1, max_segments))
     k = draw(st.integers(1, 8))
     use_chain = draw(st.booleans()) if chain is None else chain
     r = draw(st.floats(0.0, 30.0))
     d = draw(st.floats(0.0, 40.0))
+    model = collision or draw(st.sampled_from(["body", "disks"]))
     if use_chain:
         half = draw(st.floats(2.0, 40.0))
-        return Robot((2 * k * half,) * n, k, d, r, model="disk-chain", disk_half_spacing=half)
+        return Robot((2 * k * half,) * n, k, d, r, model="disk-chain", disk_half_spacing=half,
+                     collision=model)  # fmt: skip
     lengths = tuple(draw(st.floats(20.0, 400.0)) for _ in range(n))
-    return Robot(lengths, k, d, r)
+    return Robot(lengths, k, d, r, collision=model)
 
 
 @st.composite

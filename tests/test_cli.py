@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from contiplan.backbone import backbone_samples
 from contiplan.cables import cable_length_changes
 from contiplan.cli import echo_json, jsonable, main
 from contiplan.robot import disk_centers
@@ -25,7 +26,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 # SPEC §9
 TIP = [207.98633, 0.0, 431.74173]
 CABLES = [8.0645, 0.0667, -7.9312, 0.0667, 14.3522, -13.9189, -13.9189, 14.3522]
-CLEARANCE = 32.198
+CLEARANCE = 32.198  # the disk centres' (paper eq. 8)
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -66,7 +67,14 @@ def test_fk_json_gives_the_reference_values():
     out = json.loads(result.stdout)
     assert np.allclose(out["tip"], TIP, atol=1e-4, rtol=0)
     assert np.allclose(out["cable_length_changes"], CABLES, atol=1e-4, rtol=0)
-    assert out["clearance_mm"] == pytest.approx(CLEARANCE, abs=1e-3)
+    assert out["clearance_disks_mm"] == pytest.approx(CLEARANCE, abs=1e-3)
+    # the whole body (SPEC §11) comes closer, between the disks: densely sampled backbone
+    robot = load_scenario("paper-single").robot
+    axis = backbone_samples(robot, [0.4, 0, 0.6, 0], per_piece=2000)
+    body = np.linalg.norm(axis - [150.0, 0.0, 490.0], axis=1).min() - 50.0
+    assert out["collision"] == "body"
+    assert body - 1e-4 <= out["clearance_mm"] <= body
+    assert out["clearance_mm"] < CLEARANCE - 1.5
     assert len(out["disk_centers"]) == 10 and all(len(p) == 3 for p in out["disk_centers"])
     assert out["disk_centers"][-1] == out["tip"]
     assert out["angles"] == [0.4, 0.0, 0.6, 0.0]
@@ -150,7 +158,7 @@ def test_fk_table():
     assert result.exit_code == 0
     text = result.stdout
     assert "tip [mm]: [207.98633, 0.00000, 431.74173]" in text
-    assert "clearance [mm]: 32.1976 (free)" in text
+    assert "clearance [mm]: 30.6544 (free; body), disk centres 32.1976" in text
     for value in ("8.06453", "-13.91890", "14.35217"):
         assert value in text
     assert "disk centres [mm]" in text and "cable length changes [mm]" in text
@@ -175,8 +183,10 @@ def test_show_paper_single():
         "1: centre [150, 0, 490] mm, radius 20 mm",
         "[207.96, 0, 431.75] mm, tolerance 0.5 mm",
         "not obviously unreachable",
-        "start      [0, 0, 0, 0] rad: free, clearance 100.333 mm",
-        "straight   tip [0, 0, 500] mm, clearance 100.333 mm",
+        "collision  the whole body (tube of radius d around the backbone)",
+        # the straight backbone passes 150 mm from the obstacle's centre: 150 - (20 + 30)
+        "start      [0, 0, 0, 0] rad: free, clearance 100.000 mm",
+        "straight   tip [0, 0, 500] mm, clearance 100.000 mm",
     ):
         assert expected in text, expected
 
@@ -242,7 +252,7 @@ def test_readme_python_example_runs(capsys):
     assert blocks, "README has no python example"
     exec(compile(blocks[0], "README.md", "exec"), {})
     printed = capsys.readouterr().out
-    assert "207.98" in printed and "32.19" in printed
+    assert "207.98" in printed and "30.654" in printed
 
 
 def test_readme_commands_exist():

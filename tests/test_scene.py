@@ -10,20 +10,36 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from contiplan import InputError, Obstacle, Robot, Scene, disk_centers
-from tests.conftest import PAPER_ROBOT, SINGLE, configurations, robots
+from contiplan.backbone import backbone_samples
+from tests.conftest import PAPER_DISKS, PAPER_ROBOT, SINGLE, configurations, robots
+
+#: Points per piece of the densely sampled backbone (brute force for the body model).
+DENSE = 400
 
 
-def brute_clearance(robot: Robot, scene: Scene, q) -> float:
-    best = math.inf
-    for p in disk_centers(robot, q):
-        for o in scene.obstacles:
-            gap = math.dist(p, o.center) - (o.radius + robot.body_radius)
-            best = min(best, gap)
-    return best
+def brute_clearance(robot: Robot, scene: Scene, q) -> tuple[float, float]:
+    """(clearance, how far below it the true one may be) by brute force: over the disk
+    centres (exact), or over a dense sampling of the backbone, whose every point is within
+    half a sample spacing of a sample."""
+    if robot.collision == "disks":
+        points, slack = disk_centers(robot, q), 0.0
+    else:
+        points = backbone_samples(robot, q, DENSE)
+        slack = np.linalg.norm(np.diff(points, axis=0), axis=1).max() / 2
+    if not scene.obstacles:
+        return math.inf, slack
+    gaps = np.linalg.norm(points[:, None, :] - scene.centers, axis=-1) - scene.radii
+    return float(gaps.min()) - robot.body_radius, slack
 
 
 def test_reference_clearance():
-    assert SINGLE.clearance(PAPER_ROBOT, [0.4, 0, 0.6, 0]) == pytest.approx(32.198, abs=1e-3)
+    """SPEC §9 (the disk centres), and the whole body, which comes closer between disks."""
+    q = [0.4, 0, 0.6, 0]
+    assert SINGLE.clearance(PAPER_DISKS, q) == pytest.approx(32.198, abs=1e-3)
+    axis = backbone_samples(PAPER_ROBOT, q, 5000)
+    dense = np.linalg.norm(axis - SINGLE.centers[0], axis=1).min() - 50.0
+    assert dense - 1e-5 <= SINGLE.clearance(PAPER_ROBOT, q) <= dense
+    assert SINGLE.clearance(PAPER_ROBOT, q) == pytest.approx(30.654, abs=1e-3)
 
 
 @st.composite
@@ -43,13 +59,14 @@ def test_clearance_matches_brute_force(data):
     robot = data.draw(robots(max_segments=3))
     scene = data.draw(scenes())
     q = data.draw(configurations(robot))
-    expected = brute_clearance(robot, scene, q)
+    expected, slack = brute_clearance(robot, scene, q)
     got = scene.clearance(robot, q)
     if math.isinf(expected):
         assert math.isinf(got)
     else:
-        assert got == pytest.approx(expected, abs=1e-9)
-    assert scene.is_free(robot, q) == (expected > 0)
+        assert expected - slack - 1e-9 <= got <= expected + 1e-9
+    if slack == 0.0:
+        assert scene.is_free(robot, q) == (expected > 0)
 
 
 def test_straight_line_to_the_paper_goal_collides_in_the_middle():

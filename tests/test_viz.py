@@ -340,11 +340,12 @@ def test_clearance_figure_matches_the_scene(double, drawn):
     (ax,) = drawn["clearance"].axes
     by_label = {line.get_label(): line for line in ax.get_lines()}
     bas = next(line for label, line in by_label.items() if label.startswith("BAS-APF (min"))
-    q = np.asarray(plans[0]["trajectory"]["angles"])
+    # the curve is the scene's clearance of the exact trajectory at the figure's own times
+    t = np.asarray(bas.get_xdata())
+    q = trajectory_of(plans[0]).angles(t)
     sampled = np.asarray(scenario.scene.clearance(scenario.robot, q))
-    t = np.asarray(plans[0]["trajectory"]["t"])
-    np.testing.assert_allclose(np.interp(t, bas.get_xdata(), bas.get_ydata()), sampled, atol=0.1)
-    assert 0 < np.min(bas.get_ydata()) <= sampled.min() + 1e-9
+    np.testing.assert_allclose(bas.get_ydata(), sampled, atol=1e-9)
+    assert np.min(bas.get_ydata()) > 0
     assert "BAS-APF, obstacle 1" in by_label and "BAS-APF, obstacle 2" in by_label
     assert by_label["contact (clearance 0)"].get_ydata()[0] == 0
 

@@ -214,6 +214,13 @@ def show(scenario: Scenario) -> None:
     click.echo("\n".join(summary(scenario)))
 
 
+#: What each collision model (SPEC §11) checks, for ``show``.
+COLLISION_LABELS = {
+    "body": "the whole body (tube of radius d around the backbone)",
+    "disks": "the disk centres (paper eq. 8)",
+}
+
+
 def summary(scenario: Scenario) -> list[str]:
     """Lines of a readable summary of the scenario (the ``show`` command)."""
     robot, scene, goal = scenario.robot, scenario.scene, scenario.goal
@@ -229,6 +236,8 @@ def summary(scenario: Scenario) -> list[str]:
         f"L = {_vec(robot.segment_lengths)} mm (total {_num(robot.total_length)} mm)",
         f"             body radius d = {_num(robot.body_radius)} mm, "
         f"cable radius r = {_num(robot.cable_radius)} mm, model {model}",
+        f"  collision  {COLLISION_LABELS[robot.collision]}"
+        + (f"; safety margin {_num(scenario.safety.margin)} mm" if scenario.safety.margin else ""),
     ]
     for i in range(n):
         lo, hi = robot.angle_min, robot.angle_max
@@ -307,13 +316,15 @@ def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
     """Forward kinematics of one configuration of SCENARIO's robot.
 
     Tip and disk centres [mm], cable-length changes [mm] (segment-major, positive =
-    shortened) and clearance to the obstacles [mm] (SPEC §2-4).
+    shortened) and clearance to the obstacles [mm] (SPEC §2-4, §11: of the whole body by
+    default; the disk centres' alone as clearance_disks_mm).
     """
     robot, scene = scenario.robot, scenario.scene
     q = configuration(robot, angles)
     centers = disk_centers(robot, q)
     changes = cable_length_changes(robot, q)
     clearance = float(scene.clearance(robot, q)) if scene.obstacles else None
+    disks = float(scene.disk_distances(robot, q).min()) if scene.obstacles else None
     within = bool(np.all((q >= robot.lower) & (q <= robot.upper)))
     result = {
         "scenario": scenario.name,
@@ -324,11 +335,13 @@ def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
         "cable_length_changes": changes,
         "clearance_mm": clearance,
         "free": None if clearance is None else clearance > 0,
+        "collision": robot.collision,
+        "clearance_disks_mm": disks,
     }
     if as_json:
         echo_json(result)
         return
-    _print_fk(robot, q, centers, changes, clearance, within)
+    _print_fk(robot, q, centers, changes, clearance, disks, within)
 
 
 def _print_fk(
@@ -337,6 +350,7 @@ def _print_fk(
     centers: np.ndarray,
     changes: np.ndarray,
     clearance: float | None,
+    disk_clearance: float | None,
     within: bool,
 ) -> None:
     from rich.console import Console
@@ -372,11 +386,12 @@ def _print_fk(
     console.print(cables)
 
     console.print("tip [mm]: [" + ", ".join(f"{v:.5f}" for v in centers[-1]) + "]")
-    if clearance is None:
+    if clearance is None or disk_clearance is None:
         console.print("clearance: no obstacles")
     else:
         console.print(
-            f"clearance [mm]: {clearance:.4f} ({'free' if clearance > 0 else 'in collision'})"
+            f"clearance [mm]: {clearance:.4f} ({'free' if clearance > 0 else 'in collision'}; "
+            f"{robot.collision}), disk centres {disk_clearance:.4f}"
         )
 
 
@@ -449,6 +464,9 @@ def planner_options(function):
 @main.command()
 @click.argument("scenario", type=SCENARIO)
 @planner_options
+@click.option("--margin", type=float, default=None, metavar="MM",
+              help="Safety margin [mm]: the path and trajectory clear every obstacle by at "
+                   "least this (default: the scenario's [safety] margin, else 0).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Also write a report folder: plan.json (the --json object), "
@@ -460,6 +478,7 @@ def plan(
     options: tuple[str, ...],
     time_limit: float | None,
     as_json: bool,
+    margin: float | None = None,
     out: str | None = None,
 ) -> None:
     """Plan a collision-free motion of SCENARIO's robot to its goal.
@@ -473,7 +492,10 @@ def plan(
         from contiplan.report import check_target, write_plan_report
 
         check_target(out)  # a bad --out fails before the planning, not after
-    outcome = plan_scenario(scenario, planner, seed, _planner_overrides(options, time_limit))
+    if margin is not None and not (math.isfinite(margin) and margin >= 0):
+        raise InputError("--margin", margin, "must be a finite number >= 0 [mm]")
+    overrides = _planner_overrides(options, time_limit)
+    outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
     record = plan_record(outcome)
     if out is not None:
         # before printing, so a report that cannot be written is exit 2 with stdout empty
@@ -495,7 +517,8 @@ def _print_plan(record: Mapping[str, Any]) -> None:
         f"  planning time    {record['planning_time_s'] * 1e3:.2f} ms",
         f"  tip error        {record['tip_error_mm']:.4f} mm "
         f"(tolerance {record['scenario']['goal']['tolerance']:g} mm)",
-        f"  min clearance    {_clearance(record['min_clearance_mm'])} (waypoints and edges)",
+        f"  min clearance    {_clearance(record['min_clearance_mm'])} (waypoints and edges"
+        + (f"; margin {record['margin_mm']:g} mm)" if record["margin_mm"] else ")"),
         f"  path             {len(record['waypoints'])} waypoints, tip path "
         f"{record['tip_path_mm']:.1f} mm, joint path {record['joint_path_rad']:.3f} rad",
         f"  trajectory       {record['spline']['method']}, "

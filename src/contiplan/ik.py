@@ -15,14 +15,15 @@ Levenberg–Marquardt on the tip position (3 equations, 2N unknowns), compiled w
   put back within the limits: clamped, except for coordinates whose range spans a full turn
   (the bend directions, ``[-pi, pi]`` by default), which are wrapped.
 
-Collision awareness: a converged configuration is kept only if it is free and clears every
-obstacle by more than half the problem's certified-check resolution — otherwise no certified
-motion (SPEC §4) could end there. The first restart starts from the problem's start
-configuration (a solution near it makes for short paths), the others from configurations
-drawn uniformly within the limits by the caller's ``numpy.random.Generator``. The search ends
-once ``solutions`` distinct free solutions are found and one of them clears the obstacles by
-``clearance_goal``; the first such is returned (else the one with most clearance), the others
-as alternatives. On the paper's scenarios it takes about 0.1 ms (one descent, 4 iterations).
+Collision awareness: a converged configuration is kept only if it clears every obstacle by
+more than the problem's safety margin plus half its certified-check resolution — otherwise
+no certified motion (SPEC §4, §11) could end there; ``clearance_goal`` counts beyond the
+margin. The first restart starts from the problem's start configuration (a solution near it
+makes for short paths), the others from configurations drawn uniformly within the limits by
+the caller's ``numpy.random.Generator``. The search ends once ``solutions`` distinct free
+solutions are found and one of them clears the obstacles by ``clearance_goal``; the first
+such is returned (else the one with most clearance), the others as alternatives. On the
+paper's scenarios it takes about 0.1 ms (one descent, 4 iterations).
 """
 
 from __future__ import annotations
@@ -163,7 +164,8 @@ def solve_ik(
     k = problem.kernel.k if chain else 1
     scratch = np.empty((robot.n_segments * k, 3))
     lengths = problem.kernel.lengths
-    margin = 0.5 * problem.resolution
+    # no certified motion (SPEC §4) can end closer than this to an obstacle
+    margin = problem.margin + 0.5 * problem.resolution
 
     reach = robot.total_length
     distance = float(np.linalg.norm(target))
@@ -192,8 +194,8 @@ def solve_ik(
             best_any = (error, q.copy())
         if error <= tolerance:
             converged += 1
-            clearance = problem.clearance(q)
-            if clearance > margin and all(_distinct(q, other) for _, other in found):
+            clearance = problem.clearance(q) - problem.margin  # beyond the margin
+            if clearance + problem.margin > margin and all(_distinct(q, o) for _, o in found):
                 found.append((clearance, q))
                 if len(found) >= options.solutions and any(
                     c >= options.clearance_goal for c, _ in found

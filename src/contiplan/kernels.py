@@ -10,8 +10,15 @@ compiled planner loops, can take it as arguments:
 
 - ``lengths`` (N,) straight arc lengths [mm], ``k`` disks per segment, ``chain`` True for the
   disk-chain model, ``half`` its disk half-spacing l [mm];
-- ``centers`` (M, 3) obstacle centres [mm], ``limits`` (M,) their ``D + d`` [mm];
-- ``target`` (3,) [mm] and ``gains`` = [k_a, k_r, d_att, d_0, paper attraction? 1 : 0].
+- ``centers`` (M, 3) obstacle centres [mm], ``limits`` (M,) their ``D + d`` plus the safety
+  margin [mm];
+- ``target`` (3,) [mm] and ``gains`` = [k_a, k_r, d_att, d_0, paper attraction? 1 : 0];
+- ``body``: True when the whole body must clear the obstacles (SPEC §11; closed-form
+  distances to each segment's arc or the chain's links, see :mod:`contiplan.backbone`),
+  False for the disk centres alone (the paper's eq. 8).
+
+Forward kinematics writes into ``work = (disks, segs, joints)`` (:func:`new_work`): the disk
+centres, each segment's base frame and curvature, and the disk chain's joints.
 
 Compiled code is cached on disk per source file (numba ``cache=True``). Numba does not see
 that compiled callers in other modules (the planners) inlined these functions: after
@@ -28,11 +35,15 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from contiplan.backbone import STRAIGHT_BELOW
 from contiplan.potential import PotentialField
 from contiplan.robot import SERIES_BELOW, Robot
 from contiplan.scene import Scene
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
+#: Small functions called in the hottest loops with arrays or tuples of arrays: inlined into
+#: their callers, which saves the reference counting of every array at each call.
+_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 
 @_jit
@@ -54,9 +65,16 @@ def _arc_length(length: float, beta: float, k: int, chain: bool) -> float:
     return length * x * math.cos(x) / math.sin(x)
 
 
+#: Floats per segment in the ``segs`` work array: the base frame's rotation (9, row by
+#: row), cos and sin of gamma, the curvature [1/mm] and the arc length [mm].
+SEG_FIELDS = 13
+
+
 @_jit
-def disk_centers_into(q: NDArray, lengths: NDArray, k: int, chain: bool, out: NDArray) -> None:
-    """Write the disk centres [mm] of configuration q (2N,) into out (N*k, 3).
+def _forward(q, lengths, k, chain, half, disks, segs, joints, store):
+    """Disk centres of q (2N,) into disks (N*k, 3); with ``store`` also each segment's
+    record into segs (N, SEG_FIELDS) and, for the disk chain, the joint below every disk
+    into joints (N*k, 3).
 
     Constant curvature makes every disk the previous one moved by the same relative
     transform ``T(beta/k, gamma, L/k)``, so each segment costs one set of trigonometric
@@ -68,9 +86,15 @@ def disk_centers_into(q: NDArray, lengths: NDArray, k: int, chain: bool, out: ND
     row = 0
     for i in range(lengths.shape[0]):
         beta, gamma = q[2 * i], q[2 * i + 1]
-        step = _arc_length(lengths[i], beta, k, chain) / k
+        arc = _arc_length(lengths[i], beta, k, chain)
+        step = arc / k
         x = beta / k
         cg, sg = math.cos(gamma), math.sin(gamma)
+        if store:
+            segs[i, 0], segs[i, 1], segs[i, 2] = r00, r01, r02
+            segs[i, 3], segs[i, 4], segs[i, 5] = r10, r11, r12
+            segs[i, 6], segs[i, 7], segs[i, 8] = r20, r21, r22
+            segs[i, 9], segs[i, 10], segs[i, 11], segs[i, 12] = cg, sg, beta / arc, arc
         f, h = _quotients(x)
         lx, ly, lz = step * cg * f, step * sg * f, step * h
         sx = math.sin(0.5 * x)
@@ -80,10 +104,14 @@ def disk_centers_into(q: NDArray, lengths: NDArray, k: int, chain: bool, out: ND
         a10, a11, a12 = -cg * sg * vers, 1.0 - sg * sg * vers, sg * sb
         a20, a21, a22 = -cg * sb, -sg * sb, cb
         for _ in range(k):
+            if store and chain:
+                joints[row, 0] = px + half * r02
+                joints[row, 1] = py + half * r12
+                joints[row, 2] = pz + half * r22
             px += r00 * lx + r01 * ly + r02 * lz
             py += r10 * lx + r11 * ly + r12 * lz
             pz += r20 * lx + r21 * ly + r22 * lz
-            out[row, 0], out[row, 1], out[row, 2] = px, py, pz
+            disks[row, 0], disks[row, 1], disks[row, 2] = px, py, pz
             row += 1
             r00, r01, r02 = (r00 * a00 + r01 * a10 + r02 * a20, r00 * a01 + r01 * a11 + r02 * a21,
                              r00 * a02 + r01 * a12 + r02 * a22)  # fmt: skip
@@ -91,6 +119,19 @@ def disk_centers_into(q: NDArray, lengths: NDArray, k: int, chain: bool, out: ND
                              r10 * a02 + r11 * a12 + r12 * a22)  # fmt: skip
             r20, r21, r22 = (r20 * a00 + r21 * a10 + r22 * a20, r20 * a01 + r21 * a11 + r22 * a21,
                              r20 * a02 + r21 * a12 + r22 * a22)  # fmt: skip
+
+
+@_jit
+def disk_centers_into(q: NDArray, lengths: NDArray, k: int, chain: bool, out: NDArray) -> None:
+    """Write the disk centres [mm] of configuration q (2N,) into out (N*k, 3)."""
+    _forward(q, lengths, k, chain, 0.0, out, out, out, False)
+
+
+@_inline
+def frames_into(q, lengths, k, chain, half, work):
+    """FK of q (2N,) into ``work = (disks, segs, joints)`` (see :func:`_forward`)."""
+    disks, segs, joints = work
+    _forward(q, lengths, k, chain, half, disks, segs, joints, True)
 
 
 @_jit
@@ -103,32 +144,123 @@ def _segment_base(disks: NDArray, i: int, k: int) -> tuple[float, float, float]:
 
 @_jit
 def _lower_gap(disks: NDArray, i: int, k: int, reach: NDArray, q: NDArray) -> float:
-    """A lower bound [mm] on the distance from point q to any disk of segment i: every disk
-    lies within the segment's arc length (at most ``reach[i]``) of the segment's base."""
+    """A lower bound [mm] on the distance from point q to segment i's body axis: every point
+    of it lies within the segment's straight length ``reach[i]`` of the segment's base (an
+    arc, or the chain's links, is no longer than that)."""
     bx, by, bz = _segment_base(disks, i, k)
     dx, dy, dz = q[0] - bx, q[1] - by, q[2] - bz
     return math.sqrt(dx * dx + dy * dy + dz * dz) - reach[i]
 
 
 @_jit
-def clearance_of(
-    disks: NDArray, k: int, reach: NDArray, centers: NDArray, limits: NDArray
-) -> float:
-    """min |p - Q| - (D + d) [mm] over disks (N*k, 3) and obstacles; +inf with none.
+def _distance(disks: NDArray, row: int, c: NDArray) -> float:
+    dx, dy, dz = disks[row, 0] - c[0], disks[row, 1] - c[1], disks[row, 2] - c[2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
 
-    A segment is skipped for an obstacle when the bound of :func:`_lower_gap` shows none of
-    its disks can lower the minimum: exact, and k times less work for far obstacles.
+
+@_jit
+def _base_distance(disks: NDArray, i: int, k: int, c: NDArray) -> float:
+    """|segment i's base - c| [mm]."""
+    bx, by, bz = _segment_base(disks, i, k)
+    return math.sqrt((bx - c[0]) ** 2 + (by - c[1]) ** 2 + (bz - c[2]) ** 2)
+
+
+@_inline
+def _arc_local(disks, segs, i, k, c):
+    """(u, w, d): point c in segment i's bending plane (u towards the bend, w along the
+    base's axis) and its distance d [mm] to the arc's full circle (or line), a lower bound
+    on its distance to the arc (see :mod:`contiplan.backbone` for the closed form)."""
+    bx, by, bz = _segment_base(disks, i, k)
+    dx, dy, dz = c[0] - bx, c[1] - by, c[2] - bz
+    x0 = segs[i, 0] * dx + segs[i, 3] * dy + segs[i, 6] * dz  # R^T (c - base)
+    x1 = segs[i, 1] * dx + segs[i, 4] * dy + segs[i, 7] * dz
+    w = segs[i, 2] * dx + segs[i, 5] * dy + segs[i, 8] * dz
+    cg, sg, kappa = segs[i, 9], segs[i, 10], segs[i, 11]
+    u = cg * x0 + sg * x1
+    v = cg * x1 - sg * x0
+    if abs(kappa) < STRAIGHT_BELOW:
+        kappa = 0.0
+    e = (kappa * (u * u + w * w) - 2.0 * u) / (
+        math.sqrt((1.0 - kappa * u) ** 2 + (kappa * w) ** 2) + 1.0
+    )
+    return u, w, math.sqrt(v * v + e * e)
+
+
+@_inline
+def _arc_position(segs, i, u, w):
+    """Arc length s [mm] along segment i of the circle's point nearest to the in-plane point
+    (u, w) (:func:`_arc_local`), when it lies on the arc; else -1."""
+    kappa, arc = segs[i, 11], segs[i, 12]
+    if abs(kappa) < STRAIGHT_BELOW:
+        s = w
+    else:
+        s = math.atan2(kappa * w, 1.0 - kappa * u) / kappa
+        period = 2.0 * math.pi / abs(kappa)
+        s += math.floor((arc - s) / period) * period  # the last whole turn before the end
+    return s if 0.0 <= s <= arc else -1.0
+
+
+@_jit
+def _link_distance(ax, ay, az, bx, by, bz, c):
+    """Distance [mm] from point c to the segment from a to b."""
+    ex, ey, ez = bx - ax, by - ay, bz - az
+    fx, fy, fz = c[0] - ax, c[1] - ay, c[2] - az
+    length2 = ex * ex + ey * ey + ez * ez
+    t = 0.0 if length2 <= 0.0 else min(max((fx * ex + fy * ey + fz * ez) / length2, 0.0), 1.0)
+    gx, gy, gz = fx - t * ex, fy - t * ey, fz - t * ez
+    return math.sqrt(gx * gx + gy * gy + gz * gz)
+
+
+@_inline
+def _chain_piece(disks, joints, row, i, k, c):
+    """Distance [mm] from c to the chain's links of piece ``row`` (disk row-1 to disk row)."""
+    if row == i * k:
+        ax, ay, az = _segment_base(disks, i, k)
+    else:
+        ax, ay, az = disks[row - 1, 0], disks[row - 1, 1], disks[row - 1, 2]
+    jx, jy, jz = joints[row, 0], joints[row, 1], joints[row, 2]
+    first = _link_distance(ax, ay, az, jx, jy, jz, c)
+    second = _link_distance(jx, jy, jz, disks[row, 0], disks[row, 1], disks[row, 2], c)
+    return min(first, second)
+
+
+@_jit
+def clearance_of(
+    work: tuple, k: int, reach: NDArray, centers: NDArray, limits: NDArray, chain: bool,
+    body: bool,
+) -> float:  # fmt: skip
+    """min distance - (D + d) [mm] over the robot and the obstacles; +inf with none.
+
+    The robot is its disk centres (``body`` False, eq. 8) or its whole body axis (SPEC §11)
+    of the FK in ``work``. A segment is skipped for an obstacle when the bound of
+    :func:`_lower_gap` shows it cannot lower the minimum: exact, and less work for far
+    obstacles.
     """
+    disks, segs, joints = work
     best = np.inf
     for m in range(centers.shape[0]):
+        c = centers[m]
         for i in range(reach.shape[0]):
-            if _lower_gap(disks, i, k, reach, centers[m]) - limits[m] >= best:
+            if _lower_gap(disks, i, k, reach, c) - limits[m] >= best:
+                continue
+            if body and chain:
+                for row in range(i * k, (i + 1) * k):
+                    gap = _chain_piece(disks, joints, row, i, k, c) - limits[m]
+                    if gap < best:
+                        best = gap
+                continue
+            if body:
+                u, w, dist = _arc_local(disks, segs, i, k, c)
+                if dist - limits[m] >= best:
+                    continue  # not even the full circle comes closer
+                # on the arc, or else at one of its ends (the distance is unimodal)
+                if _arc_position(segs, i, u, w) < 0.0:
+                    dist = min(_base_distance(disks, i, k, c), _distance(disks, (i + 1) * k - 1, c))
+                if dist - limits[m] < best:
+                    best = dist - limits[m]
                 continue
             for row in range(i * k, (i + 1) * k):
-                dx = disks[row, 0] - centers[m, 0]
-                dy = disks[row, 1] - centers[m, 1]
-                dz = disks[row, 2] - centers[m, 2]
-                gap = math.sqrt(dx * dx + dy * dy + dz * dz) - limits[m]
+                gap = _distance(disks, row, c) - limits[m]
                 if gap < best:
                     best = gap
     return best
@@ -136,19 +268,23 @@ def clearance_of(
 
 @_jit
 def potential_of(
-    disks: NDArray,
+    work: tuple,
     k: int,
     reach: NDArray,
     centers: NDArray,
     limits: NDArray,
     target: NDArray,
     gains: NDArray,
+    chain: bool,
+    body: bool,
 ) -> tuple[float, float, float]:
-    """(U, rho, clearance) for the disk centres (N*k, 3): eq. 9-12 and SPEC §4-5.
+    """(U, rho, clearance) for the FK in ``work``: eq. 9-12 and SPEC §4-5, §11.
 
-    Segments that provably neither repel, collide nor set the clearance are skipped, as in
-    :func:`clearance_of`.
+    The repulsion acts on each disk centre (``body`` False, eq. 11) or on the nearest point
+    of each of the N*k pieces of the body axis between two disks. Segments that provably
+    neither repel, collide nor set the clearance are skipped, as in :func:`clearance_of`.
     """
+    disks, segs, joints = work
     ka, kr, d_att, d_0, paper = gains[0], gains[1], gains[2], gains[3], gains[4]
     n = disks.shape[0]
     tx = disks[n - 1, 0] - target[0]
@@ -163,16 +299,41 @@ def potential_of(
         u = ka * (2.0 * d_att * rho - d_att * d_att)
     clear = np.inf
     for m in range(centers.shape[0]):
+        c = centers[m]
         influence = max(d_0, limits[m])
         for i in range(reach.shape[0]):
-            lower = _lower_gap(disks, i, k, reach, centers[m])
+            lower = _lower_gap(disks, i, k, reach, c)
             if lower > influence and lower - limits[m] >= clear:
                 continue
+            # the body's pieces: where along the arc the nearest point lies (none: -1)
+            nearest_s, nearest_d, piece = -1.0, np.inf, segs[i, 12] / k
+            previous = 0.0
+            if body:
+                if not chain:
+                    u_c, w_c, nearest_d = _arc_local(disks, segs, i, k, c)
+                    if nearest_d > influence:
+                        # no piece repels or collides: only the clearance can change
+                        if nearest_d - limits[m] < clear:
+                            if _arc_position(segs, i, u_c, w_c) < 0.0:
+                                nearest_d = min(_base_distance(disks, i, k, c),
+                                                _distance(disks, (i + 1) * k - 1, c))  # fmt: skip
+                            clear = min(clear, nearest_d - limits[m])
+                        continue
+                    nearest_s = _arc_position(segs, i, u_c, w_c)
+                previous = _base_distance(disks, i, k, c)
             for row in range(i * k, (i + 1) * k):
-                dx = disks[row, 0] - centers[m, 0]
-                dy = disks[row, 1] - centers[m, 1]
-                dz = disks[row, 2] - centers[m, 2]
-                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                dist = _distance(disks, row, c)
+                if body:
+                    here = dist
+                    if chain:
+                        dist = _chain_piece(disks, joints, row, i, k, c)
+                    else:
+                        j = row - i * k
+                        if j * piece <= nearest_s <= (j + 1) * piece:
+                            dist = nearest_d
+                        elif previous < dist:
+                            dist = previous
+                    previous = here
                 if dist - limits[m] < clear:
                     clear = dist - limits[m]
                 if dist <= limits[m]:
@@ -182,57 +343,60 @@ def potential_of(
     return u, rho, clear
 
 
+@_inline
+def evaluate(q: NDArray, model: tuple, target: NDArray, work: tuple) -> tuple[float, float, float]:
+    """(U, rho [mm], clearance [mm]) of configuration q (2N,) pulled towards ``target``
+    (3,) [mm]; ``model`` is :attr:`Kernel.args`, ``work`` is :meth:`Kernel.new_work`."""
+    lengths, k, chain, half, centers, limits, _, gains, body = model
+    frames_into(q, lengths, k, chain, half, work)
+    return potential_of(work, k, lengths, centers, limits, target, gains, chain, body)
+
+
+@_inline
+def clearance_at(q: NDArray, model: tuple, work: tuple) -> float:
+    """Clearance [mm] of configuration q (2N,) (see :func:`clearance_of`)."""
+    lengths, k, chain, half, centers, limits, _, _, body = model
+    frames_into(q, lengths, k, chain, half, work)
+    return clearance_of(work, k, lengths, centers, limits, chain, body)
+
+
 @_jit
-def evaluate(
-    q: NDArray,
-    lengths: NDArray,
-    k: int,
-    chain: bool,
-    centers: NDArray,
-    limits: NDArray,
-    target: NDArray,
-    gains: NDArray,
-    scratch: NDArray,
-) -> tuple[float, float, float]:
-    """(U, rho [mm], clearance [mm]) of configuration q (2N,); scratch is (N*k, 3)."""
-    disk_centers_into(q, lengths, k, chain, scratch)
-    return potential_of(scratch, k, lengths, centers, limits, target, gains)
+def new_work(lengths: NDArray, k: int) -> tuple:
+    """Fresh work arrays ``(disks, segs, joints)`` for a robot of N = len(lengths)."""
+    n = lengths.shape[0]
+    return np.empty((n * k, 3)), np.empty((n, SEG_FIELDS)), np.empty((n * k, 3))
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def evaluate_batch(
-    qs: NDArray,
-    lengths: NDArray,
-    k: int,
-    chain: bool,
-    centers: NDArray,
-    limits: NDArray,
-    target: NDArray,
-    gains: NDArray,
-    out: NDArray,
-) -> None:
+def evaluate_batch(qs: NDArray, model: tuple, out: NDArray) -> None:
     """(U, rho, clearance) of every configuration qs (n, 2N) into out (n, 3), in parallel."""
-    for i in numba.prange(qs.shape[0]):
-        scratch = np.empty((lengths.shape[0] * k, 3))
-        disk_centers_into(qs[i], lengths, k, chain, scratch)
-        u, rho, clear = potential_of(scratch, k, lengths, centers, limits, target, gains)
-        out[i, 0] = u
-        out[i, 1] = rho
-        out[i, 2] = clear
+    lengths, k, target = model[0], model[1], model[6]
+    n = qs.shape[0]
+    chunks = min(n, 256)
+    for chunk in numba.prange(chunks):
+        work = new_work(lengths, k)  # per chunk: allocation is dearer than an evaluation
+        for i in range(chunk * n // chunks, (chunk + 1) * n // chunks):
+            u, rho, clear = evaluate(qs[i], model, target, work)
+            out[i, 0] = u
+            out[i, 1] = rho
+            out[i, 2] = clear
 
 
 @_jit
-def motion_rate_sum(qa: NDArray, qb: NDArray, lengths: NDArray, chain: bool, half: float) -> float:
-    """Bound [mm] on any disk's displacement along qa -> qb (as robot.motion_bound)."""
+def motion_rate_sum(
+    qa: NDArray, qb: NDArray, lengths: NDArray, chain: bool, half: float, body: bool
+) -> float:
+    """Bound [mm] on any point's displacement along qa -> qb (as robot.motion_bound)."""
     n = lengths.shape[0]
     total = 0.0
     reach = 0.0
+    links = half if chain and body else 0.0  # the chain's joints sit l off the disks
     for i in range(n - 1, -1, -1):
         reach += lengths[i]
-        rate_beta = reach + (0.5 * math.pi * half if chain else 0.0)
+        rate_beta = reach + (0.5 * math.pi * half if chain else 0.0) + links
         beta_max = max(abs(qa[2 * i]), abs(qb[2 * i]))
         total += rate_beta * abs(qb[2 * i] - qa[2 * i])
-        total += beta_max * reach * abs(qb[2 * i + 1] - qa[2 * i + 1])
+        total += beta_max * (reach + links) * abs(qb[2 * i + 1] - qa[2 * i + 1])
     return total
 
 
@@ -241,33 +405,30 @@ def motion_check(
     qa: NDArray,
     qb: NDArray,
     resolution: float,
-    lengths: NDArray,
-    k: int,
-    chain: bool,
-    half: float,
-    centers: NDArray,
-    limits: NDArray,
-    scratch: NDArray,
+    model: tuple,
+    work: tuple,
     stop_early: bool,
     extra_margin: float = 0.0,
 ) -> tuple[bool, float]:
     """(certified free?, lowest sampled clearance [mm]) of the straight motion qa -> qb.
 
-    Conservative advancement: along the motion no disk moves faster than the bound B of
-    :func:`motion_rate_sum` (mm per unit of the motion parameter), so from a sample with
-    clearance c the next sample is placed ``max(c - margin, resolution / 2) / B`` further,
-    with ``margin = resolution / 2 + extra_margin``. Everything in between then clears by
-    more than ``extra_margin`` as long as every sample clears by more than ``margin``: the
-    motion is certified free, however thin the obstacle. ``extra_margin`` [mm] is for
-    callers whose true motion strays that far from the straight one. Far from obstacles the
-    samples are sparse; close to them they are ``resolution / 2`` of disk travel apart.
+    Conservative advancement: along the motion no point of the robot moves faster than the
+    bound B of :func:`motion_rate_sum` (mm per unit of the motion parameter), so from a
+    sample with clearance c the next sample is placed ``max(c - margin, resolution / 2) / B``
+    further, with ``margin = resolution / 2 + extra_margin``. Everything in between then
+    clears by more than ``extra_margin`` as long as every sample clears by more than
+    ``margin``: the motion is certified free, however thin the obstacle. ``extra_margin``
+    [mm] is for callers whose true motion strays that far from the straight one. Far from
+    obstacles the samples are sparse; close to them they are ``resolution / 2`` of travel
+    apart.
 
     With ``stop_early`` the scan ends at the first sample that fails and the clearance
     returned is the lowest seen so far; without it, steps are also kept below
     ``(c - lowest) / B``, so the true minimum is at least the returned one minus
     ``resolution / 2``.
     """
-    bound = motion_rate_sum(qa, qb, lengths, chain, half)
+    lengths, _, chain, half, _, _, _, _, body = model
+    bound = motion_rate_sum(qa, qb, lengths, chain, half, body)
     q = np.empty_like(qa)
     lowest = np.inf
     margin = 0.5 * resolution + extra_margin
@@ -276,8 +437,7 @@ def motion_check(
     while True:
         for j in range(qa.shape[0]):
             q[j] = qa[j] + t * (qb[j] - qa[j])
-        disk_centers_into(q, lengths, k, chain, scratch)
-        c = clearance_of(scratch, k, lengths, centers, limits)
+        c = clearance_at(q, model, work)
         if c < lowest:
             lowest = c
         if c <= margin:
@@ -289,6 +449,25 @@ def motion_check(
         gap = c - margin if stop_early else min(c - margin, c - lowest)
         t = min(1.0, t + max(gap, 0.5 * resolution) / bound)
     return free, lowest
+
+
+# Entry points for Python callers. Numba types a tuple argument in Python on every call
+# (microseconds), an array in C: these take the arrays one by one.
+
+
+@_jit
+def _evaluate_py(q, lengths, k, chain, half, centers, limits, target, gains, body, disks, segs,
+                 joints):  # fmt: skip
+    model = (lengths, k, chain, half, centers, limits, target, gains, body)
+    return evaluate(q, model, target, (disks, segs, joints))
+
+
+@_jit
+def _motion_check_py(qa, qb, resolution, lengths, k, chain, half, centers, limits, target, gains,
+                     body, disks, segs, joints, stop_early, extra_margin):  # fmt: skip
+    model = (lengths, k, chain, half, centers, limits, target, gains, body)
+    return motion_check(qa, qb, resolution, model, (disks, segs, joints), stop_early,
+                        extra_margin)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -307,58 +486,59 @@ class Kernel:
     limits: NDArray[np.float64]
     target: NDArray[np.float64]
     gains: NDArray[np.float64]
-    scratch: NDArray[np.float64]
+    body: bool
+    work: tuple
 
     @classmethod
-    def pack(cls, robot: Robot, scene: Scene, field: PotentialField, target: ArrayLike) -> Kernel:
-        """Pack a model; target is the goal position [mm], shape (3,)."""
+    def pack(
+        cls,
+        robot: Robot,
+        scene: Scene,
+        field: PotentialField,
+        target: ArrayLike,
+        margin: float = 0.0,
+    ) -> Kernel:
+        """Pack a model; target is the goal position [mm], shape (3,); ``margin`` [mm] is
+        added to every obstacle's ``D + d``, so the clearances are beyond the margin."""
         gains = [field.k_a, field.k_r, field.d_att, field.d_0, field.attraction == "paper"]
+        lengths = np.ascontiguousarray(robot.straight_lengths, dtype=np.float64)
+        k = robot.disks_per_segment
         return cls(
-            lengths=np.ascontiguousarray(robot.straight_lengths, dtype=np.float64),
-            k=robot.disks_per_segment,
+            lengths=lengths,
+            k=k,
             chain=robot.model == "disk-chain",
             half=float(robot.disk_half_spacing or 0.0),
             centers=np.ascontiguousarray(scene.centers, dtype=np.float64),
-            limits=np.ascontiguousarray(scene.radii + robot.body_radius, dtype=np.float64),
+            limits=np.ascontiguousarray(
+                scene.radii + robot.body_radius + margin, dtype=np.float64
+            ),  # fmt: skip
             target=np.ascontiguousarray(target, dtype=np.float64),
             gains=np.asarray(gains, dtype=np.float64),
-            scratch=np.empty((robot.n_disks, 3)),
+            body=robot.collision == "body",
+            work=new_work(lengths, k),
         )
 
     @property
     def args(self) -> tuple:
-        """The packed model as one tuple for compiled planner loops:
-        ``(lengths, k, chain, half, centers, limits, target, gains)``."""
+        """The packed model as one tuple for compiled code:
+        ``(lengths, k, chain, half, centers, limits, target, gains, body)``."""
         return (self.lengths, self.k, self.chain, self.half, self.centers, self.limits,
-                self.target, self.gains)  # fmt: skip
-
-    @property
-    def model_args(self) -> tuple:
-        """The geometry and field arguments in the order :func:`evaluate` takes them."""
-        return (
-            self.lengths,
-            self.k,
-            self.chain,
-            self.centers,
-            self.limits,
-            self.target,
-            self.gains,
-        )
+                self.target, self.gains, self.body)  # fmt: skip
 
     def evaluate(self, q: NDArray[np.float64]) -> tuple[float, float, float]:
         """(U, rho [mm], clearance [mm]) of one configuration q (2N,)."""
-        return evaluate(q, *self.model_args, self.scratch)
+        return _evaluate_py(q, *self.args, *self.work)
 
     def evaluate_batch(self, qs: NDArray[np.float64]) -> NDArray[np.float64]:
         """(U, rho [mm], clearance [mm]) of configurations qs (n, 2N), shape (n, 3)."""
         qs = np.ascontiguousarray(qs, dtype=np.float64)
         out = np.empty((qs.shape[0], 3))
-        evaluate_batch(qs, *self.model_args, out)
+        evaluate_batch(qs, self.args, out)
         return out
 
     def disk_centers(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Disk centres [mm], shape (N*k, 3), of one configuration q (2N,)."""
-        out = np.empty_like(self.scratch)
+        out = np.empty((self.lengths.shape[0] * self.k, 3))
         disk_centers_into(q, self.lengths, self.k, self.chain, out)
         return out
 
@@ -371,17 +551,5 @@ class Kernel:
         extra_margin: float = 0.0,
     ) -> tuple[bool, float]:
         """(certified free?, lowest sampled clearance [mm]) of the motion qa -> qb."""
-        return motion_check(
-            qa,
-            qb,
-            resolution,
-            self.lengths,
-            self.k,
-            self.chain,
-            self.half,
-            self.centers,
-            self.limits,
-            self.scratch,
-            stop_early,
-            extra_margin,
-        )
+        return _motion_check_py(qa, qb, resolution, *self.args, *self.work, stop_early,
+                                extra_margin)  # fmt: skip

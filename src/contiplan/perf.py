@@ -46,11 +46,10 @@ def median_time(function: Callable[[], object], repeats: int, inner: int = 1) ->
 
 
 @numba.njit(cache=True)
-def _evaluate_many(qs, lengths, k, chain, centers, limits, target, gains, scratch):
+def _evaluate_many(qs, model, work):
     total = 0.0
     for i in range(qs.shape[0]):
-        u, rho, clear = evaluate(qs[i], lengths, k, chain, centers, limits, target, gains,
-                                 scratch)  # fmt: skip
+        u, rho, clear = evaluate(qs[i], model, model[6], work)
         total += rho + clear
     return total
 
@@ -69,12 +68,11 @@ def kernel_timings(repeats: int = 15, batch: int = 100_000) -> list[Timing]:
     qs = rng.uniform(robot.lower, robot.upper, (batch, robot.dof))
     q = qs[0].copy()
     inside = qs[:10_000]
-    args = kernel.model_args
     return [
         Timing("evaluate, one configuration, called from Python",
                median_time(lambda: kernel.evaluate(q), repeats, 2000), "s/eval", repeats),
         Timing("evaluate, inside compiled code (planner loops)",
-               median_time(lambda: _evaluate_many(inside, *args, kernel.scratch), repeats) /
+               median_time(lambda: _evaluate_many(inside, kernel.args, kernel.work), repeats) /
                len(inside), "s/eval", repeats),
         Timing(f"compiled batch of {batch:,}, {numba.get_num_threads()} threads",
                median_time(lambda: kernel.evaluate_batch(qs), repeats) / batch, "s/eval",

@@ -70,6 +70,7 @@ def plan_scenario(
     planner: str | None = None,
     seed: int | None = None,
     overrides: Mapping[str, Any] | None = None,
+    margin: float | None = None,
 ) -> PlanOutcome:
     """Plan a scenario. Precedence: arguments > the scenario's ``[planner]`` table > defaults.
 
@@ -78,6 +79,7 @@ def plan_scenario(
         planner: planner name; default the table's ``name``, else ``bas-apf``.
         seed: seed of the planner's ``numpy.random.Generator``; default the table's, else 0.
         overrides: planner options that win over the table's.
+        margin: safety margin [mm] (SPEC §11); default the scenario's ``[safety]`` margin.
 
     The table's options are those of the table's planner: they apply only when that is the
     planner used (``--planner`` naming another one does not inherit them).
@@ -93,7 +95,7 @@ def plan_scenario(
         raise InputError("seed", seed, "must be a whole number >= 0")
     spec = get_planner(name)
     options = spec.make_options(table, overrides or {})
-    problem = Problem.from_scenario(scenario)
+    problem = Problem.from_scenario(scenario, margin=margin)
     result = spec.plan(problem, options, np.random.default_rng(seed))
     trajectory = smooth(problem, result.waypoints, max_speed=MAX_JOINT_SPEED)
     clear = first_collision(problem, trajectory) is None
@@ -142,6 +144,7 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
         "planning_time_s": result.planning_time_s,
         "tip_error_mm": result.tip_error_mm,
         "min_clearance_mm": result.min_clearance_mm,
+        "margin_mm": problem.margin,
         "waypoints": result.waypoints.tolist(),
         "trajectory": sample(problem, trajectory, samples),
         # extras
@@ -151,6 +154,7 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
         "tip_path_mm": tip_path_length(problem, result.waypoints),
         "joint_path_rad": joint_path_length(result.waypoints),
         "resolution_mm": problem.resolution,
+        "collision": problem.robot.collision,
         "spline": {
             "method": trajectory.method,
             "knots": trajectory.knots.tolist(),

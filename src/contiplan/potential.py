@@ -1,7 +1,9 @@
 """The artificial potential field (SPEC §5, paper eq. 9-12).
 
 ``U = U_att + U_rep``. The attraction acts on the tip's distance ``rho`` to the target; the
-repulsion acts on every spacer disk and every obstacle and is summed over them.
+repulsion acts on every spacer disk (``robot.collision = "disks"``, eq. 11) or on the nearest
+point of every piece of the body axis between two disks (``"body"``, SPEC §11), and every
+obstacle, and is summed over them.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from contiplan.backbone import piece_distances
 from contiplan.errors import InputError
 from contiplan.robot import Robot, disk_centers
 from contiplan.scene import Scene
@@ -28,8 +31,8 @@ class PotentialField:
         k_a: attractive gain (paper: 10).
         k_r: repulsive gain [mm] (paper: 1).
         d_att: distance [mm] where the attraction turns from quadratic to conic.
-        d_0: influence range [mm] of the repulsion, measured between disk and obstacle
-            centres (paper: 60).
+        d_0: influence range [mm] of the repulsion, measured from the obstacle centre to a
+            disk centre or to the body's axis (paper: 60).
         attraction: ``"continuous"`` (default): ``k_a rho^2`` inside ``d_att`` and
             ``k_a (2 d_att rho - d_att^2)`` outside, continuous with a continuous slope;
             ``"paper"``: eq. 10 as printed, ``k_a rho^2`` inside and ``k_a rho`` outside,
@@ -80,7 +83,10 @@ class PotentialField:
         rho = np.linalg.norm(p[..., -1, :] - np.asarray(target, dtype=float), axis=-1)
         total = self.attractive(rho)
         if scene.obstacles:
-            gap = np.linalg.norm(p[..., :, None, :] - scene.centers, axis=-1)
+            if robot.collision == "disks":
+                gap = np.linalg.norm(p[..., :, None, :] - scene.centers, axis=-1)
+            else:
+                gap = piece_distances(robot, q, scene.centers)
             rep = self.repulsive(gap, scene.radii + robot.body_radius)
             total = total + rep.sum(axis=(-2, -1))
         return float(total) if np.ndim(total) == 0 else total

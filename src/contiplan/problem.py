@@ -3,7 +3,9 @@
 A :class:`Problem` joins a robot, a scene and a potential field with a start configuration
 and a goal position. Planners ask it ``is_free``, ``clearance``, ``potential`` and ``tip`` for
 single configurations (compiled, see :mod:`contiplan.kernels`) and ``motion_is_free`` for the
-straight joint-space motion between two configurations (SPEC §4). A planner result is a
+straight joint-space motion between two configurations (SPEC §4). A safety margin (SPEC §11)
+grows every obstacle's envelope: "free" then means clear by more than the margin, while the
+clearances reported stay those of SPEC §4 (against ``D + d``). A planner result is a
 :class:`PlanResult` whatever happens: failure is a status, not an exception.
 """
 
@@ -54,6 +56,8 @@ class Problem:
         goal: goal position of the tip [mm], shape (3,).
         tolerance: ``r_th`` [mm]: the goal is reached when the tip is within it.
         resolution: spacing [mm] of the certified motion check (see :meth:`motion_is_free`).
+        margin: safety margin [mm] (SPEC §11): a configuration or motion is free only when it
+            clears every obstacle by more than this.
         goal_configuration: a free configuration [rad] (2N,) whose tip is at the goal, when
             one is known (the scenario's ``goal.angles``); planners that need a goal
             configuration use it.
@@ -67,6 +71,7 @@ class Problem:
     tolerance: float = 0.5
     resolution: float = DEFAULT_RESOLUTION
     goal_configuration: NDArray[np.float64] | None = None
+    margin: float = 0.0
     kernel: Kernel = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -78,6 +83,8 @@ class Problem:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise InputError(name, value, "must be a finite number > 0")
+        if not (math.isfinite(self.margin) and self.margin >= 0):
+            raise InputError("safety.margin", self.margin, "must be a finite number >= 0 [mm]")
         if self.goal_configuration is not None:
             hint = self.robot.check_configuration(self.goal_configuration, "goal.angles")
             object.__setattr__(self, "goal_configuration", hint.reshape(-1).copy())
@@ -85,11 +92,17 @@ class Problem:
         goal.setflags(write=False)
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "goal", goal)
-        object.__setattr__(self, "kernel", Kernel.pack(self.robot, self.scene, self.field, goal))
+        kernel = Kernel.pack(self.robot, self.scene, self.field, goal, self.margin)
+        object.__setattr__(self, "kernel", kernel)
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, resolution: float = DEFAULT_RESOLUTION) -> Problem:
-        """The problem a scenario states."""
+    def from_scenario(
+        cls,
+        scenario: Scenario,
+        resolution: float = DEFAULT_RESOLUTION,
+        margin: float | None = None,
+    ) -> Problem:
+        """The problem a scenario states; ``margin`` [mm] wins over its ``[safety]`` table."""
         return cls(
             robot=scenario.robot,
             scene=scenario.scene,
@@ -101,6 +114,7 @@ class Problem:
             goal_configuration=None
             if scenario.goal.angles is None
             else np.asarray(scenario.goal.angles, dtype=float),
+            margin=scenario.safety.margin if margin is None else margin,
         )
 
     @property
@@ -118,18 +132,21 @@ class Problem:
 
     def evaluate(self, q: ArrayLike) -> tuple[float, float, float]:
         """(U, tip distance to the goal [mm], clearance [mm]) of one configuration (2N,)."""
-        return self.kernel.evaluate(self._q(q))
+        u, rho, spare = self.kernel.evaluate(self._q(q))
+        return u, rho, spare + self.margin
 
     def potential(self, q: ArrayLike) -> float:
         """U(q) (eq. 9-12); +inf in collision."""
         return self.evaluate(q)[0]
 
     def clearance(self, q: ArrayLike) -> float:
-        """Clearance [mm] of one configuration (SPEC §4); +inf with no obstacle."""
+        """Clearance [mm] of one configuration (SPEC §4, §11, against ``D + d``, the margin
+        not subtracted); +inf with no obstacle."""
         return self.evaluate(q)[2]
 
     def is_free(self, q: ArrayLike) -> bool:
-        """True when the configuration is collision-free and within the joint limits."""
+        """True when the configuration is within the joint limits and clears every obstacle
+        by more than the margin."""
         q = self._q(q)
         within = bool(np.all(q >= self.lower) and np.all(q <= self.upper))
         return within and self.kernel.evaluate(q)[2] > 0
@@ -145,16 +162,17 @@ class Problem:
     def motion_is_free(self, q_from: ArrayLike, q_to: ArrayLike) -> bool:
         """True if the straight joint-space motion is certified collision-free.
 
-        Samples are spaced so that no disk moves more than ``resolution`` [mm] between
-        neighbours; each must clear every obstacle by more than ``resolution / 2``, which
-        bounds the clearance above 0 everywhere in between (SPEC §4).
+        Samples are spaced so that no point of the robot moves more than ``resolution`` [mm]
+        between neighbours; each must clear every obstacle by more than the margin plus
+        ``resolution / 2``, which keeps the clearance above the margin everywhere in between
+        (SPEC §4, §11).
         """
         return self.kernel.motion_check(self._q(q_from), self._q(q_to), self.resolution)[0]
 
     def motion_clearance(self, q_from: ArrayLike, q_to: ArrayLike) -> float:
         """Lowest sampled clearance [mm] along the straight motion (see motion_is_free)."""
         a, b = self._q(q_from), self._q(q_to)
-        return self.kernel.motion_check(a, b, self.resolution, stop_early=False)[1]
+        return self.kernel.motion_check(a, b, self.resolution, stop_early=False)[1] + self.margin
 
     def path_clearance(self, waypoints: ArrayLike) -> float:
         """Lowest sampled clearance [mm] along a waypoint path (n, 2N), edges included."""
@@ -186,6 +204,11 @@ class Problem:
         clear = self.clearance(q)
         if clear <= 0:
             return Status.INVALID_START, f"start is in collision (clearance {clear:.3f} mm)"
+        if clear <= self.margin:
+            return Status.INVALID_START, (
+                f"start clears the obstacles by {clear:.3f} mm, not more than the safety "
+                f"margin of {self.margin:g} mm"
+            )
         reach = self.robot.total_length
         distance = float(np.linalg.norm(self.goal))
         if distance > reach + self.tolerance:
@@ -194,13 +217,14 @@ class Problem:
                 f"goal is {distance:.3f} mm from the base, beyond the robot's reach "
                 f"of {reach:.3f} mm",
             )
-        inflated = self.scene.radii + self.robot.body_radius
+        inflated = self.kernel.limits
         gaps = np.linalg.norm(self.scene.centers - self.goal, axis=1) - inflated
+        envelope = "D + d + margin" if self.margin > 0 else "D + d"
         for m, gap in enumerate(gaps):
             if gap + self.tolerance <= 0:
                 return (
                     Status.INVALID_GOAL,
-                    f"goal is inside obstacle {m}'s envelope D + d = {inflated[m]:.3f} mm "
+                    f"goal is inside obstacle {m}'s envelope {envelope} = {inflated[m]:.3f} mm "
                     f"(by {-gap:.3f} mm)",
                 )
         return None

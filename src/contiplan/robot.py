@@ -24,6 +24,8 @@ from contiplan.errors import InputError
 
 Model = Literal["fixed-arc", "disk-chain"]
 MODELS: tuple[str, ...] = ("fixed-arc", "disk-chain")
+Collision = Literal["body", "disks"]
+COLLISIONS: tuple[str, ...] = ("body", "disks")
 
 #: Below this |bend| [rad] the arc quotients use their series (see module docstring).
 SERIES_BELOW = 1e-8
@@ -46,6 +48,10 @@ class Robot:
             the disk-chain model.
         angle_min, angle_max: per-coordinate limits [rad], shape (2N,). Default: beta in
             [-pi/2, pi/2], gamma in [-pi, pi].
+        collision: what must clear the obstacles (SPEC §11): ``"body"`` (the default), the
+            tube of radius d around the whole backbone (every point of every arc; for the
+            disk-chain model the links through the joints, see :mod:`contiplan.backbone`);
+            ``"disks"``, the paper's eq. 8, only the disk centres.
     """
 
     segment_lengths: tuple[float, ...]
@@ -56,6 +62,7 @@ class Robot:
     disk_half_spacing: float | None = None
     angle_min: tuple[float, ...] | None = field(default=None)
     angle_max: tuple[float, ...] | None = field(default=None)
+    collision: Collision = "body"
 
     def __post_init__(self) -> None:
         lengths = _float_tuple("segment_lengths", self.segment_lengths)
@@ -72,6 +79,8 @@ class Robot:
         _check_positive("cable_radius", self.cable_radius, allow_zero=True)
         if self.model not in MODELS:
             raise InputError("model", self.model, f"must be one of {', '.join(MODELS)}")
+        if self.collision not in COLLISIONS:
+            raise InputError("collision", self.collision, f"must be one of {', '.join(COLLISIONS)}")
         if self.model == "disk-chain":
             if self.disk_half_spacing is None:
                 raise InputError("disk_half_spacing", None, "required by the disk-chain model")
@@ -240,7 +249,7 @@ def tip(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
 
 
 def motion_bound(robot: Robot, q_from: ArrayLike, q_to: ArrayLike) -> float:
-    """Upper bound [mm] on how far any point of the backbone moves on the straight
+    """Upper bound [mm] on how far any point of the body's axis moves on the straight
     joint-space motion from q_from to q_to (both shape (2N,)).
 
     With ``S_i`` the straight length from the base of segment i to the tip,
@@ -250,6 +259,10 @@ def motion_bound(robot: Robot, q_from: ArrayLike, q_to: ArrayLike) -> float:
     ``L_i |beta_i| / 2`` and turning the distal frame by ``2 |sin(beta_i / 2)|``. Along the
     motion ``|beta_i|`` is at most its larger end value, so the sum of these rates times the
     joint steps bounds every disk's displacement. Tests check it against finite differences.
+
+    The disk chain's body runs through its joints, each ``l`` along a disk's axis from the
+    disk; that axis turns at most 1 rad per rad of ``beta_i`` and ``|beta_i|`` per rad of
+    ``gamma_i``, so with ``collision = "body"`` the rates grow by ``l`` and ``|beta_i| l``.
     """
     a = robot.check_configuration(q_from)
     b = robot.check_configuration(q_to)
@@ -260,13 +273,17 @@ def motion_rates(robot: Robot, q_from: NDArray, q_to: NDArray) -> NDArray[np.flo
     """Per-coordinate displacement rates [mm/rad], shape (2N,), used by :func:`motion_bound`."""
     reach = np.cumsum(robot.straight_lengths[::-1])[::-1]  # S_i
     rate_beta = reach.copy()
+    rate_gamma = reach.copy()
     if robot.model == "disk-chain":
         assert robot.disk_half_spacing is not None
         rate_beta += 0.5 * math.pi * robot.disk_half_spacing
+        if robot.collision == "body":
+            rate_beta += robot.disk_half_spacing
+            rate_gamma += robot.disk_half_spacing
     beta_max = np.maximum(np.abs(q_from[0::2]), np.abs(q_to[0::2]))
     rates = np.empty(robot.dof)
     rates[0::2] = rate_beta
-    rates[1::2] = beta_max * reach
+    rates[1::2] = beta_max * rate_gamma
     return rates
 
 

@@ -7,6 +7,7 @@ A scenario is a TOML or JSON document with one structure::
     [start]      angles                       # [rad], 2N values
     [goal]       position, tolerance, angles  # [mm], [mm], optional hint [rad]
     [[obstacles]] center, radius              # [mm]
+    [safety]     margin                       # [mm] (optional)
     [potential]  k_a, k_r, d_att, d_0, attraction       (optional)
     [planner]    name, seed, planner options             (optional, kept as given)
     [tracking]   direction, step, steps, step_time       (optional)
@@ -49,7 +50,7 @@ from contiplan.errors import (
     join_path,
 )
 from contiplan.potential import PotentialField
-from contiplan.robot import MODELS, Robot, tip
+from contiplan.robot import COLLISIONS, MODELS, Robot, tip
 from contiplan.scene import Obstacle, Scene
 
 #: File suffixes a scenario can have, and so the formats :func:`save_scenario` writes.
@@ -128,6 +129,26 @@ class Tracking:
 
 
 @dataclass(frozen=True)
+class Safety:
+    """How far the robot keeps from the obstacles (SPEC §11).
+
+    Attributes:
+        margin: safety margin [mm], >= 0: every returned path and trajectory clears every
+            obstacle's ``D + d`` by at least this much (0: merely free).
+    """
+
+    margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        value = self.margin
+        if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
+            raise InputError("margin", value, "must be a number [mm]")
+        if not math.isfinite(float(value)) or value < 0:
+            raise InputError("margin", float(value), "must be a finite number >= 0 [mm]")
+        object.__setattr__(self, "margin", float(value))
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete planning scenario: robot, start, goal, obstacles and settings (SPEC §10).
 
@@ -146,6 +167,7 @@ class Scenario:
         physics: the ``[physics]`` table as given; ``{}`` when absent.
         source: the file path, or the built-in scenario's name, or ``"<dict>"``.
         description: an optional one-line description.
+        safety: the ``[safety]`` table (the safety margin).
     """
 
     name: str
@@ -159,6 +181,7 @@ class Scenario:
     physics: dict[str, Any]
     source: str
     description: str = ""
+    safety: Safety = Safety()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -168,6 +191,7 @@ class Scenario:
             ("goal", Goal),
             ("scene", Scene),
             ("field", PotentialField),
+            ("safety", Safety),
         ):
             if not isinstance(getattr(self, attr), kind):
                 raise InputError(attr, getattr(self, attr), f"must be a {kind.__name__}")
@@ -233,6 +257,7 @@ class _RobotTable(_Table):
     disk_half_spacing: Num | None = None
     angle_min: list[Num] | None = None
     angle_max: list[Num] | None = None
+    collision: Str = "body"
 
 
 class _StartTable(_Table):
@@ -266,6 +291,10 @@ class _PlannerTable(BaseModel):
     seed: Int | None = None
 
 
+class _SafetyTable(_Table):
+    margin: Num = 0.0
+
+
 class _TrackingTable(_Table):
     direction: list[Num]
     step: Num | None = None
@@ -286,6 +315,7 @@ class _ScenarioDocument(BaseModel):
     potential: _PotentialTable | None = None
     planner: _PlannerTable | None = None
     tracking: _TrackingTable | None = None
+    safety: _SafetyTable | None = None
     physics: dict[str, Any] | None = None
 
 
@@ -296,6 +326,7 @@ _TABLES: dict[str, type[BaseModel]] = {
     "obstacles": _ObstacleTable,
     "potential": _PotentialTable,
     "tracking": _TrackingTable,
+    "safety": _SafetyTable,
 }
 
 _PROBLEMS: dict[str, str] = {
@@ -409,6 +440,9 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
             raise InputError("planner.seed", doc.planner.seed, "must be >= 0")
         planner = copy.deepcopy(dict(data["planner"]))
     physics = copy.deepcopy(dict(doc.physics)) if doc.physics else {}
+    safety = Safety()
+    if doc.safety is not None:
+        safety = _within("safety", lambda: Safety(doc.safety.margin))  # type: ignore[union-attr]
     try:
         return Scenario(
             name=doc.name,
@@ -422,6 +456,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
             physics=physics,
             source=source,
             description=doc.description,
+            safety=safety,
         )
     except InputError as exc:
         if goal_angles_key != "goal.angles" and exc.field.startswith("goal.angles"):
@@ -444,6 +479,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         "body_radius": float(r.body_radius),
         "cable_radius": float(r.cable_radius),
         "model": r.model,
+        "collision": r.collision,
     }
     if r.disk_half_spacing is not None:
         robot["disk_half_spacing"] = float(r.disk_half_spacing)
@@ -474,6 +510,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
             "attraction": f.attraction,
         },
     )
+    if scenario.safety.margin:
+        out["safety"] = {"margin": scenario.safety.margin}
     if scenario.planner:
         out["planner"] = copy.deepcopy(scenario.planner)
     if scenario.tracking is not None:
@@ -649,6 +687,10 @@ def _build_robot(table: _RobotTable) -> Robot:
     """The Robot of a ``[robot]`` table; field names in errors are relative to the table."""
     if table.model not in MODELS:
         raise InputError("model", table.model, f"must be one of {', '.join(map(repr, MODELS))}")
+    if table.collision not in COLLISIONS:
+        raise InputError(
+            "collision", table.collision, f"must be one of {', '.join(map(repr, COLLISIONS))}"
+        )
     chain = table.model == "disk-chain"
     k, spacing = table.disks_per_segment, table.disk_half_spacing
     if chain:
@@ -683,6 +725,7 @@ def _build_robot(table: _RobotTable) -> Robot:
         disk_half_spacing=spacing,
         angle_min=None if table.angle_min is None else tuple(table.angle_min),
         angle_max=None if table.angle_max is None else tuple(table.angle_max),
+        collision=table.collision,  # type: ignore[arg-type]
     )
     if chain:
         # The disk-chain kinematics use 2*k*l as the straight length and would silently

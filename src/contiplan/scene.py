@@ -1,8 +1,10 @@
-"""Obstacles and the spacer-disk collision model (SPEC §4, paper eq. 8).
+"""Obstacles and the collision model (SPEC §4, §11; paper eq. 8).
 
-The body radius d is added to each obstacle and the disk centres are the control points: a
-configuration is free when every disk centre is farther than ``D + d`` from every obstacle
-centre. Clearance is ``min |p - Q| - (D + d)`` over disks and obstacles [mm]; > 0 is free.
+The body radius d is added to each obstacle. With ``robot.collision = "body"`` (the default)
+the whole backbone must stay farther than ``D + d`` from every obstacle centre (the tube of
+radius d around it clears the sphere); with ``"disks"`` only the disk centres (the paper's
+eq. 8). Clearance is ``min |p - Q| - (D + d)`` over those points and the obstacles [mm]; > 0 is
+free.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from contiplan.backbone import piece_distances
 from contiplan.errors import InputError
 from contiplan.robot import Robot, disk_centers, motion_bound
 
@@ -70,13 +73,21 @@ class Scene:
         gap = np.linalg.norm(p[..., :, None, :] - self.centers, axis=-1)
         return gap - (self.radii + robot.body_radius)
 
+    def distances(self, robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
+        """Gaps [mm] of the robot's collision model, shape (..., N*k, M): of each disk centre
+        (``"disks"``) or of each piece of the body axis between two disks (``"body"``), to
+        each obstacle's ``D + d``."""
+        if robot.collision == "disks":
+            return self.disk_distances(robot, q)
+        return piece_distances(robot, q, self.centers) - (self.radii + robot.body_radius)
+
     def clearance(self, robot: Robot, q: ArrayLike) -> NDArray[np.float64] | float:
         """Clearance [mm], shape (...,), for configurations q (..., 2N); +inf with no obstacle."""
         q = robot.check_configuration(q)
         if not self.obstacles:
             out = np.full(q.shape[:-1], np.inf)
         else:
-            out = self.disk_distances(robot, q).min(axis=(-2, -1))
+            out = self.distances(robot, q).min(axis=(-2, -1))
         return float(out) if out.ndim == 0 else out
 
     def is_free(self, robot: Robot, q: ArrayLike) -> NDArray[np.bool_] | bool:
@@ -89,7 +100,7 @@ class Scene:
     ) -> float:
         """Lowest clearance [mm] on the straight joint-space motion from q_from to q_to.
 
-        The motion is sampled so that no disk moves more than ``resolution`` [mm] between
+        The motion is sampled so that no point moves more than ``resolution`` [mm] between
         consecutive samples (see :func:`contiplan.robot.motion_bound`). Every configuration
         in between is within ``resolution / 2`` of a sample, so the true minimum is at least
         the returned value minus ``resolution / 2``.
@@ -102,8 +113,9 @@ class Scene:
         """True if the straight joint-space motion is provably collision-free.
 
         Certified, not merely sampled: every sample must have clearance above
-        ``resolution / 2``, and no configuration of the motion is farther than that (in disk
-        displacement) from a sample, so the clearance stays > 0 along the whole motion.
+        ``resolution / 2``, and no configuration of the motion is farther than that (in
+        displacement of the robot's points) from a sample, so the clearance stays > 0 along
+        the whole motion.
         """
         clear = self.motion_samples_clearance(robot, q_from, q_to, resolution)
         return bool(np.all(clear > resolution / 2))

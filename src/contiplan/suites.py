@@ -4,7 +4,8 @@ A suite scenario has N segments (from a given set), a free start and a free goal
 configuration; the goal position is the goal configuration's tip, and the configuration is
 kept as the ``goal.angles`` hint. Obstacles are spheres placed near the disks' path along the
 straight joint-space motion from start to goal, so that they get in the way of the obvious
-motion; every obstacle keeps the start and the goal configuration clear by ``margin``.
+motion; every obstacle keeps the start and the goal configuration's whole body (SPEC §11)
+clear by ``margin``.
 With ``verify`` each scenario is kept only once RRT-Connect, which owes nothing to the
 potential field, has found a certified path: the suite is then solvable by construction.
 """
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contiplan.backbone import piece_distances
 from contiplan.errors import ContiplanError, FileFormatError
 from contiplan.planners import get_planner
 from contiplan.problem import Problem
@@ -95,7 +97,7 @@ def _draw(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | No
     goal[1::2] = rng.uniform(-np.pi, np.pi, n)
     t = np.linspace(0.0, 1.0, 41)[:, None]
     sweep = disk_centers(robot, start + t * (goal - start)).reshape(-1, 3)
-    ends = np.concatenate([disk_centers(robot, start), disk_centers(robot, goal)])
+    ends = np.stack([start, goal])
     obstacles: list[Obstacle] = []
     wanted = int(rng.integers(spec.obstacles[0], spec.obstacles[1] + 1))
     for _ in range(20 * wanted):
@@ -108,7 +110,7 @@ def _draw(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | No
         offset *= rng.uniform(0.0, radius + spec.body_radius) / np.linalg.norm(offset)
         center = near + offset
         envelope = radius + spec.body_radius
-        if np.min(np.linalg.norm(ends - center, axis=1)) - envelope < spec.margin:
+        if piece_distances(robot, ends, center[None, :]).min() - envelope < spec.margin:
             continue
         obstacles.append(Obstacle(tuple(center.tolist()), radius))
     if len(obstacles) < spec.obstacles[0]:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from contiplan.kernels import evaluate, motion_check
+from contiplan.kernels import evaluate, motion_check, new_work
 from contiplan.planners.base import check_options, run_chunked
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
 
@@ -103,10 +103,10 @@ def plan(problem: Problem, options: TraverseOptions, rng: np.random.Generator) -
 def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol, res, bounds,
                    model, chunk):  # fmt: skip
     """Run up to ``chunk`` traversal iterations, resuming from ``state`` (see plan)."""
-    lengths, k, chain, half, centers, limits, target, gains = model
+    target = model[6]
     lower, upper = bounds
     dof = lower.shape[0]
-    scratch = np.empty((lengths.shape[0] * k, 3))
+    work = new_work(model[0], model[1])
     n, t, halved = state[0], state[1], state[3]
     q = path[n - 1].copy()
     u, rho = values[n - 1, 0], values[n - 1, 1]
@@ -127,13 +127,9 @@ def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol,
             for sign in (1.0, -1.0):
                 trial[:] = q
                 trial[j] = min(max(q[j] + sign * step, lower[j]), upper[j])
-                u_new, rho_new, clear = evaluate(
-                    trial, lengths, k, chain, centers, limits, target, gains, scratch
-                )
+                u_new, rho_new, clear = evaluate(trial, model, target, work)
                 if clear > 0.0 and u_new < best_u:
-                    free, _ = motion_check(
-                        q, trial, res, lengths, k, chain, half, centers, limits, scratch, True
-                    )
+                    free, _ = motion_check(q, trial, res, model, work, True)
                     if free:
                         best_u, best_rho = u_new, rho_new
                         best_q[:] = trial

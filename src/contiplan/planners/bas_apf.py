@@ -30,7 +30,7 @@ from typing import Literal
 import numba
 import numpy as np
 
-from contiplan.kernels import disk_centers_into, evaluate, motion_check
+from contiplan.kernels import disk_centers_into, evaluate, motion_check, new_work
 from contiplan.planners.base import check_options, run_chunked
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
 
@@ -151,19 +151,19 @@ def _bas_loop(rng, path, stamps, values, state, aim, params, bounds, model, chun
     ``aim`` is the point the attraction pulls the tip to: the goal, or during an escape a
     virtual goal (the tip of a random configuration).
     """
-    lengths, k, chain, half, centers, limits, target, gains = model
+    lengths, k, chain, target = model[0], model[1], model[2], model[6]
     lower, upper = bounds
     step0, a1, a2, tol = params[0], params[1], params[2], params[3]
     paper = params[5] > 0.5
     t_max, patience = int(params[6]), int(params[8])
     escape_steps, max_escapes, budget = int(params[9]), int(params[10]), int(params[11])
     dof = lower.shape[0]
-    scratch = np.empty((lengths.shape[0] * k, 3))
+    work = new_work(lengths, k)
     n, t, since, escapes, best, escaping = state[0], state[1], state[3], state[4], state[5], \
         state[6]  # fmt: skip
     q = path[n - 1].copy()
     rho = values[n - 1, 1]  # distance to the goal
-    u, gap = _potential_at(q, aim, params, model, path[0], scratch)  # gap: distance to aim
+    u, gap = _potential_at(q, aim, params, model, path[0], work)  # gap: distance to aim
     end = t + chunk
     while t < end:
         if rho <= tol:
@@ -175,22 +175,22 @@ def _bas_loop(rng, path, stamps, values, state, aim, params, bounds, model, chun
         t += 1
         lam = step0 * (math.exp(-a1 / gap) if paper else 1.0 - math.exp(-gap / a1))
         moved, u, gap = _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, path[0],
-                                  scratch)  # fmt: skip
+                                  work)  # fmt: skip
         if moved:
-            rho = gap if escaping == 0 else _distance_to(q, target, model, scratch)
+            rho = gap if escaping == 0 else _distance_to(q, target, model, work)
             n = _record(path, stamps, values, n, q, t, u, rho)
         if paper:
             if t == t_max and rho > tol and n > 1:
                 n -= 1  # the trap rule: back to the previous position
                 q[:] = path[n - 1]
                 rho = values[n - 1, 1]
-                u, gap = _potential_at(q, aim, params, model, path[0], scratch)
+                u, gap = _potential_at(q, aim, params, model, path[0], work)
             continue
         if escaping > 0:
             escaping -= 1
             if escaping == 0:  # the escape is over: back to the goal
                 aim[:] = target
-                u, gap = _potential_at(q, aim, params, model, path[0], scratch)
+                u, gap = _potential_at(q, aim, params, model, path[0], work)
                 since = 0
                 if rho < values[best, 1]:
                     best = n - 1
@@ -212,16 +212,17 @@ def _bas_loop(rng, path, stamps, values, state, aim, params, bounds, model, chun
             rho = values[best, 1]
         # escape: descend towards the tip of a random configuration for a while
         virtual = lower + (upper - lower) * rng.random(dof)
-        disk_centers_into(virtual, lengths, k, chain, scratch)
-        aim[:] = scratch[scratch.shape[0] - 1]
-        u, gap = _potential_at(q, aim, params, model, path[0], scratch)
+        disks = work[0]
+        disk_centers_into(virtual, lengths, k, chain, disks)
+        aim[:] = disks[disks.shape[0] - 1]
+        u, gap = _potential_at(q, aim, params, model, path[0], work)
         escaping = escape_steps
     state[0], state[1], state[3], state[4], state[5], state[6] = n, t, since, escapes, best, \
         escaping  # fmt: skip
 
 
 @numba.njit(cache=True, nogil=True)
-def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, scratch):
+def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, work):
     """One beetle step from q (updated in place) on the field pulling to ``aim``.
 
     Antennae at ``q +- lam b`` (eq. 13-15), a move of ``a2 lam`` towards the better one
@@ -233,8 +234,8 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, scrat
     dof = q.shape[0]
     b = _unit(rng, dof)
     left, right, trial = np.empty(dof), np.empty(dof), np.empty(dof)
-    raw_left, gap_left = _antenna(q, lam, b, aim, params, bounds, model, origin, scratch, left)
-    raw_right, gap_right = _antenna(q, -lam, b, aim, params, bounds, model, origin, scratch,
+    raw_left, gap_left = _antenna(q, lam, b, aim, params, bounds, model, origin, work, left)
+    raw_right, gap_right = _antenna(q, -lam, b, aim, params, bounds, model, origin, work,
                                     right)  # fmt: skip
     # eq. 15: an antenna in collision smells like q itself
     u_left = raw_left if math.isfinite(raw_left) else u
@@ -251,18 +252,8 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, scrat
             u_new, gap_new = (raw_left, gap_left) if toward_left else (raw_right, gap_right)
         else:
             _clipped_move(q, step, b, lower, upper, trial)
-            u_new, gap_new = _potential_at(trial, aim, params, model, origin, scratch)
-        if u_new < u and _motion_free(q, trial, res, model, scratch):
-            q[:] = trial
-            return True, u_new, gap_new
-        step *= 0.5
-    return False, u, gap
-    res = params[4]
-    step = a2 * lam * (1.0 if u_left < u_right else -1.0)
-    for _ in range(int(params[7]) + 1):
-        _clipped_move(q, step, b, lower, upper, trial)
-        u_new, gap_new = _potential_at(trial, aim, params, model, origin, scratch)
-        if u_new < u and _motion_free(q, trial, res, model, scratch):
+            u_new, gap_new = _potential_at(trial, aim, params, model, origin, work)
+        if u_new < u and _motion_free(q, trial, res, model, work):
             q[:] = trial
             return True, u_new, gap_new
         step *= 0.5
@@ -270,19 +261,18 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, scrat
 
 
 @numba.njit(cache=True, nogil=True)
-def _potential_at(q, aim, params, model, origin, scratch):
+def _potential_at(q, aim, params, model, origin, work):
     """(U of q pulled to ``aim``, with the posture term; distance of the tip to ``aim``)."""
-    lengths, k, chain, _, centers, limits, _, gains = model
-    u, gap, _ = evaluate(q, lengths, k, chain, centers, limits, aim, gains, scratch)
+    u, gap, _ = evaluate(q, model, aim, work)
     return u + _posture(q, origin, params[12]), gap
 
 
 @numba.njit(cache=True, nogil=True)
-def _distance_to(q, point, model, scratch):
+def _distance_to(q, point, model, work):
     """|tip(q) - point| [mm]."""
-    lengths, k, chain = model[0], model[1], model[2]
-    disk_centers_into(q, lengths, k, chain, scratch)
-    tip = scratch[scratch.shape[0] - 1]
+    disks = work[0]
+    disk_centers_into(q, model[0], model[1], model[2], disks)
+    tip = disks[disks.shape[0] - 1]
     return math.sqrt((tip[0] - point[0]) ** 2 + (tip[1] - point[1]) ** 2
                      + (tip[2] - point[2]) ** 2)  # fmt: skip
 
@@ -302,9 +292,8 @@ def _clipped_move(q, step, b, lower, upper, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _motion_free(qa, qb, res, model, scratch):
-    lengths, k, chain, half, centers, limits, _, _ = model
-    free, _ = motion_check(qa, qb, res, lengths, k, chain, half, centers, limits, scratch, True)
+def _motion_free(qa, qb, res, model, work):
+    free, _ = motion_check(qa, qb, res, model, work, True)
     return free
 
 
@@ -319,11 +308,11 @@ def _record(path, stamps, values, n, q, t, u, rho):
 
 
 @numba.njit(cache=True, nogil=True)
-def _antenna(q, lam, b, aim, params, bounds, model, origin, scratch, out):
+def _antenna(q, lam, b, aim, params, bounds, model, origin, work, out):
     """(U, tip distance to ``aim``) at the antenna ``out = Lambda(q + lam b)`` (eq. 13):
     U is +inf when the antenna collides (the caller applies eq. 15)."""
     _clipped_move(q, lam, b, bounds[0], bounds[1], out)
-    return _potential_at(out, aim, params, model, origin, scratch)
+    return _potential_at(out, aim, params, model, origin, work)
 
 
 @numba.njit(cache=True, nogil=True)

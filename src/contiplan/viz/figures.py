@@ -366,9 +366,9 @@ def smoothed_figure(
 def clearance_figure(scenario: Scenario, plans: Sequence[Record], samples: int = 800) -> Figure:
     """Clearance [mm] (SPEC §4) along each plan's smoothed trajectory vs time [s].
 
-    Solid: the clearance (min over disks and obstacles); for the first plan and more than one
-    obstacle, a thin line per obstacle too. The dotted line marks where the repulsion starts
-    (``|p - Q| = d_0``), the red one contact.
+    Solid: the clearance (min over the robot's body, or its disks, and the obstacles); for the
+    first plan and more than one obstacle, a thin line per obstacle too. The dotted line
+    marks where the repulsion starts (``|p - Q| = d_0``), the red one contact.
     """
     robot, scene = scenario.robot, scenario.scene
     with mpl.rc_context(STYLE):
@@ -382,7 +382,7 @@ def clearance_figure(scenario: Scenario, plans: Sequence[Record], samples: int =
             color = PLANNER_COLORS[j % len(PLANNER_COLORS)]
             trajectory = trajectory_of(record)
             t = trajectory.times(samples)
-            per_obstacle = scene.disk_distances(robot, trajectory.angles(t)).min(axis=-2)
+            per_obstacle = scene.distances(robot, trajectory.angles(t)).min(axis=-2)
             clearance = per_obstacle.min(axis=-1)
             name = planner_label(record["planner"])
             ax.plot(t, clearance, color=color, label=f"{name} (min {clearance.min():.2f} mm)")
