@@ -66,8 +66,18 @@ def test_a_wrong_answer_is_caught(monkeypatch):
 
     monkeypatch.setitem(PLANNERS, "bas-apf", type(spec)(spec.name, spec.summary, spec.options,
                                                         liar))  # fmt: skip
-    run = lib.run_one(lib.tasks(lib.load_suite("paper-single"), ["bas-apf"], 1)[0])
+    task = lib.tasks(lib.load_suite("paper-single"), ["bas-apf"], 1, dense_check=True)[0]
+    # the pipeline's own verification of the trajectory stops the lie from reaching the user
+    run = lib.run_one(task)
+    assert run["planner_reached"] is True and run["status"] == "failed"
+    assert "could not be verified" in run["reason"] and run["wrong_answer"] is False
+    # with that verification broken, the benchmark's re-checks catch it
+    import contiplan.pipeline
+
+    monkeypatch.setattr(contiplan.pipeline, "first_collision", lambda problem, trajectory: None)
+    run = lib.run_one(task)
     assert run["wrong_answer"] is True and run["verified"] is False
+    assert run["dense_trajectory_clearance_mm"] < 0
     stats = lib.summarise([run], ["bas-apf"])["bas-apf"]
     assert stats["wrong_answers"] == 1 and stats["success_rate"] == 0
 

@@ -269,16 +269,16 @@ def test_without_gravity_the_tip_follows_the_plan(robot, physics, bound, paper_m
     assert summary["start_error_mm"] < 1e-6  # straight and unloaded: nothing to sag
 
 
-def test_stiffer_cables_follow_the_plan_closer(paper_motion):
+@pytest.mark.parametrize("kp", [25.0, 100.0])
+def test_the_drive_allows_for_the_cables_stretch_at_any_stiffness(paper_motion, kp):
+    """At rest without gravity the cables' stretch (inversely proportional to their gain:
+    2.5 mm at the tip with 25 N/mm, 0.64 mm with 100, when the drive allowed for the
+    pretension alone) is
+    taken out by the drive's holding tensions, whatever the gain."""
     scenario = scenario_of(PAPER)
-    table = {"settle_time": 0.2, "hold_time": 0.5}
-    errors = [
-        simulate_trajectory(scenario, paper_motion, gravity=False,
-                            physics={**table, "cable_stiffness": kp}).summary()["final_error_mm"]
-        for kp in (25.0, 100.0)
-    ]  # fmt: skip
-    # at rest the error is the servos' stretch: about inversely proportional to their gain
-    assert 2.5 < errors[0] / errors[1] < 5.0
+    table = {"settle_time": 0.2, "hold_time": 0.5, "cable_stiffness": kp}
+    result = simulate_trajectory(scenario, paper_motion, gravity=False, physics=table)
+    assert result.summary()["final_error_mm"] < 0.02  # measured: 0.004 mm
 
 
 def test_gravity_bends_the_robot_off_the_plan(paper_motion):

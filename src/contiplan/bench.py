@@ -1,10 +1,12 @@
 """Benchmarks: every planner on every scenario and seed, verified, summarised, compared.
 
-A run is a pure function of (scenario, planner, seed): :func:`run_one` takes JSON-able input
-and returns a JSON-able record, so runs can go to local worker processes or to a Dask
-cluster and come back identical (timing fields aside). Every reached plan is re-verified
-here with the certified motion check and the tip error, independently of the planner's own
-bookkeeping; a reached plan that fails is counted as a *wrong answer*.
+A run is what a user gets from ``contiplan plan``: planning, smoothing and verification, and
+it counts as reached only when a verified trajectory comes out. It is a pure function of
+(scenario, planner, seed): :func:`run_one` takes JSON-able input and returns a JSON-able
+record, so runs can go to local worker processes or to a Dask cluster and come back
+identical (timing fields aside). Every reached plan is re-verified here with the certified
+motion check and the tip error, independently of the planner's own bookkeeping, and on
+request densely by :mod:`contiplan.audit`; a reached plan that fails is a *wrong answer*.
 """
 
 from __future__ import annotations
@@ -18,25 +20,31 @@ from typing import Any
 
 import numpy as np
 
+from contiplan import audit
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
-from contiplan.pipeline import joint_path_length, tip_path_length
+from contiplan.pipeline import (
+    joint_path_length,
+    plan_scenario,
+    tip_path_length,
+    trajectory_tip_path,
+)
 from contiplan.planners import get_planner
-from contiplan.problem import Problem
 from contiplan.scenario import Scenario, load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.suites import BUILTIN_SUITES, builtin_suite, read_jsonl
-from contiplan.trajectory import shortcut
 
 #: Fields of a run record that measure time and so differ between identical runs.
-TIMING_FIELDS = ("planning_time_s",)
+TIMING_FIELDS = ("planning_time_s", "smoothing_time_s", "total_time_s")
 
 
 @dataclass(frozen=True)
 class Task:
-    """One run to do: a scenario (as its dict), a planner name and a seed."""
+    """One run to do: a scenario (as its dict), a planner name and a seed; ``dense_check``
+    adds the independent dense re-check of :mod:`contiplan.audit`."""
 
     scenario: dict[str, Any]
     planner: str
     seed: int
+    dense_check: bool = False
 
 
 def load_suite(name: str | os.PathLike) -> list[Scenario]:
@@ -61,12 +69,14 @@ def load_suite(name: str | os.PathLike) -> list[Scenario]:
         ) from None
 
 
-def tasks(scenarios: Sequence[Scenario], planners: Sequence[str], seeds: int) -> list[Task]:
+def tasks(
+    scenarios: Sequence[Scenario], planners: Sequence[str], seeds: int, dense_check: bool = False
+) -> list[Task]:
     """Every scenario x planner x seed; seeds are 0..seeds-1."""
     for planner in planners:
         get_planner(planner)  # fail on a bad name before any work
     return [
-        Task(scenario_to_dict(s), planner, seed)
+        Task(scenario_to_dict(s), planner, seed, dense_check)
         for s in scenarios
         for planner in planners
         for seed in range(seeds)
@@ -74,40 +84,62 @@ def tasks(scenarios: Sequence[Scenario], planners: Sequence[str], seeds: int) ->
 
 
 def run_one(task: Task) -> dict[str, Any]:
-    """Plan one task and verify the result; a JSON-able record (see SPEC §10 ``runs``)."""
+    """Plan, smooth and verify one task as ``contiplan plan`` does; a JSON-able record (SPEC
+    §10 ``runs``). Reached means the user gets a verified trajectory to the goal; the
+    planner's own verdict is ``planner_reached``.
+
+    Every reached run is re-verified here, apart from the planner's bookkeeping: its waypoint
+    path with the certified motion check, the tip error, and (``dense_check``) the path and
+    the trajectory sampled densely by :mod:`contiplan.audit`. A reached run that fails any
+    of these is a *wrong answer*.
+    """
     scenario = scenario_from_dict(task.scenario, source=task.scenario.get("name", "<suite>"))
-    problem = Problem.from_scenario(scenario)
-    spec = get_planner(task.planner)
-    table = {k: v for k, v in scenario.planner.items() if k not in ("name", "seed")}
     try:
-        options = spec.make_options(table if scenario.planner.get("name") == task.planner
-                                    else {})  # fmt: skip
-        result = spec.plan(problem, options, np.random.default_rng(task.seed))
+        outcome = plan_scenario(scenario, task.planner, task.seed)
     except ContiplanError as exc:  # e.g. an optional back-end that is not installed
         return _record(scenario, task, status="failed", reason=str(exc), error=True)
-    reached = result.reached
-    verified = bool(problem.path_is_free(result.waypoints)) and (
-        problem.tip_error(result.waypoints[-1]) <= problem.tolerance
-    )
+    problem, result = outcome.problem, outcome.result
+    reached = outcome.reached
+    fields: dict[str, Any] = {}
+    if reached:
+        verified = bool(problem.path_is_free(result.waypoints)) and (
+            problem.tip_error(result.waypoints[-1]) <= problem.tolerance
+        )
+        if task.dense_check:
+            robot, scene = problem.robot, problem.scene
+            fields["dense_path_clearance_mm"] = audit.path_clearance(robot, scene,
+                                                                     result.waypoints)  # fmt: skip
+            fields["dense_trajectory_clearance_mm"] = audit.trajectory_clearance(
+                robot, scene, outcome.trajectory
+            )
+            floor = problem.margin
+            verified = verified and min(fields["dense_path_clearance_mm"],
+                                        fields["dense_trajectory_clearance_mm"]) > floor  # fmt: skip
+        fields.update(
+            tip_path_mm=trajectory_tip_path(problem, outcome.trajectory),
+            raw_tip_path_mm=tip_path_length(problem, result.waypoints),
+            joint_path_rad=joint_path_length(result.waypoints),
+            verified=verified,
+            wrong_answer=not verified,
+        )
+    reason = result.reason
+    if result.reached and not outcome.trajectory_clear:
+        reason = "the smoothed trajectory could not be verified collision-free"
     return _record(
         scenario,
         task,
         status="reached" if reached else "failed",
-        reason=result.reason,
+        reason=reason,
         outcome=str(result.status),
+        planner_reached=result.reached,
         planning_time_s=result.planning_time_s,
+        smoothing_time_s=outcome.smoothing_time_s,
+        total_time_s=outcome.total_time_s,
         iterations=result.iterations,
         tip_error_mm=result.tip_error_mm,
         min_clearance_mm=result.min_clearance_mm,
-        tip_path_mm=tip_path_length(problem, result.waypoints) if reached else None,
-        # the same post-processing for every planner: contiplan's certified shortcut
-        shortcut_tip_path_mm=tip_path_length(problem, shortcut(problem, result.waypoints))
-        if reached
-        else None,
-        joint_path_rad=joint_path_length(result.waypoints) if reached else None,
-        verified=verified if reached else None,
-        wrong_answer=reached and not verified,
         waypoints=result.waypoints.tolist(),
+        **fields,
     )
 
 
@@ -119,12 +151,15 @@ def _record(scenario: Scenario, task: Task, **fields: Any) -> dict[str, Any]:
         "status": "failed",
         "reason": "",
         "outcome": "",
+        "planner_reached": False,
         "planning_time_s": None,
+        "smoothing_time_s": None,
+        "total_time_s": None,
         "iterations": 0,
         "tip_error_mm": None,
         "min_clearance_mm": None,
         "tip_path_mm": None,
-        "shortcut_tip_path_mm": None,
+        "raw_tip_path_mm": None,
         "joint_path_rad": None,
         "verified": None,
         "wrong_answer": False,
@@ -198,32 +233,56 @@ def _run_dask(work: Sequence[Task], scheduler: Any,
 
 
 def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dict[str, dict]:
-    """Per planner: SPEC §10's summary fields, plus ratios against the first planner."""
+    """Per planner: SPEC §10's summary fields, plus ratios against the first planner.
+
+    Success and the times of SPEC §10 are those of the whole pipeline (``total_time_s``:
+    planning, smoothing, verification; a peer's IK and simplification are in its planning
+    time); the planner's own figures are extra columns. ``median_tip_path_mm`` is the tip's
+    path along the trajectory the user gets; ``median_raw_tip_path_mm`` along the planner's
+    waypoints.
+    """
     out: dict[str, dict] = {}
     for planner in planners:
         mine = [r for r in runs if r["planner"] == planner]
         reached = [r for r in mine if r["status"] == "reached" and not r["wrong_answer"]]
-        times = [r["planning_time_s"] for r in mine if r["planning_time_s"] is not None]
+        totals = [r["total_time_s"] for r in mine if r["total_time_s"] is not None]
+        planning = [r["planning_time_s"] for r in mine if r["planning_time_s"] is not None]
         out[planner] = {
             "success_rate": len(reached) / len(mine) if mine else 0.0,
-            "median_time_s": _median(times),
-            "p90_time_s": _percentile(times, 90),
+            "median_time_s": _median(totals),
+            "p90_time_s": _percentile(totals, 90),
             "median_tip_path_mm": _median([r["tip_path_mm"] for r in reached]),
-            "median_shortcut_tip_path_mm": _median([r["shortcut_tip_path_mm"] for r in reached]),
             "median_joint_path_rad": _median([r["joint_path_rad"] for r in reached]),
             "min_clearance_mm": min((r["min_clearance_mm"] for r in reached), default=None),
             "wrong_answers": sum(bool(r["wrong_answer"]) for r in mine),
             "runs": len(mine),
+            # extras
             "reached": len(reached),
             "errors": sum(bool(r["error"]) for r in mine),
-            "median_time_reached_s": _median([r["planning_time_s"] for r in reached]),
+            "planner_success_rate": sum(bool(r["planner_reached"]) for r in mine) / len(mine)
+            if mine
+            else 0.0,
+            "lost_after_planning": sum(
+                bool(r["planner_reached"]) and r["status"] != "reached" for r in mine
+            ),
+            "median_planning_time_s": _median(planning),
+            "p90_planning_time_s": _percentile(planning, 90),
+            "median_smoothing_time_s": _median([r["smoothing_time_s"] for r in mine]),
+            "median_raw_tip_path_mm": _median([r["raw_tip_path_mm"] for r in reached]),
+            "median_time_reached_s": _median([r["total_time_s"] for r in reached]),
         }
+        dense = [r for r in mine if "dense_trajectory_clearance_mm" in r]
+        if dense:
+            out[planner]["dense_min_clearance_mm"] = min(
+                min(r["dense_path_clearance_mm"], r["dense_trajectory_clearance_mm"])
+                for r in dense
+            )
     first = out[planners[0]] if planners else None
     for stats in out.values():
         stats["ratios_to_first"] = {
             key: _ratio(stats[key], first[key])
             for key in ("median_time_s", "p90_time_s", "median_tip_path_mm",
-                        "median_joint_path_rad", "success_rate")
+                        "median_joint_path_rad", "success_rate", "median_planning_time_s")
         }  # fmt: skip
     return out
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -53,6 +54,8 @@ class PlanOutcome:
         result: the planner's result.
         trajectory: the smoothed, verified trajectory along the result's waypoints.
         trajectory_clear: True when the trajectory was verified collision-free.
+        smoothing_time_s: wall time [s] of the shortcut, the smoothing and the trajectory's
+            verification (after ``result.planning_time_s``).
     """
 
     scenario: Scenario
@@ -63,6 +66,17 @@ class PlanOutcome:
     result: PlanResult
     trajectory: Trajectory
     trajectory_clear: bool
+    smoothing_time_s: float = 0.0
+
+    @property
+    def reached(self) -> bool:
+        """True when the user gets a verified trajectory to the goal."""
+        return self.result.reached and self.trajectory_clear
+
+    @property
+    def total_time_s(self) -> float:
+        """Planning, smoothing and verification together [s]."""
+        return self.result.planning_time_s + self.smoothing_time_s
 
 
 def plan_scenario(
@@ -97,9 +111,12 @@ def plan_scenario(
     options = spec.make_options(table, overrides or {})
     problem = Problem.from_scenario(scenario, margin=margin)
     result = spec.plan(problem, options, np.random.default_rng(seed))
+    started = time.perf_counter()
     trajectory = smooth(problem, result.waypoints, max_speed=MAX_JOINT_SPEED)
     clear = first_collision(problem, trajectory) is None
-    return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear)
+    smoothing = time.perf_counter() - started
+    return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear,
+                       smoothing)  # fmt: skip
 
 
 def track_scenario(outcome: PlanOutcome, bound: float = 0.2) -> TrackingResult | None:
@@ -130,7 +147,7 @@ def track_scenario(outcome: PlanOutcome, bound: float = 0.2) -> TrackingResult |
 def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict[str, Any]:
     """The JSON object of ``contiplan plan --json`` (SPEC §10), with extra keys."""
     result, problem = outcome.result, outcome.problem
-    reached = result.reached and outcome.trajectory_clear
+    reached = outcome.reached
     reason = result.reason
     if result.reached and not outcome.trajectory_clear:
         reason = "the smoothed trajectory could not be verified collision-free"
@@ -149,9 +166,12 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
         "trajectory": sample(problem, trajectory, samples),
         # extras
         "outcome": str(result.status),
+        "smoothing_time_s": outcome.smoothing_time_s,
+        "total_time_s": outcome.total_time_s,
         "scenario": scenario_to_dict(outcome.scenario),
         "options": dataclasses.asdict(outcome.options),
         "tip_path_mm": tip_path_length(problem, result.waypoints),
+        "trajectory_tip_path_mm": trajectory_tip_path(problem, trajectory),
         "joint_path_rad": joint_path_length(result.waypoints),
         "resolution_mm": problem.resolution,
         "collision": problem.robot.collision,
@@ -207,6 +227,15 @@ def tip_path_length(problem: Problem, waypoints: NDArray[np.float64], step: floa
         pieces.append(a + np.linspace(0.0, 1.0, count + 1)[:-1, None] * (b - a))
     pieces.append(path[-1:])
     tips = tip(problem.robot, np.concatenate(pieces))
+    return float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum())
+
+
+def trajectory_tip_path(problem: Problem, trajectory: Trajectory, step: float = 0.01) -> float:
+    """Length [mm] of the tip's path along a timed trajectory, sampled so that no joint
+    moves more than about ``step`` [rad] between samples."""
+    speed = float(np.abs(trajectory.velocity(trajectory.times(200))).max())
+    samples = int(np.clip(np.ceil(speed * trajectory.duration / step), 2, 20_000))
+    tips = tip(problem.robot, trajectory.angles(trajectory.times(samples + 1)))
     return float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum())
 
 

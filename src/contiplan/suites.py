@@ -2,10 +2,10 @@
 
 A suite scenario has N segments (from a given set), a free start and a free goal
 configuration; the goal position is the goal configuration's tip, and the configuration is
-kept as the ``goal.angles`` hint. Obstacles are spheres placed near the disks' path along the
-straight joint-space motion from start to goal, so that they get in the way of the obvious
-motion; every obstacle keeps the start and the goal configuration's whole body (SPEC §11)
-clear by ``margin``.
+kept as the ``goal.angles`` hint. Obstacles are spheres placed across the body's sweep along
+the straight joint-space motion from start to goal, so that they get in the way of the
+obvious motion, and (``near_goal``) beside the goal configuration's body; every obstacle
+keeps the start and the goal configuration's whole body (SPEC §11) clear by ``margin``.
 With ``verify`` each scenario is kept only once RRT-Connect, which owes nothing to the
 potential field, has found a certified path: the suite is then solvable by construction.
 """
@@ -16,14 +16,15 @@ import json
 import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from importlib import resources
 
 import numpy as np
 
-from contiplan.backbone import piece_distances
+from contiplan.backbone import backbone_samples, piece_distances
 from contiplan.errors import ContiplanError, FileFormatError
 from contiplan.planners import get_planner
 from contiplan.problem import Problem
-from contiplan.robot import Robot, disk_centers, tip
+from contiplan.robot import Robot, tip
 from contiplan.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from contiplan.scene import Obstacle
 
@@ -43,6 +44,11 @@ class SuiteSpec:
         margin: clearance [mm] kept at the start and goal configurations.
         tolerance: goal tolerance [mm].
         verify: keep only scenarios RRT-Connect solves.
+        near_goal: fraction of the obstacles placed beside the goal configuration's body
+            (their surface between ``margin`` and ``margin + d`` from it) rather than across
+            the straight joint-space motion.
+        verify_iterations: RRT-Connect's iteration budget for ``verify`` (an iteration
+            budget, not a time limit, so that a suite is the same on any machine).
     """
 
     segments: tuple[int, ...] = (2, 3)
@@ -56,15 +62,35 @@ class SuiteSpec:
     margin: float = 3.0
     tolerance: float = 0.5
     verify: bool = True
+    near_goal: float = 0.0
+    verify_iterations: int = 5000
 
 
-#: Built-in suites by name: (spec, count, seed).
+#: Built-in suites by name: (spec, count, seed). The generator's seed is part of the
+#: definition: the same name is the same scenarios everywhere.
 BUILTIN_SUITES: dict[str, tuple[SuiteSpec, int, int]] = {
     "random-100": (SuiteSpec(), 100, 0),
     "random-200": (SuiteSpec(), 200, 1),
     "random-2seg": (SuiteSpec(segments=(2,)), 100, 2),
     "random-3seg": (SuiteSpec(segments=(3,)), 100, 3),
+    # clutter across the straight motion and beside the goal, 2-4 segments
+    "cluttered-200": (
+        SuiteSpec(segments=(2, 3, 4), obstacles=(5, 12), near_goal=0.3,
+                  verify_iterations=20000),
+        200,
+        21,
+    ),  # fmt: skip
+    # long robots in clutter
+    "long-100": (
+        SuiteSpec(segments=(5, 6), obstacles=(10, 20), verify_iterations=20000),
+        100,
+        22,
+    ),
 }
+
+#: Built-in suites shipped as files (``contiplan/data/suites/NAME.jsonl``, written by
+#: :func:`generate` from their definition above): their verification takes minutes.
+SHIPPED = ("cluttered-200", "long-100")
 
 
 def generate(spec: SuiteSpec, count: int, seed: int) -> list[Scenario]:
@@ -79,7 +105,7 @@ def _scenarios(spec: SuiteSpec, count: int, seed: int) -> Iterator[Scenario]:
         scenario = _draw(spec, rng, f"suite-{seed}-{made:04d}")
         if scenario is None:
             continue
-        if spec.verify and not _solvable(scenario, rng):
+        if spec.verify and not _solvable(scenario, spec, rng):
             continue
         made += 1
         yield scenario
@@ -96,7 +122,8 @@ def _draw(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | No
     goal[0::2] = rng.uniform(0.3, spec.max_bend, n) * rng.choice([-1, 1], n)
     goal[1::2] = rng.uniform(-np.pi, np.pi, n)
     t = np.linspace(0.0, 1.0, 41)[:, None]
-    sweep = disk_centers(robot, start + t * (goal - start)).reshape(-1, 3)
+    sweep = backbone_samples(robot, start + t * (goal - start), 2).reshape(-1, 3)
+    beside_goal = backbone_samples(robot, goal, 2)
     ends = np.stack([start, goal])
     obstacles: list[Obstacle] = []
     wanted = int(rng.integers(spec.obstacles[0], spec.obstacles[1] + 1))
@@ -104,12 +131,18 @@ def _draw(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | No
         if len(obstacles) == wanted:
             break
         radius = float(rng.uniform(*spec.obstacle_radius))
-        near = sweep[rng.integers(len(sweep))]
-        # up to one envelope radius off the swept disk centres: in the way, or close to it
-        offset = rng.normal(size=3)
-        offset *= rng.uniform(0.0, radius + spec.body_radius) / np.linalg.norm(offset)
-        center = near + offset
         envelope = radius + spec.body_radius
+        offset = rng.normal(size=3)
+        offset /= np.linalg.norm(offset)
+        if rng.random() < spec.near_goal:
+            # beside the goal's body: its surface within a body radius beyond the margin
+            near = beside_goal[rng.integers(len(beside_goal))]
+            offset *= envelope + spec.margin + rng.uniform(0.0, spec.body_radius)
+        else:
+            # up to one envelope radius off the swept body: in the way, or close to it
+            near = sweep[rng.integers(len(sweep))]
+            offset *= rng.uniform(0.0, envelope)
+        center = near + offset
         if piece_distances(robot, ends, center[None, :]).min() - envelope < spec.margin:
             continue
         obstacles.append(Obstacle(tuple(center.tolist()), radius))
@@ -138,16 +171,27 @@ def _draw(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | No
     return scenario_from_dict(data, source=name)
 
 
-def _solvable(scenario: Scenario, rng: np.random.Generator) -> bool:
-    spec = get_planner("rrt-connect")
-    options = spec.make_options({"max_iterations": 5000, "time_limit": 5.0})
-    return spec.plan(Problem.from_scenario(scenario), options, rng).reached
+def _solvable(scenario: Scenario, spec: SuiteSpec, rng: np.random.Generator) -> bool:
+    planner = get_planner("rrt-connect")
+    options = planner.make_options({"max_iterations": spec.verify_iterations,
+                                    "time_limit": 600.0})  # fmt: skip
+    return planner.plan(Problem.from_scenario(scenario), options, rng).reached
 
 
 def builtin_suite(name: str) -> list[Scenario]:
-    """A built-in suite by name (see BUILTIN_SUITES)."""
-    spec, count, seed = BUILTIN_SUITES[name]
-    return generate(spec, count, seed)
+    """A built-in suite by name (see BUILTIN_SUITES): read from its shipped file, or drawn."""
+    if name in SHIPPED:
+        resource = resources.files("contiplan").joinpath("data", "suites", f"{name}.jsonl")
+        with resources.as_file(resource) as path:
+            return read_jsonl(path)
+    return draw_builtin(name)
+
+
+def draw_builtin(name: str, count: int | None = None) -> list[Scenario]:
+    """The first ``count`` scenarios (default all) of a built-in suite, drawn from its
+    definition: how the shipped files are made, and how a test checks them."""
+    spec, total, seed = BUILTIN_SUITES[name]
+    return generate(spec, total if count is None else min(count, total), seed)
 
 
 def write_jsonl(scenarios: Iterable[Scenario], path: str | os.PathLike) -> None:

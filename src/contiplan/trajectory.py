@@ -5,7 +5,8 @@ quintic spline in time through what is left (C4, at rest at both ends: velocity 
 acceleration zero) and verifies it against the obstacles along its whole length. Where the
 spline strays into an obstacle it is refitted through more points of the certified straight
 edges; if that never clears, the trajectory falls back to rest-to-rest quintic blends along
-those edges, which are free by construction. ``track`` follows the scenario's straight
+those edges, whose image is the certified polyline itself, so a certified path always comes
+back as a verified trajectory. ``track`` follows the scenario's straight
 line with the tip (paper eq. 21).
 """
 
@@ -136,15 +137,17 @@ def smooth(
     original = _dedupe(np.atleast_2d(np.asarray(path, dtype=float)))
     if len(original) == 1:
         return _still(original[0])
-    points = shortcut(problem, original) if shortcut_first else original
+    certified = shortcut(problem, original) if shortcut_first else original
+    points = certified
     for _ in range(MAX_REFITS):
         trajectory = _fit_spline(points, max_speed)
         bad = first_collision(problem, trajectory)
         if bad is None:
             return trajectory
         points = _densify(points, trajectory, bad)
-    # points still lie on the certified straight edges, so blends along them are free
-    return _fit_blend(points, max_speed)
+    # Blends through the certified waypoints move along exactly the edges that were
+    # certified (by the planner or the shortcut), so their check repeats those and passes.
+    return _fit_blend(certified, max_speed)
 
 
 def first_collision(
@@ -152,13 +155,18 @@ def first_collision(
 ) -> float | None:
     """The first time [s] where the trajectory is not certified free, or None.
 
-    The trajectory is cut into short pieces; each piece's straight chord is checked with the
+    Rest-to-rest blends move along the straight edges between their knots and nowhere else,
+    so their image is the polyline: each edge gets the certified motion check as it is.
+
+    A spline is cut into short pieces; each piece's straight chord is checked with the
     certified motion check, with the margin widened by how far the curve can stray from the
-    chord: ``h^2/8 max|q''|`` per joint, turned into disk displacement by the motion rates.
-    ``max|q''|`` is taken from the samples at both ends and the middle of each piece, with
-    a safety factor 1.5 (the pieces are short against the curve's bends), and never below
-    twice the curve's measured distance from the chord at the middle.
+    chord: ``h^2/8 max|q''|`` per joint, turned into displacement of the robot's points by
+    the motion rates. ``max|q''|`` is taken from the samples at both ends and the middle of
+    each piece, with a safety factor 1.5 (the pieces are short against the curve's bends),
+    and never below twice the curve's measured distance from the chord at the middle.
     """
+    if trajectory.method == "quintic-blend":
+        return _first_edge_collision(problem, trajectory)
     n = max(2, samples_per_knot * (len(trajectory.knots) - 1) + 1)
     t = np.linspace(0.0, trajectory.duration, n)
     q = trajectory.angles(t)
@@ -180,6 +188,17 @@ def first_collision(
         if not free:
             return float(t[s])
     return None
+
+
+def _first_edge_collision(problem: Problem, trajectory: Trajectory) -> float | None:
+    """The start time [s] of the first edge of a blend trajectory that is not certified free
+    (or outside the limits, which are convex: the ends decide), or None."""
+    points = trajectory.points
+    inside = np.all((points >= problem.lower) & (points <= problem.upper), axis=1)
+    for i in range(len(points) - 1):
+        if not (inside[i] and inside[i + 1] and problem.motion_is_free(points[i], points[i + 1])):
+            return float(trajectory.knots[i])
+    return None if inside[-1] else float(trajectory.knots[-1])
 
 
 def sample(problem: Problem, trajectory: Trajectory, samples: int = 201) -> dict[str, list]:
@@ -258,10 +277,19 @@ def rebuild(knots: ArrayLike, points: ArrayLike, method: str) -> Trajectory:
     return Trajectory(knots, points, spline, "quintic-spline")
 
 
+#: Fastest joint acceleration [rad/s^2] of the rest-to-rest blends (the splines at 0.2 rad/s
+#: stay below about 0.5 rad/s^2 on the paper's scenarios): without it a short edge would be
+#: a jerk that a real robot, or the physics model, cannot follow.
+MAX_BLEND_ACCEL = 0.5
+
+
 def _fit_blend(points: NDArray[np.float64], max_speed: float) -> Trajectory:
-    # a rest-to-rest quintic peaks at 15/8 of the mean speed
+    # a rest-to-rest quintic over a step D in time h peaks at 15/8 D/h in speed and at
+    # 10/sqrt(3) D/h^2 in acceleration
     steps = np.abs(np.diff(points, axis=0)).max(axis=1)
-    durations = np.maximum(steps * 15 / 8 / max_speed, 1e-9)
+    durations = np.maximum(steps * 15 / 8 / max_speed,
+                           np.sqrt(10 / math.sqrt(3) * steps / MAX_BLEND_ACCEL))  # fmt: skip
+    durations = np.maximum(durations, 1e-9)
     knots = np.concatenate([[0.0], np.cumsum(durations)])
     return Trajectory(knots, points, _Blend(knots, points), "quintic-blend")
 

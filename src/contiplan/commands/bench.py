@@ -43,24 +43,32 @@ def _range(flag: str, text: str) -> tuple[int, int]:
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the draw.")
 @click.option("--segments", default="2,3", show_default=True, help="Segment counts N to draw.")
 @click.option("--obstacles", default="1-5", show_default=True, help="Obstacles per scenario.")
+@click.option("--builtin", "builtin", default=None, metavar="NAME",
+              help="Draw a built-in suite from its definition instead (cluttered-200, ...).")
 @click.option("--out", type=click.Path(dir_okay=False), required=True,
               help="The JSON-lines file to write.")  # fmt: skip
-def suite(count: int, seed: int, segments: str, obstacles: str, out: str) -> None:
+def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | None,
+          out: str) -> None:  # fmt: skip
     """Write a suite of random solvable scenarios, one SPEC §10 scenario a line.
 
-    Obstacles are placed near the disks' path along the straight joint-space motion from
+    Obstacles are placed across the body's sweep along the straight joint-space motion from
     start to goal; the goal configuration is kept as `goal.angles`; every scenario is kept
     only once RRT-Connect has solved it.
     """
-    from contiplan.suites import SuiteSpec, generate, write_jsonl
+    from contiplan.suites import BUILTIN_SUITES, SuiteSpec, draw_builtin, generate, write_jsonl
 
     if count < 1:
         raise InputError("--n", count, "must be >= 1")
     if seed < 0:
         raise InputError("--seed", seed, "must be >= 0")
-    spec = SuiteSpec(segments=_int_list("--segments", segments),
-                     obstacles=_range("--obstacles", obstacles))  # fmt: skip
-    scenarios = generate(spec, count, seed)
+    if builtin is not None:
+        if builtin not in BUILTIN_SUITES:
+            raise InputError("--builtin", builtin, f"unknown suite ({', '.join(BUILTIN_SUITES)})")
+        scenarios = draw_builtin(builtin)
+    else:
+        spec = SuiteSpec(segments=_int_list("--segments", segments),
+                         obstacles=_range("--obstacles", obstacles))  # fmt: skip
+        scenarios = generate(spec, count, seed)
     _atomic_write(Path(out), lambda path: write_jsonl(scenarios, path))
     click.echo(f"wrote {len(scenarios)} scenarios to {out}", err=True)
 
@@ -75,6 +83,9 @@ def suite(count: int, seed: int, segments: str, obstacles: str, out: str) -> Non
               help="Local worker processes [default: the number of cores].")  # fmt: skip
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run on a Dask cluster at this scheduler address instead.")  # fmt: skip
+@click.option("--dense-check", is_flag=True,
+              help="Also re-check every reached path and trajectory by sampling the body "
+                   "densely (numpy, independent of the planners' collision code).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
 @click.option(
     "--out",
@@ -83,11 +94,14 @@ def suite(count: int, seed: int, segments: str, obstacles: str, out: str) -> Non
     help="Write bench.json, runs.csv and box plots (PNG, SVG) into this folder.",
 )
 def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
-          scheduler: str | None, as_json: bool, out: str | None) -> None:  # fmt: skip
+          scheduler: str | None, dense_check: bool, as_json: bool,
+          out: str | None) -> None:  # fmt: skip
     """Run every planner on every scenario of SUITE and seed; verify and compare.
 
-    SUITE is a JSON-lines file, a built-in suite (random-100, random-200, ...) or a single
-    scenario. Every reached plan is re-verified with the certified motion check.
+    Each run is the whole pipeline a user gets (plan, smooth, verify): success is a
+    verified trajectory, and times are totals (planning alone in extra columns). SUITE is a
+    JSON-lines file, a built-in suite (random-100, random-200, cluttered-200, long-100, ...)
+    or a single scenario. Every reached plan is re-verified with the certified motion check.
     """
     from contiplan import bench as lib
 
@@ -99,7 +113,7 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
     if workers is not None and workers < 1:
         raise InputError("--workers", workers, "must be >= 1")
     scenarios = lib.load_suite(suite_name)
-    work = lib.tasks(scenarios, names, seeds)
+    work = lib.tasks(scenarios, names, seeds, dense_check)
     runs = _with_progress(work, lambda report: lib.run_tasks(
         work, workers or os.cpu_count() or 1, scheduler, report))  # fmt: skip
     record = lib.bench_record(runs, names, suite_name, seeds)
@@ -132,8 +146,8 @@ def _print_table(record: dict[str, Any], names: list[str]) -> None:
     from rich.table import Table
 
     table = Table(title=f"{record['suite']}: {record['seeds']} seed(s) per scenario")
-    columns = ("planner", "success", "median time", "p90 time", "tip path", "joint path",
-               "min clearance", "wrong", "time ratio")  # fmt: skip
+    columns = ("planner", "success", "median total", "p90 total", "median planning",
+               "lost after planning", "tip path", "min clearance", "wrong", "time ratio")  # fmt: skip
     for column in columns:
         table.add_column(column, justify="right")
     for name in names:
@@ -141,8 +155,8 @@ def _print_table(record: dict[str, Any], names: list[str]) -> None:
         table.add_row(
             name,
             f"{s['reached']}/{s['runs']} ({100 * s['success_rate']:.1f}%)",
-            _ms(s["median_time_s"]), _ms(s["p90_time_s"]),
-            _fmt(s["median_tip_path_mm"], "mm"), _fmt(s["median_joint_path_rad"], "rad"),
+            _ms(s["median_time_s"]), _ms(s["p90_time_s"]), _ms(s["median_planning_time_s"]),
+            str(s["lost_after_planning"]), _fmt(s["median_tip_path_mm"], "mm"),
             _fmt(s["min_clearance_mm"], "mm"), str(s["wrong_answers"]),
             _fmt(s["ratios_to_first"]["median_time_s"], "x"),
         )  # fmt: skip

@@ -252,24 +252,16 @@ def step_growth(model: RobotModel, timestep: float, q: ArrayLike | None = None) 
     nv = m.nv
     eye = np.eye(nv)
     inertia = np.empty((nv, nv))
-    jac = np.empty((m.ntendon, nv))
     column = np.empty(nv)
     for i in range(nv):
         mujoco.mj_mulM(m, data, column, eye[i])
         inertia[:, i] = column
-        data.qvel[:] = eye[i]
-        mujoco.mj_forward(m, data)  # tendon velocities J e_i: the tendon Jacobian's column
-        jac[:, i] = data.ten_velocity
     o = model.options
-    jac = jac[model.tendons]
+    jac = tendon_jacobian(model, data)
     dof_joint = m.dof_jntid
     stiffness = np.diag(m.jnt_stiffness[dof_joint]) + (o.cable_stiffness / M) * jac.T @ jac
     damping = np.diag(m.dof_damping) + (o.cable_damping / M) * jac.T @ jac
-    ties = np.zeros((m.neq, nv))
-    for e in range(m.neq):
-        ties[e, m.jnt_dofadr[m.eq_obj1id[e]]] = 1.0
-        ties[e, m.jnt_dofadr[m.eq_obj2id[e]]] = -1.0
-    basis = null_space(ties) if m.neq else eye
+    basis = free_basis(model)
     mass, k, d = (basis.T @ a @ basis for a in (inertia, stiffness, damping))
     n, h = len(mass), timestep
     accel = np.linalg.solve(mass + h * d, np.hstack([-k, -d]))  # (n, 2n): on [x, v]
@@ -277,6 +269,28 @@ def step_growth(model: RobotModel, timestep: float, q: ArrayLike | None = None) 
     step[n:] = np.eye(2 * n)[n:] + h * accel
     step[:n] = np.eye(2 * n)[:n] + h * step[n:]
     return float(np.abs(np.linalg.eigvals(step)).max())
+
+
+def tendon_jacobian(model: RobotModel, data: Any) -> NDArray[np.float64]:
+    """d(cable length)/d(joint velocity) at data's pose, shape (4N, nv) [m/rad], SPEC §9
+    order: MuJoCo's sparse tendon Jacobian (recomputed for the pose), made dense."""
+    mujoco = require_mujoco()
+    m = model.model
+    mujoco.mj_fwdPosition(m, data)
+    dense = np.zeros((m.ntendon, m.nv))
+    mujoco.mju_sparse2dense(dense, data.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
+    return dense[model.tendons]
+
+
+def free_basis(model: RobotModel) -> NDArray[np.float64]:
+    """Orthonormal basis of the joint motions the cv joints' ties allow, shape (nv, nv -
+    neq): the tied hinge pairs turn together (see :func:`mjcf`)."""
+    m = model.model
+    ties = np.zeros((m.neq, m.nv))
+    for e in range(m.neq):
+        ties[e, m.jnt_dofadr[m.eq_obj1id[e]]] = 1.0
+        ties[e, m.jnt_dofadr[m.eq_obj2id[e]]] = -1.0
+    return null_space(ties) if m.neq else np.eye(m.nv)
 
 
 def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:

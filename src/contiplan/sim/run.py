@@ -4,8 +4,9 @@
 (SPEC §3) with :func:`contiplan.export.command_trajectory`: the commands ``contiplan
 export`` and ``contiplan stream`` send to a real controller (resampled, and slowed down
 uniformly when cable speed or acceleration limits are given). ``simulate`` drives the model
-of :mod:`contiplan.sim.model` with them (each held until the next, like a motor
-controller's setpoints), records the robot at every command update and every
+of :mod:`contiplan.sim.model` with them (each the setpoint for its own time, ramped to over
+the period before it, like a motor controller's streamed setpoints; the drive allows for the
+cables' stretch, :mod:`contiplan.sim.statics`), records the robot at every command update and every
 robot-obstacle contact at every physics step, and compares the executed tip with the
 planned one (the paper's Figs. 16-17).
 """
@@ -27,6 +28,7 @@ from contiplan.scenario import Scenario
 from contiplan.sim.geometry import body_clearance, body_polyline
 from contiplan.sim.model import M, RobotModel, build_model, require_mujoco
 from contiplan.sim.options import PhysicsOptions
+from contiplan.sim.statics import drive_targets
 from contiplan.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -267,8 +269,10 @@ def simulate(
     """Execute cable commands on the scenario's simulated robot.
 
     The robot starts at rest in the first command's planned configuration, holds the first
-    command for ``settle_time``, runs the commands (each held until the next; they must be
-    evenly spaced at ``options.control_rate``), then holds the last for ``hold_time``.
+    command for ``settle_time``, runs the commands (evenly spaced at
+    ``options.control_rate``; each is the setpoint for its own time, which the drive ramps
+    to linearly over the period before, as a controller does that receives its commands a
+    period ahead), then holds the last for ``hold_time``.
 
     Args:
         scenario: the scenario (robot, obstacles, ``[physics]`` table).
@@ -298,7 +302,7 @@ def simulate(
     total = settle + n_cmd + hold
     index = np.clip(np.arange(total) - settle, 0, n_cmd - 1)  # command held at each tick
     t = (np.arange(total) - settle) * period
-    targets = model.commanded_lengths(commands.changes) * M  # mm -> m
+    targets = drive_targets(model, commands.changes, commands.angles) * M  # mm -> m
     data.ctrl[model.actuators] = targets[0]
     mujoco.mj_forward(m, data)  # the first sample's tensions are the first command's
 
@@ -321,9 +325,12 @@ def simulate(
         body[tick] = model.body_polyline(data)
         lengths[tick] = model.cable_lengths(data)
         tensions[tick] = model.tensions(data)
-        data.ctrl[model.actuators] = targets[index[tick]]
+        # the drive ramps to the next command over the period, so that each command's
+        # setpoint is reached at its own time (it is sent one period ahead)
+        here, ahead = targets[index[tick]], targets[index[min(tick + 1, total - 1)]]
         touching = False
         for step in range(1, sub + 1):
+            data.ctrl[model.actuators] = here + (ahead - here) * (step / sub)
             mujoco.mj_step(m, data)
             steps += 1
             if not data.ncon:

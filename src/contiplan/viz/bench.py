@@ -9,15 +9,16 @@ from matplotlib.figure import Figure
 
 
 def box_plots(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> Figure:
-    """Planning time [ms] (all runs, log scale) and tip path length [mm] (reached runs)."""
+    """Total time [ms] of plan + smooth + verify (all runs, log scale) and the tip path
+    length [mm] of the trajectory (reached runs)."""
     figure = Figure(figsize=(11, 4.8), layout="constrained")
     time_axis, path_axis = figure.subplots(1, 2)
-    times = [[r["planning_time_s"] * 1e3 for r in runs
-              if r["planner"] == p and r["planning_time_s"]] for p in planners]  # fmt: skip
+    times = [[r["total_time_s"] * 1e3 for r in runs
+              if r["planner"] == p and r["total_time_s"]] for p in planners]  # fmt: skip
     paths = [[r["tip_path_mm"] for r in runs
               if r["planner"] == p and r["status"] == "reached" and r["tip_path_mm"]]
              for p in planners]  # fmt: skip
-    panels = ((time_axis, times, "planning time [ms]"),
+    panels = ((time_axis, times, "plan + smooth + verify [ms]"),
               (path_axis, paths, "tip path length [mm], reached runs"))  # fmt: skip
     for axis, data, label in panels:
         shown = [d if d else [float("nan")] for d in data]

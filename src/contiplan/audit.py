@@ -1,0 +1,77 @@
+"""Independent re-checks of results: the body sampled densely, with numpy forward kinematics.
+
+Nothing here shares code with the planners' collision model: no compiled kernel, no closed
+form, no motion bound. A trajectory is sampled in time so that no joint moves more than
+``joint_step`` [rad] between samples; at each sample the backbone is sampled along every
+piece (:func:`contiplan.backbone.backbone_samples`, forward kinematics only) and every
+point's distance to every obstacle is taken. What it finds is evidence, not proof (a dense
+grid has blind spots between its points); the certified check is the proof, and this is the
+second opinion that a benchmark or a test quotes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from contiplan.backbone import backbone_samples
+from contiplan.robot import Robot, disk_centers
+from contiplan.scene import Scene
+
+#: Largest joint step [rad] between two re-checked configurations.
+JOINT_STEP = 0.002
+#: Points per piece (disk to disk) of the sampled backbone.
+PER_PIECE = 8
+#: Configurations per vectorised chunk (bounds the memory of a long trajectory).
+CHUNK = 1000
+
+
+def sampled_clearance(robot: Robot, scene: Scene, q: ArrayLike) -> NDArray[np.float64]:
+    """Clearance [mm], shape (n,), of configurations q (n, 2N) from sampled points: the disk
+    centres (``collision = "disks"``) or points along the whole backbone (``"body"``)."""
+    q = np.atleast_2d(robot.check_configuration(q))
+    out = np.full(len(q), np.inf)
+    if not scene.obstacles:
+        return out
+    for start in range(0, len(q), CHUNK):
+        part = q[start : start + CHUNK]
+        if robot.collision == "disks":
+            points = disk_centers(robot, part)
+        else:
+            points = backbone_samples(robot, part, PER_PIECE)
+        gaps = np.linalg.norm(points[:, :, None, :] - scene.centers, axis=-1) - scene.radii
+        out[start : start + CHUNK] = gaps.min(axis=(1, 2)) - robot.body_radius
+    return out
+
+
+def dense_path(path: ArrayLike, step: float = JOINT_STEP) -> NDArray[np.float64]:
+    """A waypoint path (n, 2N) with its straight edges cut so no joint moves more than
+    ``step`` [rad] between consecutive configurations."""
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    pieces = []
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        count = max(1, math.ceil(float(np.abs(b - a).max()) / step))
+        pieces.append(a + np.linspace(0.0, 1.0, count + 1)[:-1, None] * (b - a))
+    pieces.append(path[-1:])
+    return np.concatenate(pieces)
+
+
+def dense_times(trajectory, step: float = JOINT_STEP) -> NDArray[np.float64]:
+    """Times [s] along a trajectory (anything with ``times``, ``velocity`` and ``duration``)
+    so that no joint moves more than about ``step`` [rad] between them."""
+    speed = float(np.abs(trajectory.velocity(trajectory.times(400))).max())
+    count = max(2, math.ceil(1.25 * speed * trajectory.duration / step) + 1)
+    return trajectory.times(count)
+
+
+def path_clearance(robot: Robot, scene: Scene, path: ArrayLike) -> float:
+    """Lowest sampled clearance [mm] along a waypoint path's straight edges."""
+    return float(sampled_clearance(robot, scene, dense_path(path)).min())
+
+
+def trajectory_clearance(robot: Robot, scene: Scene, trajectory) -> float:
+    """Lowest sampled clearance [mm] along a timed trajectory."""
+    q = trajectory.angles(dense_times(trajectory))
+    return float(sampled_clearance(robot, scene, q).min())
