@@ -273,8 +273,7 @@ def test_without_gravity_the_tip_follows_the_plan(robot, physics, bound, paper_m
 def test_the_drive_allows_for_the_cables_stretch_at_any_stiffness(paper_motion, kp):
     """At rest without gravity the cables' stretch (inversely proportional to their gain:
     2.5 mm at the tip with 25 N/mm, 0.64 mm with 100, when the drive allowed for the
-    pretension alone) is
-    taken out by the drive's holding tensions, whatever the gain."""
+    pretension alone) is taken out by the drive's holding tensions, whatever the gain."""
     scenario = scenario_of(PAPER)
     table = {"settle_time": 0.2, "hold_time": 0.5, "cable_stiffness": kp}
     result = simulate_trajectory(scenario, paper_motion, gravity=False, physics=table)
