@@ -22,7 +22,7 @@ from PIL import Image
 
 from contiplan import load_scenario, tip
 from contiplan.cli import main
-from contiplan.pipeline import plan_record, plan_scenario, trajectory_of
+from contiplan.pipeline import TIMING_FIELDS, plan_record, plan_scenario, trajectory_of
 from contiplan.report import (
     MANIFEST,
     ScenarioRun,
@@ -167,8 +167,10 @@ def test_plan_json_is_the_plan_command_json(demo):
         assert set(saved) >= PLAN_KEYS
         fresh = json.loads(record_json(plan_record(plan_scenario(load_scenario(scenario),
                                                                  "bas-apf", 0))))  # fmt: skip
-        fresh.pop("planning_time_s")
-        assert saved.pop("planning_time_s") > 0
+        assert saved["planning_time_s"] > 0
+        for key in TIMING_FIELDS:
+            fresh.pop(key)
+            saved.pop(key)
         assert saved == fresh
         text = (out / scenario / "plan.json").read_text()
         assert text.count("\n") == 1 and text.endswith("}\n")  # one line, as --json prints

@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from contiplan import ContiplanError, Obstacle, PotentialField, Robot, Scene, load_scenario, tip
+from contiplan.pipeline import TIMING_FIELDS
 from contiplan.planners import get_planner
 from contiplan.problem import Problem, Status
 from contiplan.scenario import scenario_from_dict, scenario_to_dict
@@ -194,7 +195,7 @@ def test_impossible_problems_exit_1_with_a_reason_within_the_budget(tmp_path, ca
 # -- determinism across processes ----------------------------------------------------------
 
 
-TIMING = ("planning_time_s",)
+TIMING = TIMING_FIELDS
 
 
 @pytest.mark.parametrize("planner", ["bas-apf", "apf-traverse", "rrt-connect"])

@@ -23,6 +23,7 @@ import numpy as np
 from contiplan import audit
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
 from contiplan.pipeline import (
+    TIMING_FIELDS,
     joint_path_length,
     plan_scenario,
     tip_path_length,
@@ -31,9 +32,6 @@ from contiplan.pipeline import (
 from contiplan.planners import get_planner
 from contiplan.scenario import Scenario, load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.suites import BUILTIN_SUITES, builtin_suite, read_jsonl
-
-#: Fields of a run record that measure time and so differ between identical runs.
-TIMING_FIELDS = ("planning_time_s", "smoothing_time_s", "total_time_s")
 
 
 @dataclass(frozen=True)
@@ -112,9 +110,9 @@ def run_one(task: Task) -> dict[str, Any]:
             fields["dense_trajectory_clearance_mm"] = audit.trajectory_clearance(
                 robot, scene, outcome.trajectory
             )
-            floor = problem.margin
-            verified = verified and min(fields["dense_path_clearance_mm"],
-                                        fields["dense_trajectory_clearance_mm"]) > floor  # fmt: skip
+            lowest = min(fields["dense_path_clearance_mm"],
+                         fields["dense_trajectory_clearance_mm"])  # fmt: skip
+            verified = verified and lowest > problem.margin
         fields.update(
             tip_path_mm=trajectory_tip_path(problem, outcome.trajectory),
             raw_tip_path_mm=tip_path_length(problem, result.waypoints),
@@ -274,8 +272,7 @@ def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dic
         dense = [r for r in mine if "dense_trajectory_clearance_mm" in r]
         if dense:
             out[planner]["dense_min_clearance_mm"] = min(
-                min(r["dense_path_clearance_mm"], r["dense_trajectory_clearance_mm"])
-                for r in dense
+                min(r["dense_path_clearance_mm"], r["dense_trajectory_clearance_mm"]) for r in dense
             )
     first = out[planners[0]] if planners else None
     for stats in out.values():

@@ -467,6 +467,12 @@ def planner_options(function):
 @click.option("--margin", type=float, default=None, metavar="MM",
               help="Safety margin [mm]: the path and trajectory clear every obstacle by at "
                    "least this (default: the scenario's [safety] margin, else 0).")  # fmt: skip
+@click.option(
+    "--verify-execution",
+    is_flag=True,
+    help="Also run the plan on the physics model (optional mujoco), plain and "
+    "gravity-compensated: predicted drift and contacts before hardware.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Also write a report folder: plan.json (the --json object), "
@@ -479,6 +485,7 @@ def plan(
     time_limit: float | None,
     as_json: bool,
     margin: float | None = None,
+    verify_execution: bool = False,
     out: str | None = None,
 ) -> None:
     """Plan a collision-free motion of SCENARIO's robot to its goal.
@@ -494,9 +501,17 @@ def plan(
         check_target(out)  # a bad --out fails before the planning, not after
     if margin is not None and not (math.isfinite(margin) and margin >= 0):
         raise InputError("--margin", margin, "must be a finite number >= 0 [mm]")
+    if verify_execution:
+        from contiplan.sim.model import require_mujoco
+
+        require_mujoco()  # the install hint before any work
     overrides = _planner_overrides(options, time_limit)
     outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
     record = plan_record(outcome)
+    if verify_execution and outcome.reached:
+        from contiplan.sim import execution_check
+
+        record["execution"] = execution_check(outcome.scenario, outcome.trajectory)
     if out is not None:
         # before printing, so a report that cannot be written is exit 2 with stdout empty
         folder = write_plan_report(out, outcome.scenario, record)
@@ -524,6 +539,16 @@ def _print_plan(record: Mapping[str, Any]) -> None:
         f"  trajectory       {record['spline']['method']}, "
         f"{record['spline']['duration_s']:.2f} s through {len(record['spline']['knots'])} knots",
     ]
+    execution = record.get("execution")
+    if execution:
+        gravity = "with gravity" if execution["gravity"] else "without gravity"
+        for name in ("uncompensated", "compensated"):
+            run = execution[name]
+            lines.append(
+                f"  physics, {name:<13} {gravity}: tip error {run['max_error_mm']:.3f} mm, "
+                f"{run['contacts']} contacts, body clearance "
+                f"{run['executed_min_body_clearance_mm']:.3f} mm"
+            )
     click.echo("\n".join(lines))
 
 

@@ -106,6 +106,10 @@ class CommandTrajectory:
         peak_speed: the fastest cable speed of the scaled motion [mm/s] (analytic, dense).
         peak_accel: the largest cable acceleration of the scaled motion [mm/s^2].
         name: the scenario's name (for headers).
+        compensated: True when the changes were corrected for gravity by the physics model
+            (:func:`contiplan.sim.compensate_export`).
+        predicted_max_error_mm: for compensated commands, the max tip error [mm] the
+            physics model predicts for them.
     """
 
     rate_hz: float
@@ -119,6 +123,8 @@ class CommandTrajectory:
     peak_speed: float
     peak_accel: float
     name: str = ""
+    compensated: bool = False
+    predicted_max_error_mm: float | None = None
 
     @property
     def duration(self) -> float:
@@ -375,6 +381,8 @@ def header(commands: CommandTrajectory) -> dict[str, Any]:
         "max_cable_accel_mm_s2": limits.max_accel,
         "peak_cable_speed_mm_s": commands.peak_speed,
         "peak_cable_accel_mm_s2": commands.peak_accel,
+        "compensated": commands.compensated,
+        "predicted_max_tip_error_mm": commands.predicted_max_error_mm,
     }
 
 

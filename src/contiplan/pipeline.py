@@ -34,6 +34,8 @@ from contiplan.trajectory import (
 )
 
 DEFAULT_PLANNER = "bas-apf"
+#: Fields of a plan record that measure time and so differ between identical runs.
+TIMING_FIELDS = ("planning_time_s", "smoothing_time_s", "total_time_s")
 #: Samples of the smoothed trajectory in the plan record.
 TRAJECTORY_SAMPLES = 201
 #: Joint speed limit [rad/s] of the smoothed trajectory.

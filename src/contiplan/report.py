@@ -470,28 +470,42 @@ def demo_steps(
     from contiplan.sim import mujoco_available
 
     # plans, tracking, figures, animation, page, and the physics run when mujoco is there
-    per_scenario = len(planners) + 1 + 3 + int(mujoco_available())
+    per_scenario = len(planners) + 1 + 3 + len(SIMULATIONS) * int(mujoco_available())
     return len(scenarios) * per_scenario + 1  # + the overview page
 
 
-def simulate_primary(run: ScenarioRun, folder: Path, progress: Progress = _quiet) -> dict | None:
+#: The physics runs of the demo: folder, columns of the results table, compensated?
+SIMULATIONS = (("simulation", "sim", False), ("simulation-compensated", "sim_compensated", True))
+
+
+def simulate_primary(run: ScenarioRun, folder: Path, progress: Progress = _quiet) -> dict:
     """Run the primary plan on the physics model, gravity on (the paper's experiment,
-    §4.2), into ``folder/simulation/``; its summary, or None without mujoco or a reached
-    plan."""
+    §4.2): its plain commands into ``folder/simulation/`` and the gravity-compensated ones
+    into ``folder/simulation-compensated/``. The results table's columns (tip drift,
+    contacts, each prefixed ``sim_`` or ``sim_compensated_``); empty without mujoco or a
+    reached plan."""
     from contiplan.sim import mujoco_available, simulate_trajectory
     from contiplan.sim.report import write_simulation_files
 
     if not mujoco_available():
-        return None
-    progress(f"{run.scenario.name}: physics simulation (gravity on)")
+        return {}
     primary = run.plans[0]
-    if primary["status"] != "reached":
-        return None
-    result = simulate_trajectory(run.scenario, trajectory_of(primary), gravity=True)
-    target = folder / "simulation"
-    target.mkdir()
-    write_simulation_files(result, target, {"scenario": run.scenario.name})
-    return result.summary()
+    columns: dict[str, Any] = {}
+    for name, prefix, compensate in SIMULATIONS:
+        label = "compensated for gravity" if compensate else "gravity on"
+        progress(f"{run.scenario.name}: physics simulation ({label})")
+        if primary["status"] != "reached":
+            continue
+        result = simulate_trajectory(run.scenario, trajectory_of(primary), gravity=True,
+                                     compensate=compensate)  # fmt: skip
+        target = folder / name
+        target.mkdir()
+        write_simulation_files(result, target, {"scenario": run.scenario.name})
+        summary = result.summary()
+        columns |= {f"{prefix}_max_error_mm": summary["max_error_mm"],
+                    f"{prefix}_relative_error": summary["relative_error"],
+                    f"{prefix}_contacts": summary["contacts"]}  # fmt: skip
+    return columns
 
 
 def write_demo(
@@ -533,12 +547,7 @@ def write_demo(
             write_scenario_files(folder, run, frames, progress)
             simulated = simulate_primary(run, folder, progress)
             scenario_rows = summary_rows(run)
-            if simulated is not None:
-                scenario_rows[0] |= {
-                    "sim_max_error_mm": simulated["max_error_mm"],
-                    "sim_relative_error": simulated["relative_error"],
-                    "sim_contacts": simulated["contacts"],
-                }
+            scenario_rows[0] |= simulated
             rows += scenario_rows
             runs.append((run, folder))
         progress("overview page")

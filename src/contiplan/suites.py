@@ -75,8 +75,7 @@ BUILTIN_SUITES: dict[str, tuple[SuiteSpec, int, int]] = {
     "random-3seg": (SuiteSpec(segments=(3,)), 100, 3),
     # clutter across the straight motion and beside the goal, 2-4 segments
     "cluttered-200": (
-        SuiteSpec(segments=(2, 3, 4), obstacles=(5, 12), near_goal=0.3,
-                  verify_iterations=20000),
+        SuiteSpec(segments=(2, 3, 4), obstacles=(5, 12), near_goal=0.3, verify_iterations=20000),
         200,
         21,
     ),  # fmt: skip

@@ -43,8 +43,13 @@ def _range(flag: str, text: str) -> tuple[int, int]:
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the draw.")
 @click.option("--segments", default="2,3", show_default=True, help="Segment counts N to draw.")
 @click.option("--obstacles", default="1-5", show_default=True, help="Obstacles per scenario.")
-@click.option("--builtin", "builtin", default=None, metavar="NAME",
-              help="Draw a built-in suite from its definition instead (cluttered-200, ...).")
+@click.option(
+    "--builtin",
+    "builtin",
+    default=None,
+    metavar="NAME",
+    help="Draw a built-in suite from its definition instead (cluttered-200, ...).",
+)
 @click.option("--out", type=click.Path(dir_okay=False), required=True,
               help="The JSON-lines file to write.")  # fmt: skip
 def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | None,
@@ -147,7 +152,8 @@ def _print_table(record: dict[str, Any], names: list[str]) -> None:
 
     table = Table(title=f"{record['suite']}: {record['seeds']} seed(s) per scenario")
     columns = ("planner", "success", "median total", "p90 total", "median planning",
-               "lost after planning", "tip path", "min clearance", "wrong", "time ratio")  # fmt: skip
+               "lost after planning", "tip path", "min clearance", "wrong",
+               "time ratio")  # fmt: skip
     for column in columns:
         table.add_column(column, justify="right")
     for name in names:

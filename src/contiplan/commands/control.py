@@ -105,6 +105,11 @@ def _open_port(device: str, baud: int, timeout: float) -> Any:
               help="Also write absolute cable lengths [mm].")  # fmt: skip
 @click.option("--allow-failed", is_flag=True,
               help="Export a plan that did not reach its goal (normally refused).")  # fmt: skip
+@click.option("--compensate", is_flag=True,
+              help="Correct the commands for the robot's sag under gravity with the physics "
+                   "model (needs the optional mujoco; docs/compensation.md).")  # fmt: skip
+@click.option("--physics", "physics", multiple=True, metavar="KEY=VALUE",
+              help="With --compensate: a physics parameter (repeatable).")  # fmt: skip
 @click.option("--out", default=None, metavar="FILE",
               help="Write to FILE (atomically) instead of stdout.")  # fmt: skip
 def export(
@@ -115,6 +120,8 @@ def export(
     max_cable_accel: float | None,
     lengths: bool,
     allow_failed: bool,
+    compensate: bool,
+    physics: tuple[str, ...],
     out: str | None,
 ) -> None:
     """Write PLAN.json's cable-length commands at a control rate, within cable limits.
@@ -130,7 +137,25 @@ def export(
     from contiplan.export import commands_from_plan, render, write_atomically
 
     limits = _limits(max_cable_speed, max_cable_accel)
+    if physics and not compensate:
+        raise InputError("--physics", physics[0], "only applies with --compensate")
+    if compensate:
+        from contiplan.sim.model import require_mujoco
+
+        require_mujoco()  # the install hint before any work
     commands = commands_from_plan(plan, _rate(rate), limits, allow_failed)
+    if compensate:
+        from contiplan.commands.simulate import physics_overrides
+        from contiplan.pipeline import read_plan
+        from contiplan.sim import compensate_export
+
+        scenario = read_plan(plan)[0]
+        commands, run = compensate_export(scenario, commands, physics=physics_overrides(physics))
+        click.echo(
+            f"export: compensated for gravity; predicted max tip error "
+            f"{commands.predicted_max_error_mm:.3f} mm, {run.contacts} contacts",
+            err=True,
+        )
     text = render(commands, fmt, lengths)
     if out is None:
         click.echo(text, nl=False)

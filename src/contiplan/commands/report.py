@@ -39,7 +39,8 @@ def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
         table.add_column(name, no_wrap=True)
     for name in ("iterations", "planning\ntime [ms]", "tip error\n[mm]", "min clear-\nance [mm]",
                  "tip path\n[mm]", "tracking max\nerror [mm]", "physics drift\n[mm]",
-                 "physics\ncontacts"):  # fmt: skip
+                 "physics\ncontacts", "compensated\ndrift [mm]",
+                 "compensated\ncontacts"):  # fmt: skip
         table.add_column(name, justify="right")
     for row in rows:
         table.add_row(
@@ -54,6 +55,8 @@ def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
             _cell(row["tracking_max_error_mm"], "{:.3f}"),
             _cell(row.get("sim_max_error_mm"), "{:.2f}"),
             _cell(row.get("sim_contacts"), "{:d}"),
+            _cell(row.get("sim_compensated_max_error_mm"), "{:.2f}"),
+            _cell(row.get("sim_compensated_contacts"), "{:d}"),
         )
     console.print(table)
 

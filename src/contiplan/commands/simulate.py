@@ -28,7 +28,7 @@ from contiplan.errors import InputError
 EXIT_DIVERGED = 1
 
 
-def _physics_overrides(items: tuple[str, ...]) -> dict[str, Any]:
+def physics_overrides(items: tuple[str, ...]) -> dict[str, Any]:
     """``--physics KEY=VALUE`` items as a dict; VALUE is JSON when it parses (numbers, lists)."""
     out: dict[str, Any] = {}
     for item in items:
@@ -58,6 +58,9 @@ def _physics_overrides(items: tuple[str, ...]) -> dict[str, Any]:
 @click.option("--physics", "physics", multiple=True, metavar="KEY=VALUE",
               help="A physics parameter (repeatable), e.g. cable_stiffness=200; wins over "
                    "the scenario's [physics] table.")  # fmt: skip
+@click.option("--compensate/--no-compensate", default=False,
+              help="Correct the cable commands for the robot's sag under gravity with the "
+                   "physics model first (docs/compensation.md).")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder for simulate.json and the figures (written atomically).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
@@ -69,6 +72,7 @@ def simulate(
     max_cable_speed: float | None,
     max_cable_accel: float | None,
     physics: tuple[str, ...],
+    compensate: bool,
     out: Path | None,
     as_json: bool,
 ) -> None:
@@ -104,8 +108,9 @@ def simulate(
     from contiplan.export import CableLimits
 
     limits = CableLimits(max_cable_speed, max_cable_accel)
-    overrides = _physics_overrides(physics)
-    result = simulate_trajectory(scenario, trajectory, gravity, rate, overrides, limits)
+    overrides = physics_overrides(physics)
+    result = simulate_trajectory(scenario, trajectory, gravity, rate, overrides, limits,
+                                 compensate)  # fmt: skip
     extra = {"plan": str(plan_file), "plan_status": record.get("status"),
              "scenario": scenario.name}  # fmt: skip
     folder = write_simulation_report(result, out, extra) if out is not None else None
@@ -135,7 +140,8 @@ def _print(summary: dict[str, Any], extra: dict[str, Any], folder: Path | None) 
         f"{extra['scenario']}: {summary['status']}"
         + (f" - {summary['reason']}" if summary["reason"] else "")
         + f" (gravity {gravity}; cable commands at {summary['command_rate_hz']:g} Hz from "
-        f"contiplan.export, plan time x {summary['time_scale']:.4g})",
+        f"contiplan.export{', compensated' if summary['compensated'] else ''}, plan time x "
+        f"{summary['time_scale']:.4g})",
         f"  max tip error     {summary['max_error_mm']:.3f} mm at t = "
         f"{summary['max_error_time_s']:.2f} s; relative {100 * summary['relative_error']:.2f} % "
         f"of {summary['robot_length_mm']:g} mm",

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
 
 from contiplan.scenario import Scenario
 from contiplan.sim.model import RobotModel, build_model
@@ -109,7 +110,8 @@ def compensate(
         # a longer target is a shorter change
         changes = best[1].changes - gain * _interpolate(picked, learnt, len(q))
     assert best is not None
-    return Compensation(best[1], best[2], tuple(errors), tuple(contacts))
+    result = dataclasses.replace(best[2], compensation_errors=tuple(errors))
+    return Compensation(best[1], result, tuple(errors), tuple(contacts))
 
 
 def _picked(count: int, rate: float) -> NDArray[np.int64]:
@@ -120,10 +122,13 @@ def _picked(count: int, rate: float) -> NDArray[np.int64]:
 
 
 def _interpolate(picked: NDArray, values: NDArray, count: int) -> NDArray[np.float64]:
-    """Values (len(picked), m) at the picked commands, linearly interpolated to all
-    ``count`` commands, shape (count, m)."""
-    index = np.arange(count)
-    return np.column_stack([np.interp(index, picked, values[:, c]) for c in range(values.shape[1])])
+    """Values (len(picked), m) at the picked commands, interpolated to all ``count``
+    commands by a cubic spline (smooth: the corrections add no kinks to the cables'
+    accelerations), shape (count, m)."""
+    if len(picked) < 3:
+        index = np.arange(count)
+        return np.column_stack([np.interp(index, picked, v) for v in values.T])
+    return CubicSpline(picked, values, axis=0)(np.arange(count))
 
 
 def _smoothed(errors: NDArray, picked: NDArray) -> NDArray[np.float64]:

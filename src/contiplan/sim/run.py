@@ -143,6 +143,9 @@ class SimulationResult:
             time they took [s].
         options: the physics parameters; command_source: where the commands came from;
             time_scale: the commands' slow-down of the plan (s >= 1).
+        compensation_errors: for gravity-compensated commands
+            (:mod:`contiplan.sim.compensation`), the max tip error [mm] of each round of
+            the compensation; empty otherwise.
     """
 
     status: str
@@ -169,6 +172,12 @@ class SimulationResult:
     options: PhysicsOptions
     command_source: str
     time_scale: float
+    compensation_errors: tuple[float, ...] = ()
+
+    @property
+    def compensated(self) -> bool:
+        """True when the commands were corrected for gravity by the physics model."""
+        return self.command_source == "compensated"
 
     @property
     def moving(self) -> NDArray[np.bool_]:
@@ -213,7 +222,9 @@ class SimulationResult:
             "relative_error": float(norm.max() / self.robot_length),
             "contacts": self.contacts,
             "real_time_factor": self.real_time_factor,
+            "compensated": self.compensated,
             # extras
+            "compensation_round_errors_mm": list(self.compensation_errors),
             "max_error_time_s": float(self.t[moving][worst]),
             "axis_error_range_mm": [err.min(axis=0).tolist(), err.max(axis=0).tolist()],
             "rms_error_mm": float(np.sqrt(np.mean(norm**2))),

@@ -64,14 +64,10 @@ def holding_series(model: RobotModel, angles: ArrayLike, rate: float,
     picked = np.unique(np.concatenate([np.arange(0, n, every), [n - 1]]))
     solved = np.array([holding_tensions(model, angles[i], gravity) for i in picked])
     index = np.arange(n)
-    return np.column_stack(
-        [np.interp(index, picked, solved[:, c]) for c in range(solved.shape[1])]
-    )
+    return np.column_stack([np.interp(index, picked, solved[:, c]) for c in range(solved.shape[1])])
 
 
-def drive_targets(
-    model: RobotModel, changes: ArrayLike, angles: ArrayLike
-) -> NDArray[np.float64]:
+def drive_targets(model: RobotModel, changes: ArrayLike, angles: ArrayLike) -> NDArray[np.float64]:
     """Servo targets [mm], shape (n, 4N), for cable-length changes (n, 4N) [mm] commanded
     with planned configurations ``angles`` (n, 2N) [rad]: ``commanded_lengths`` less the
     stretch, beyond the pretension's, at the tension holding each configuration without

@@ -258,6 +258,8 @@ def results_table(rows: Sequence[dict[str, Any]]) -> str:
         ("tracking_max_error_mm", "tracking max error [mm]", "{:.3f}"),
         ("sim_max_error_mm", "physics: tip drift under gravity [mm]", "{:.2f}"),
         ("sim_contacts", "physics: contacts", "{:d}"),
+        ("sim_compensated_max_error_mm", "physics, compensated: tip drift [mm]", "{:.2f}"),
+        ("sim_compensated_contacts", "physics, compensated: contacts", "{:d}"),
     ]  # fmt: skip
     head = "".join(f"<th>{html.escape(title)}</th>" for _, title, _ in columns)
     body = []
