@@ -74,7 +74,9 @@ def test_a_wrong_answer_is_caught(monkeypatch):
     # with that verification broken, the benchmark's re-checks catch it
     import contiplan.pipeline
 
-    monkeypatch.setattr(contiplan.pipeline, "first_collision", lambda problem, trajectory: None)
+    smooth = contiplan.pipeline.smooth_verified
+    monkeypatch.setattr(contiplan.pipeline, "smooth_verified",
+                        lambda *args, **kwargs: (smooth(*args, **kwargs)[0], True))  # fmt: skip
     run = lib.run_one(task)
     assert run["wrong_answer"] is True and run["verified"] is False
     assert run["dense_trajectory_clearance_mm"] < 0

@@ -451,6 +451,19 @@ def motion_check(
     return free, lowest
 
 
+@_jit
+def first_failing_chord(
+    qs: NDArray, extras: NDArray, resolution: float, model: tuple, work: tuple
+) -> int:
+    """Index of the first motion ``qs[s] -> qs[s + 1]`` (qs (n, 2N)) that is not certified
+    free with ``extras[s]`` [mm] of extra margin (see :func:`motion_check`), or -1."""
+    for s in range(qs.shape[0] - 1):
+        free, _ = motion_check(qs[s], qs[s + 1], resolution, model, work, True, extras[s])
+        if not free:
+            return s
+    return -1
+
+
 # Entry points for Python callers. Numba types a tuple argument in Python on every call
 # (microseconds), an array in C: these take the arrays one by one.
 
@@ -468,6 +481,13 @@ def _motion_check_py(qa, qb, resolution, lengths, k, chain, half, centers, limit
     model = (lengths, k, chain, half, centers, limits, target, gains, body)
     return motion_check(qa, qb, resolution, model, (disks, segs, joints), stop_early,
                         extra_margin)  # fmt: skip
+
+
+@_jit
+def _first_failing_chord_py(qs, extras, resolution, lengths, k, chain, half, centers, limits,
+                            target, gains, body, disks, segs, joints):  # fmt: skip
+    model = (lengths, k, chain, half, centers, limits, target, gains, body)
+    return first_failing_chord(qs, extras, resolution, model, (disks, segs, joints))
 
 
 @dataclass(frozen=True)
@@ -553,3 +573,10 @@ class Kernel:
         """(certified free?, lowest sampled clearance [mm]) of the motion qa -> qb."""
         return _motion_check_py(qa, qb, resolution, *self.args, *self.work, stop_early,
                                 extra_margin)  # fmt: skip
+
+    def first_failing_chord(self, qs: NDArray, extras: NDArray, resolution: float) -> int:
+        """Index of the first motion qs[s] -> qs[s+1] (qs (n, 2N)) not certified free with
+        ``extras[s]`` [mm] of extra margin, or -1."""
+        qs = np.ascontiguousarray(qs, dtype=np.float64)
+        extras = np.ascontiguousarray(extras, dtype=np.float64)
+        return int(_first_failing_chord_py(qs, extras, resolution, *self.args, *self.work))

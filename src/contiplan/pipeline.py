@@ -26,10 +26,9 @@ from contiplan.scenario import Scenario, scenario_from_dict, scenario_to_dict
 from contiplan.trajectory import (
     TrackingResult,
     Trajectory,
-    first_collision,
     rebuild,
     sample,
-    smooth,
+    smooth_verified,
     track,
 )
 
@@ -114,8 +113,7 @@ def plan_scenario(
     problem = Problem.from_scenario(scenario, margin=margin)
     result = spec.plan(problem, options, np.random.default_rng(seed))
     started = time.perf_counter()
-    trajectory = smooth(problem, result.waypoints, max_speed=MAX_JOINT_SPEED)
-    clear = first_collision(problem, trajectory) is None
+    trajectory, clear = smooth_verified(problem, result.waypoints, max_speed=MAX_JOINT_SPEED)
     smoothing = time.perf_counter() - started
     return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear,
                        smoothing)  # fmt: skip

@@ -159,15 +159,16 @@ class Problem:
         """|tip(q) - goal| [mm]."""
         return self.evaluate(q)[1]
 
-    def motion_is_free(self, q_from: ArrayLike, q_to: ArrayLike) -> bool:
+    def motion_is_free(self, q_from: ArrayLike, q_to: ArrayLike, extra_margin: float = 0.0) -> bool:
         """True if the straight joint-space motion is certified collision-free.
 
         Samples are spaced so that no point of the robot moves more than ``resolution`` [mm]
         between neighbours; each must clear every obstacle by more than the margin plus
         ``resolution / 2``, which keeps the clearance above the margin everywhere in between
-        (SPEC §4, §11).
+        (SPEC §4, §11). ``extra_margin`` [mm] asks for that much more clearance.
         """
-        return self.kernel.motion_check(self._q(q_from), self._q(q_to), self.resolution)[0]
+        a, b = self._q(q_from), self._q(q_to)
+        return self.kernel.motion_check(a, b, self.resolution, True, extra_margin)[0]
 
     def motion_clearance(self, q_from: ArrayLike, q_to: ArrayLike) -> float:
         """Lowest sampled clearance [mm] along the straight motion (see motion_is_free)."""

@@ -270,7 +270,8 @@ def motion_bound(robot: Robot, q_from: ArrayLike, q_to: ArrayLike) -> float:
 
 
 def motion_rates(robot: Robot, q_from: NDArray, q_to: NDArray) -> NDArray[np.float64]:
-    """Per-coordinate displacement rates [mm/rad], shape (2N,), used by :func:`motion_bound`."""
+    """Per-coordinate displacement rates [mm/rad], shape (..., 2N), of the motions q_from ->
+    q_to (..., 2N), used by :func:`motion_bound`."""
     reach = np.cumsum(robot.straight_lengths[::-1])[::-1]  # S_i
     rate_beta = reach.copy()
     rate_gamma = reach.copy()
@@ -280,10 +281,10 @@ def motion_rates(robot: Robot, q_from: NDArray, q_to: NDArray) -> NDArray[np.flo
         if robot.collision == "body":
             rate_beta += robot.disk_half_spacing
             rate_gamma += robot.disk_half_spacing
-    beta_max = np.maximum(np.abs(q_from[0::2]), np.abs(q_to[0::2]))
-    rates = np.empty(robot.dof)
-    rates[0::2] = rate_beta
-    rates[1::2] = beta_max * rate_gamma
+    beta_max = np.maximum(np.abs(q_from[..., 0::2]), np.abs(q_to[..., 0::2]))
+    rates = np.empty(beta_max.shape[:-1] + (robot.dof,))
+    rates[..., 0::2] = rate_beta
+    rates[..., 1::2] = beta_max * rate_gamma
     return rates
 
 

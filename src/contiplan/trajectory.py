@@ -95,22 +95,32 @@ class _Blend:
         return _Blend(self.knots, self.points, self.order + n)
 
 
-def shortcut(problem: Problem, path: ArrayLike) -> NDArray[np.float64]:
+#: Clearance [mm], beyond the certified one, that a shortcut must keep from the obstacles:
+#: room for the spline through the shortcut's corners to stray from its chords.
+SHORTCUT_BUFFER = 0.0
+
+
+def shortcut(
+    problem: Problem, path: ArrayLike, buffer: float = SHORTCUT_BUFFER
+) -> NDArray[np.float64]:
     """The path (n, 2N) with every waypoint a certified straight motion can skip removed.
 
     Greedy: from each kept waypoint, jump to the farthest later one found by doubling the
-    jump until the motion check fails (O(n log n) checks). Endpoints are kept.
+    jump until the motion check fails (O(n log n) checks). Endpoints are kept. A jump over
+    waypoints must clear the obstacles by ``buffer`` [mm] more than certified; the path's
+    own edges, already certified, are kept as they are.
     """
     path = np.atleast_2d(np.asarray(path, dtype=float))
     kept = [0]
     i = 0
     last = len(path) - 1
     while i < last:
-        if problem.motion_is_free(path[i], path[last]):
+        if i + 1 == last or problem.motion_is_free(path[i], path[last], buffer):
             kept.append(last)
             break
         best, jump = i + 1, 1
-        while i + 2 * jump <= last and problem.motion_is_free(path[i], path[i + 2 * jump]):
+        while i + 2 * jump <= last and problem.motion_is_free(path[i], path[i + 2 * jump],
+                                                              buffer):  # fmt: skip
             jump *= 2
             best = i + jump
         i = best
@@ -132,22 +142,35 @@ def smooth(
         max_speed: the fastest any joint moves [rad/s]; sets the duration.
         shortcut_first: drop skippable waypoints before fitting.
     """
+    return smooth_verified(problem, path, max_speed, shortcut_first)[0]
+
+
+def smooth_verified(
+    problem: Problem,
+    path: ArrayLike,
+    max_speed: float = 0.2,
+    shortcut_first: bool = True,
+) -> tuple[Trajectory, bool]:
+    """:func:`smooth`, and whether the trajectory was verified by :func:`first_collision`
+    (True unless the path's own edges were not certified)."""
     if not (math.isfinite(max_speed) and max_speed > 0):
         raise InputError("max_speed", max_speed, "must be a finite number > 0 [rad/s]")
     original = _dedupe(np.atleast_2d(np.asarray(path, dtype=float)))
     if len(original) == 1:
-        return _still(original[0])
+        still = _still(original[0])
+        return still, first_collision(problem, still) is None
     certified = shortcut(problem, original) if shortcut_first else original
     points = certified
     for _ in range(MAX_REFITS):
         trajectory = _fit_spline(points, max_speed)
         bad = first_collision(problem, trajectory)
         if bad is None:
-            return trajectory
+            return trajectory, True
         points = _densify(points, trajectory, bad)
     # Blends through the certified waypoints move along exactly the edges that were
     # certified (by the planner or the shortcut), so their check repeats those and passes.
-    return _fit_blend(certified, max_speed)
+    blend = _fit_blend(certified, max_speed)
+    return blend, first_collision(problem, blend) is None
 
 
 def first_collision(
@@ -177,17 +200,13 @@ def first_collision(
     acc = np.abs(trajectory.acceleration(np.concatenate([t, 0.5 * (t[1:] + t[:-1])])))
     acc_ends, acc_mid = acc[:n], acc[n:]
     h = t[1] - t[0]
-    kernel = problem.kernel
-    for s in range(n - 1):
-        peak = np.maximum(np.maximum(acc_ends[s], acc_ends[s + 1]), acc_mid[s]) * 1.5
-        # never trust the estimate below what the midpoint shows
-        seen = 2.0 * np.abs(mid[s] - 0.5 * (q[s] + q[s + 1]))
-        stray = np.maximum(h * h / 8.0 * peak, seen)
-        extra = float(np.dot(motion_rates(problem.robot, q[s], q[s + 1]), stray))
-        free, _ = kernel.motion_check(q[s], q[s + 1], problem.resolution, True, extra)
-        if not free:
-            return float(t[s])
-    return None
+    peak = np.maximum(np.maximum(acc_ends[:-1], acc_ends[1:]), acc_mid) * 1.5
+    # never trust the estimate below what the midpoint shows
+    seen = 2.0 * np.abs(mid - 0.5 * (q[:-1] + q[1:]))
+    stray = np.maximum(h * h / 8.0 * peak, seen)  # (n - 1, 2N)
+    extras = np.sum(motion_rates(problem.robot, q[:-1], q[1:]) * stray, axis=1)
+    bad = problem.kernel.first_failing_chord(q, extras, problem.resolution)
+    return None if bad < 0 else float(t[bad])
 
 
 def _first_edge_collision(problem: Problem, trajectory: Trajectory) -> float | None:
