@@ -121,9 +121,9 @@ def test_plan_verify_execution_reports_both_runs():
     assert result.exit_code == 0, result.output
     execution = json.loads(result.stdout)["execution"]
     assert execution["gravity"] is True
-    assert execution["uncompensated"]["contacts"] >= 1  # the paper's plan grazes, sagging
+    assert execution["uncompensated"]["max_error_mm"] > 5.0  # the robot sags
     assert execution["compensated"]["contacts"] == 0
-    assert execution["compensated"]["max_error_mm"] < execution["uncompensated"]["max_error_mm"]
+    assert execution["compensated"]["max_error_mm"] <= 1.0
 
 
 def test_export_physics_needs_compensate(plans):

@@ -40,8 +40,9 @@ def test_every_returned_path_and_trajectory_clears_by_the_margin(planner):
 def test_the_margin_changes_the_plan_and_keeps_it_reached():
     scenario = load_scenario("paper-single")
     loose = plan_scenario(scenario, seed=0)
-    safe = plan_scenario(scenario, seed=0, margin=MARGIN)
-    assert loose.result.min_clearance_mm < MARGIN < safe.result.min_clearance_mm
+    margin = loose.result.min_clearance_mm + 2.0  # more than the plan without it keeps
+    safe = plan_scenario(scenario, seed=0, margin=margin)
+    assert safe.result.min_clearance_mm > margin
     assert plan_record(safe)["status"] == "reached"
 
 

@@ -101,7 +101,7 @@ def test_tracking_stays_within_0_2_mm_of_the_reference(name):
 def test_the_blend_fallback_of_a_certified_path_is_verified(planned, monkeypatch):
     """With no spline allowed, the rest-to-rest blends through the certified waypoints are
     the answer, and they verify: their image is the certified polyline, however close it
-    passes an obstacle."""
+    passes an obstacle (no widening for a curve's stray)."""
     import contiplan.trajectory as trajectory
 
     monkeypatch.setattr(trajectory, "MAX_REFITS", 0)
@@ -111,5 +111,3 @@ def test_the_blend_fallback_of_a_certified_path_is_verified(planned, monkeypatch
     assert trajectory.first_collision(problem, blended) is None
     q = blended.angles(np.linspace(0.0, blended.duration, 4001))
     assert_path_free(problem.robot, problem.scene, q)
-    # the polyline hugs the obstacle: within the widening a chord check of a curve would add
-    assert planned.result.min_clearance_mm < 2.0

@@ -130,7 +130,10 @@ def track_scenario(outcome: PlanOutcome, bound: float = 0.2) -> TrackingResult |
     if tracking is None:
         return None
     spec = get_planner("bas-apf")
-    options = spec.make_options({"posture_weight": TRACKING_POSTURE_WEIGHT})
+    # each step stays close to the last configuration: the posture term, escapes towards
+    # virtual goals rather than a tree search to some other solution of the IK
+    options = spec.make_options({"posture_weight": TRACKING_POSTURE_WEIGHT, "fallback": False,
+                                 "max_escapes": 100, "patience": 200})  # fmt: skip
     rng = np.random.default_rng([outcome.seed, 1])
     return track(
         outcome.problem,

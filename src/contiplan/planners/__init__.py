@@ -21,7 +21,8 @@ PLANNERS: dict[str, PlannerSpec] = {
             "BAS-APF as the paper prints it (eq. 13-19, trap rule)",
             bas_apf.BasApfOptions,
             bas_apf.plan,
-            {"mode": "paper"},
+            # the antenna of the earlier default, which the paper's figures were made with
+            {"mode": "paper", "step0": 0.2},
         ),
         PlannerSpec(
             "apf-traverse",

@@ -23,15 +23,20 @@ Two modes:
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import time
 from dataclasses import dataclass
 from typing import Literal
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
+from contiplan.errors import InputError
 from contiplan.kernels import disk_centers_into, evaluate, motion_check, new_work
 from contiplan.planners.base import check_options, run_chunked
+from contiplan.planners.rrt_connect import RrtConnectOptions, connect, goal_configurations
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
 
 _RUNNING, _REACHED, _LOCAL_MINIMUM, _ITERATIONS = 0, 1, 2, 3
@@ -57,20 +62,29 @@ class BasApfOptions:
             where the attraction is steep but decides among the configurations the
             attraction cannot tell apart, so the robot's redundancy is spent close to the
             start; used by line tracking, 0 (off) for planning.
+        terminal_distance: default mode: within this distance [mm] of the goal each
+            iteration first tries a Gauss-Newton step on the tip error (its Jacobian by
+            finite differences of the forward kinematics), kept on the same terms as a
+            beetle's move; 0 turns it off.
+        fallback: default mode: when the search ends in a local minimum, grow RRT-Connect
+            trees from its path and from goal configurations of the inverse kinematics
+            (:func:`contiplan.planners.rrt_connect.connect`) to finish the path.
         time_limit: wall-time budget [s].
     """
 
     mode: Literal["default", "paper"] = "default"
-    step0: float = 0.2
+    step0: float = 0.4
     a1: float = 10.0
     a2: float = 1.0
     t_max: int = 2000
     max_iterations: int = 50000
-    halvings: int = 3
-    patience: int = 200
+    halvings: int = 1
+    patience: int = 30
     escape_steps: int = 100
-    max_escapes: int = 100
+    max_escapes: int = 0
     posture_weight: float = 0.0
+    terminal_distance: float = 60.0
+    fallback: bool = True
     time_limit: float = 10.0
 
     def __post_init__(self) -> None:
@@ -79,9 +93,11 @@ class BasApfOptions:
             positive=("step0", "a1", "a2", "time_limit"),
             counts=("t_max", "max_iterations", "patience", "escape_steps"),
             non_negative=("halvings", "max_escapes"),
-            non_negative_numbers=("posture_weight",),
+            non_negative_numbers=("posture_weight", "terminal_distance"),
             choices={"mode": ("default", "paper")},
         )
+        if not isinstance(self.fallback, bool):
+            raise InputError("planner.fallback", self.fallback, "must be true or false")
 
 
 def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> PlanResult:
@@ -104,6 +120,7 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
         options.step0, options.a1, options.a2, problem.tolerance, problem.resolution,
         float(paper), options.t_max, options.halvings, options.patience,
         options.escape_steps, options.max_escapes, budget, options.posture_weight,
+        0.0 if paper else options.terminal_distance,
     ], dtype=np.float64)  # fmt: skip
     limits = (problem.lower, problem.upper)
     aim = problem.goal.copy()
@@ -115,7 +132,8 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
         _bas_loop(rng, path, stamps, values, state, aim, params, limits, model, chunk)
         return state[2] != _RUNNING
 
-    elapsed = run_chunked(step, options.time_limit)
+    started = time.perf_counter()
+    run_chunked(step, options.time_limit)
     n = int(state[0])
     status, reason = _outcome(int(state[2]), options, budget, float(values[n - 1, 1]))
     history = {
@@ -124,7 +142,44 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
         "rho": values[:n, 1].copy(),
     }
     waypoints = path[:n].copy()
-    return finish(problem, name, waypoints, int(state[1]), elapsed, status, reason, history)
+    iterations = int(state[1])
+    extra: dict = {"fallback": False}
+    if status is Status.LOCAL_MINIMUM and options.fallback and not paper:
+        searched = time.perf_counter()
+        waypoints, status, reason, more = _fall_back(problem, waypoints, rng, options, started,
+                                                     reason)  # fmt: skip
+        iterations += more
+        extra = {"fallback": True, "fallback_iterations": more,
+                 "fallback_time_s": time.perf_counter() - searched}  # fmt: skip
+    elapsed = time.perf_counter() - started
+    result = finish(problem, name, waypoints, iterations, elapsed, status, reason, history)
+    return dataclasses.replace(result, extra=extra)
+
+
+def _fall_back(
+    problem: Problem,
+    waypoints: NDArray[np.float64],
+    rng: np.random.Generator,
+    options: BasApfOptions,
+    started: float,
+    reason: str,
+) -> tuple[NDArray[np.float64], Status, str, int]:
+    """RRT-Connect from the stalled search's path to IK goal configurations, within what
+    is left of the time limit: (waypoints, status, reason, iterations used)."""
+    left = options.time_limit - (time.perf_counter() - started)
+    if left <= 0:
+        return waypoints, Status.TIME_LIMIT, f"time limit of {options.time_limit} s reached", 0
+    tree = RrtConnectOptions(max_iterations=options.max_iterations, time_limit=left)
+    # IK starts where the search got to, then from the start
+    seeds = np.stack([waypoints[-1], problem.start])
+    goals, why = goal_configurations(problem, "ik", tree.ik_solutions, left, rng, seeds)
+    if goals is None:
+        return waypoints, Status.LOCAL_MINIMUM, f"{reason}; no fallback: {why}", 0
+    left = options.time_limit - (time.perf_counter() - started)
+    found = connect(problem, waypoints, goals, rng, tree, max(left, 1e-6))
+    if found.path is None:
+        return waypoints, found.status, f"{reason}; fallback: {found.reason}", found.iterations
+    return found.path, Status.REACHED, "", found.iterations
 
 
 def _outcome(code: int, options: BasApfOptions, budget: int, rho: float) -> tuple[Status, str]:
@@ -174,8 +229,13 @@ def _bas_loop(rng, path, stamps, values, state, aim, params, bounds, model, chun
             break
         t += 1
         lam = step0 * (math.exp(-a1 / gap) if paper else 1.0 - math.exp(-gap / a1))
-        moved, u, gap = _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, path[0],
-                                  work)  # fmt: skip
+        moved = False
+        if escaping == 0 and gap < params[13]:
+            moved, u, gap = _terminal_step(q, u, gap, lam, aim, params, bounds, model, path[0],
+                                           work)  # fmt: skip
+        if not moved:
+            moved, u, gap = _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model,
+                                      path[0], work)  # fmt: skip
         if moved:
             rho = gap if escaping == 0 else _distance_to(q, target, model, work)
             n = _record(path, stamps, values, n, q, t, u, rho)
@@ -257,6 +317,50 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, work)
             q[:] = trial
             return True, u_new, gap_new
         step *= 0.5
+    return False, u, gap
+
+
+@numba.njit(cache=True, nogil=True)
+def _terminal_step(q, u, gap, lam, aim, params, bounds, model, origin, work):
+    """A Gauss-Newton step on the tip's error from q (updated in place) towards ``aim``.
+
+    The tip's Jacobian J (3, 2N) comes from forward differences of the forward kinematics;
+    the step is the damped least-squares ``J^T (J J^T + mu I)^-1 e``, no longer than the
+    beetle's antenna ``lam`` would be far out (``step0``), and it is kept only if it lowers U
+    and its motion is certified free, as a beetle's move is. Returns (moved, U, distance of
+    the tip to ``aim``).
+    """
+    lower, upper = bounds
+    dof = q.shape[0]
+    disks = work[0]
+    last = disks.shape[0] - 1
+    disk_centers_into(q, model[0], model[1], model[2], disks)
+    tip = disks[last].copy()
+    err = aim - tip
+    jac = np.empty((3, dof))
+    probe = q.copy()
+    h = 1e-7
+    for j in range(dof):
+        probe[j] = q[j] + h
+        disk_centers_into(probe, model[0], model[1], model[2], disks)
+        for a in range(3):
+            jac[a, j] = (disks[last, a] - tip[a]) / h
+        probe[j] = q[j]
+    normal = jac @ jac.T
+    mu = 1e-6 * (normal[0, 0] + normal[1, 1] + normal[2, 2]) + 1e-12
+    for a in range(3):
+        normal[a, a] += mu
+    step = jac.T @ np.linalg.solve(normal, err)
+    length = math.sqrt(np.sum(step * step))
+    if length > params[0]:
+        step *= params[0] / length
+    trial = np.empty(dof)
+    for j in range(dof):
+        trial[j] = min(max(q[j] + step[j], lower[j]), upper[j])
+    u_new, gap_new = _potential_at(trial, aim, params, model, origin, work)
+    if u_new < u and _motion_free(q, trial, params[4], model, work):
+        q[:] = trial
+        return True, u_new, gap_new
     return False, u, gap
 
 

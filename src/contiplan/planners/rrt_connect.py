@@ -1,10 +1,14 @@
-"""RRT-Connect in configuration space (Kuffner & LaValle 2000): contiplan's own sampling peer.
+"""RRT-Connect in configuration space (Kuffner & LaValle 2000): contiplan's own sampling peer,
+and the tree search BAS-APF falls back on when it stalls.
 
-Two trees, from the start and from a goal *configuration*, grow towards random samples and
-towards each other, every edge certified by the same motion check as BAS-APF's (SPEC §4). It
-needs the goal as a configuration: the scenario's ``goal.angles`` hint. It is used to show
-that generated scenarios are solvable, independently of the potential-field planners, and
-as a baseline.
+Two trees grow towards random samples and towards each other, every edge certified by the
+same motion check as BAS-APF's (SPEC §4, §11): one from the start (or from a path already
+found, each of its waypoints a node), one from goal *configurations*, several roots at once.
+The goals are the scenario's ``goal.angles`` hint, or solutions of contiplan's inverse
+kinematics with their twins of the same shape (:func:`contiplan.ik.twins`), as the OMPL
+peers get theirs. The loop is compiled (numba) and runs in chunks between which the time
+limit is checked; the nearest node is found by brute force, which is cheap against a motion
+check at these tree sizes.
 """
 
 from __future__ import annotations
@@ -12,11 +16,16 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.planners.base import check_options
+from contiplan.ik import IKOptions, solve_ik, twins
+from contiplan.kernels import motion_check, new_work
+from contiplan.planners.base import check_options, run_chunked
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
+
+_RUNNING, _CONNECTED, _FULL, _ITERATIONS = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -26,109 +35,249 @@ class RrtConnectOptions:
     Attributes:
         step: longest edge [rad] (joint-space Euclidean).
         max_iterations: sampling rounds.
-        time_limit: wall-time budget [s].
+        max_nodes: nodes per tree at most; a full tree ends the run as an iteration limit.
+        goal: ``"auto"`` (``goal.angles`` when the scenario has them, else IK), ``"hint"``
+            or ``"ik"``.
+        ik_solutions: distinct IK solutions sought; each, with its twins, roots the goal
+            tree.
+        time_limit: wall-time budget [s], IK included.
     """
 
     step: float = 0.15
     max_iterations: int = 20000
+    max_nodes: int = 50000
+    goal: str = "auto"
+    ik_solutions: int = 2
     time_limit: float = 10.0
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("step", "time_limit"), counts=("max_iterations",))
+        check_options(self, positive=("step", "time_limit"),
+                      counts=("max_iterations", "max_nodes", "ik_solutions"),
+                      choices={"goal": ("auto", "hint", "ik")})  # fmt: skip
 
 
-class _Tree:
-    def __init__(self, root: NDArray[np.float64]) -> None:
-        self.nodes = np.empty((256, root.size))
-        self.parent = np.empty(256, dtype=np.int64)
-        self.nodes[0] = root
-        self.parent[0] = -1
-        self.size = 1
+@dataclass(frozen=True)
+class Connection:
+    """What :func:`connect` found.
 
-    def nearest(self, q: NDArray[np.float64]) -> int:
-        return int(np.argmin(np.sum((self.nodes[: self.size] - q) ** 2, axis=1)))
+    Attributes:
+        path: start tree root to goal root [rad], shape (n, 2N), every edge certified; None
+            when the trees did not meet.
+        iterations: sampling rounds used.
+        status: the run's end (REACHED when connected).
+        reason: why not, when not.
+    """
 
-    def add(self, q: NDArray[np.float64], parent: int) -> int:
-        if self.size == len(self.nodes):  # grow by doubling
-            self.nodes = np.concatenate([self.nodes, np.empty_like(self.nodes)])
-            self.parent = np.concatenate([self.parent, np.empty_like(self.parent)])
-        self.nodes[self.size] = q
-        self.parent[self.size] = parent
-        self.size += 1
-        return self.size - 1
-
-    def branch(self, index: int) -> NDArray[np.float64]:
-        """Nodes from the root to ``index``."""
-        out = []
-        while index >= 0:
-            out.append(self.nodes[index])
-            index = int(self.parent[index])
-        return np.array(out[::-1])
+    path: NDArray[np.float64] | None
+    iterations: int
+    status: Status
+    reason: str
 
 
 def plan(problem: Problem, options: RrtConnectOptions, rng: np.random.Generator) -> PlanResult:
-    """Plan with RRT-Connect to ``problem.goal_configuration``."""
+    """Plan with RRT-Connect from the start to goal configurations (hint or IK)."""
     name = "rrt-connect"
     rejected = problem.check()
-    if rejected is None and problem.goal_configuration is None:
-        rejected = (Status.INVALID_GOAL, "rrt-connect needs a goal configuration (goal.angles)")
-    if rejected is None and not problem.is_free(problem.goal_configuration):
-        rejected = (Status.INVALID_GOAL, "the goal configuration is in collision")
     if rejected is not None:
         return invalid(problem, name, *rejected)
-    # load (or compile) the motion check first, so the clock times planning alone
-    problem.kernel.motion_check(problem.start, problem.start, problem.resolution)
     started = time.perf_counter()
-    trees = (_Tree(problem.start), _Tree(problem.goal_configuration))
-    lo, hi = problem.lower, problem.upper
-    for iteration in range(1, options.max_iterations + 1):
-        if time.perf_counter() - started > options.time_limit:
-            return _fail(problem, name, iteration, started, Status.TIME_LIMIT,
-                         f"time limit of {options.time_limit} s reached")  # fmt: skip
-        grow, other = trees if iteration % 2 else trees[::-1]
-        sample = rng.uniform(lo, hi)
-        new = _extend(problem, grow, sample, options.step)
-        if new is None:
-            continue
-        joint = _connect(problem, other, grow.nodes[new], options.step)
-        if joint is not None:
-            path = np.concatenate([grow.branch(new), other.branch(joint)[::-1]])
-            if grow is trees[1]:
-                path = path[::-1]
-            seconds = time.perf_counter() - started
-            return finish(problem, name, path, iteration, seconds, Status.REACHED, "")
-    return _fail(problem, name, options.max_iterations, started, Status.ITERATION_LIMIT,
-                 f"{options.max_iterations} iterations without connecting the trees")  # fmt: skip
-
-
-def _steer(a: NDArray, b: NDArray, step: float) -> NDArray:
-    gap = b - a
-    length = float(np.linalg.norm(gap))
-    return b.copy() if length <= step else a + gap * (step / length)
-
-
-def _extend(problem: Problem, tree: _Tree, target: NDArray, step: float) -> int | None:
-    near = tree.nearest(target)
-    q = _steer(tree.nodes[near], target, step)
-    if not problem.motion_is_free(tree.nodes[near], q):
-        return None
-    return tree.add(q, near)
-
-
-def _connect(problem: Problem, tree: _Tree, target: NDArray, step: float) -> int | None:
-    """Grow ``tree`` straight towards ``target`` until it gets there (its index) or is
-    blocked (None)."""
-    index = tree.nearest(target)
-    while True:
-        q = _steer(tree.nodes[index], target, step)
-        if not problem.motion_is_free(tree.nodes[index], q):
-            return None
-        index = tree.add(q, index)
-        if np.array_equal(q, target):
-            return index
-
-
-def _fail(problem: Problem, name: str, iterations: int, started: float, status: Status,
-          reason: str) -> PlanResult:  # fmt: skip
+    goals, why = goal_configurations(problem, options.goal, options.ik_solutions,
+                                     options.time_limit, rng)  # fmt: skip
+    if goals is None:
+        return finish(problem, name, problem.start[None, :], 0, time.perf_counter() - started,
+                      Status.INVALID_GOAL, why)  # fmt: skip
+    remaining = max(options.time_limit - (time.perf_counter() - started), 1e-6)
+    found = connect(problem, problem.start[None, :], goals, rng, options, remaining)
     seconds = time.perf_counter() - started
-    return finish(problem, name, problem.start[None, :], iterations, seconds, status, reason)
+    if found.path is None:
+        return finish(problem, name, problem.start[None, :], found.iterations, seconds,
+                      found.status, found.reason)  # fmt: skip
+    return finish(problem, name, found.path, found.iterations, seconds, Status.REACHED, "")
+
+
+#: IK descents at most when the goal tree's roots are sought (the goal region can be tight).
+IK_RESTARTS = 200
+
+
+def goal_configurations(
+    problem: Problem,
+    goal: str,
+    solutions: int,
+    time_limit: float,
+    rng: np.random.Generator,
+    seeds: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64] | None, str]:
+    """(goal configurations (m, 2N) [rad], "") to root a goal tree at, or (None, reason).
+
+    ``goal``: ``"hint"`` the problem's goal configuration; ``"ik"`` IK solutions with their
+    twins; ``"auto"`` the hint when there is one, else IK. ``seeds`` (k, 2N) are IK's first
+    guesses (default the start).
+    """
+    hint = problem.goal_configuration
+    if goal == "hint" or (goal == "auto" and hint is not None):
+        if hint is None:
+            return None, "no goal configuration (goal.angles) to plan to"
+        if not problem.is_free(hint):
+            return None, "the goal configuration is in collision"
+        return hint[None, :], ""
+    ik_options = IKOptions(solutions=solutions, restarts=IK_RESTARTS, time_limit=time_limit)
+    ik = solve_ik(problem, rng, ik_options, seeds=seeds)
+    if not ik.success:
+        return None, f"inverse kinematics failed: {ik.reason}"
+    roots = [twins(problem, q) for q in (ik.q, *ik.alternatives)]
+    return np.concatenate(roots), ""
+
+
+def connect(
+    problem: Problem,
+    seed_path: NDArray[np.float64],
+    goals: NDArray[np.float64],
+    rng: np.random.Generator,
+    options: RrtConnectOptions,
+    time_limit: float,
+) -> Connection:
+    """Grow a tree from ``seed_path`` (n, 2N) (a certified path: its waypoints are a chain
+    of nodes, the first the root) and a tree rooted at every goal (m, 2N) until they meet.
+
+    The path returned runs along the seed path to the node where the trees met, then down
+    the goal tree to one of the goals.
+    """
+    dof = problem.robot.dof
+    cap = max(options.max_nodes, len(seed_path) + 1, len(goals) + 1)
+    nodes = (np.empty((cap, dof)), np.empty((cap, dof)))
+    parents = (np.full(cap, -1, dtype=np.int64), np.full(cap, -1, dtype=np.int64))
+    n_seed = len(seed_path)
+    nodes[0][:n_seed] = seed_path
+    parents[0][:n_seed] = np.arange(-1, n_seed - 1)
+    nodes[1][: len(goals)] = goals
+    state = np.array([0, _RUNNING, n_seed, len(goals), -1, -1], dtype=np.int64)
+    params = np.array([options.step, problem.resolution, options.max_iterations], dtype=float)
+    bounds = (problem.lower, problem.upper)
+    model = problem.kernel.args
+    _connect_loop(rng, nodes, parents, state, params, bounds, model, 0)  # load, or compile
+
+    def step(chunk: int) -> bool:
+        _connect_loop(rng, nodes, parents, state, params, bounds, model, chunk)
+        return state[1] != _RUNNING
+
+    run_chunked(step, time_limit)
+    iterations, code = int(state[0]), int(state[1])
+    if code == _CONNECTED:
+        near = _branch(nodes[0], parents[0], int(state[4]))
+        far = _branch(nodes[1], parents[1], int(state[5]))[::-1]
+        return Connection(np.concatenate([near, far]), iterations, Status.REACHED, "")
+    if code == _RUNNING:
+        why = f"time limit of {time_limit:.3g} s reached before the trees met"
+        return Connection(None, iterations, Status.TIME_LIMIT, why)
+    why = ("a tree reached max_nodes" if code == _FULL
+           else f"{options.max_iterations} iterations without connecting the trees")  # fmt: skip
+    return Connection(None, iterations, Status.ITERATION_LIMIT, why)
+
+
+def _branch(nodes: NDArray, parents: NDArray, index: int) -> NDArray[np.float64]:
+    """Nodes from the root to ``index``."""
+    out = []
+    while index >= 0:
+        out.append(nodes[index])
+        index = int(parents[index])
+    return np.array(out[::-1])
+
+
+@numba.njit(cache=True, nogil=True)
+def _connect_loop(rng, nodes, parents, state, params, bounds, model, chunk):
+    """Up to ``chunk`` rounds of RRT-Connect, resuming from ``state`` = [iterations, status,
+    size of tree 0, size of tree 1, meeting node in tree 0, meeting node in tree 1]."""
+    step, res, budget = params[0], params[1], int(params[2])
+    lower, upper = bounds
+    dof = lower.shape[0]
+    work = new_work(model[0], model[1])
+    sample = np.empty(dof)
+    end = state[0] + chunk
+    while state[0] < end:
+        if state[0] >= budget:
+            state[1] = _ITERATIONS
+            return
+        state[0] += 1
+        grow = state[0] % 2  # alternate: tree 0 (start side) and tree 1 (goals)
+        other = 1 - grow
+        for j in range(dof):
+            sample[j] = lower[j] + (upper[j] - lower[j]) * rng.random()
+        new = _extend(nodes[grow], parents[grow], state, 2 + grow, sample, step, res, model,
+                      work)  # fmt: skip
+        if new == -2:
+            state[1] = _FULL
+            return
+        if new < 0:
+            continue
+        met = _reach(nodes[other], parents[other], state, 2 + other, nodes[grow][new], step,
+                     res, model, work)  # fmt: skip
+        if met == -2:
+            state[1] = _FULL
+            return
+        if met >= 0:
+            state[4 + grow], state[4 + other] = new, met
+            state[1] = _CONNECTED
+            return
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest(nodes, size, q):
+    best, index = np.inf, 0
+    for i in range(size):
+        d = 0.0
+        for j in range(q.shape[0]):
+            d += (nodes[i, j] - q[j]) ** 2
+        if d < best:
+            best, index = d, i
+    return index
+
+
+@numba.njit(cache=True, nogil=True)
+def _steer(a, b, step, out):
+    """``out`` = b, or the point ``step`` [rad] from a towards b; True when it is b."""
+    length = np.sqrt(np.sum((b - a) ** 2))
+    if length <= step:
+        out[:] = b
+        return True
+    out[:] = a + (b - a) * (step / length)
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _add(nodes, parents, state, slot, q, parent):
+    """Append q to a tree (size in state[slot]); its index, or -2 when the tree is full."""
+    size = state[slot]
+    if size >= nodes.shape[0]:
+        return -2
+    nodes[size] = q
+    parents[size] = parent
+    state[slot] = size + 1
+    return size
+
+
+@numba.njit(cache=True, nogil=True)
+def _extend(nodes, parents, state, slot, target, step, res, model, work):
+    """One step of a tree towards target: the new node's index, -1 blocked, -2 full."""
+    near = _nearest(nodes, state[slot], target)
+    q = np.empty(target.shape[0])
+    _steer(nodes[near], target, step, q)
+    free, _ = motion_check(nodes[near], q, res, model, work, True)
+    if not free:
+        return -1
+    return _add(nodes, parents, state, slot, q, near)
+
+
+@numba.njit(cache=True, nogil=True)
+def _reach(nodes, parents, state, slot, target, step, res, model, work):
+    """Grow a tree straight towards target until it gets there (its node's index), is
+    blocked (-1) or is full (-2)."""
+    index = _nearest(nodes, state[slot], target)
+    q = np.empty(target.shape[0])
+    while True:
+        arrived = _steer(nodes[index], target, step, q)
+        free, _ = motion_check(nodes[index], q, res, model, work, True)
+        if not free:
+            return -1
+        index = _add(nodes, parents, state, slot, q, index)
+        if index < 0 or arrived:
+            return index
