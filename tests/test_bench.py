@@ -158,3 +158,59 @@ def test_bad_suite_input_exits_2_and_writes_nothing(tmp_path, args, needle):
     result = invoke("suite", *args, "--out", str(out))
     assert result.exit_code == 2 and needle in result.output
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def _converters() -> list[tuple[str, list[str]]]:
+    """OMPL's log converter, as commands: Debian's ompl_benchmark_statistics (package
+    ompl-demos: .ci/run unpacks it and sets OMPL_BENCHMARK_STATISTICS) and the one that
+    comes with the ompl wheel, those that are here."""
+    import importlib.util
+    import os
+    import sys
+
+    found = []
+    script = os.environ.get("OMPL_BENCHMARK_STATISTICS")
+    if script and os.path.isfile(script):
+        found.append(("debian", [sys.executable, script]))
+    if importlib.util.find_spec("ompl") and importlib.util.find_spec(
+        "ompl.ompl_benchmark_statistics"
+    ):
+        code = ("import sys; from ompl.ompl_benchmark_statistics import main; "
+                "sys.argv[0] = 'ompl_benchmark_statistics'; sys.exit(main())")  # fmt: skip
+        found.append(("ompl-wheel", [sys.executable, "-c", code]))
+    return found or [("none", [])]
+
+
+@pytest.mark.parametrize(
+    ("source", "command"), _converters(), ids=lambda v: v if isinstance(v, str) else ""
+)
+def test_the_ompl_log_loads_into_planner_arenas_database(tmp_path, source, command):
+    """OMPL's own converter reads the log into the SQLite database Planner Arena reads, and
+    the planners' times come back as the benchmark measured them."""
+    import sqlite3
+    import subprocess
+
+    if not command:
+        pytest.skip("no ompl_benchmark_statistics (Debian's ompl-demos, or the ompl wheel)")
+    log, db = tmp_path / "bench.log", tmp_path / "bench.db"
+    result = invoke("bench", "paper-double", "--planners", "bas-apf,rrt-connect", "--seeds", "3",
+                    "--workers", "1", "--json", "--ompl-log", str(log))  # fmt: skip
+    assert result.exit_code == 0, result.output
+    record = json.loads(result.stdout)
+    done = subprocess.run([*command, str(log), "-d", str(db)],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rows = (
+        sqlite3.connect(db)
+        .execute(
+            "SELECT p.name, r.time, r.solved, r.problem FROM runs r "
+            "JOIN plannerConfigs p ON r.plannerid = p.id ORDER BY r.id"
+        )
+        .fetchall()
+    )
+    in_order = sorted(record["runs"], key=lambda r: r["planner"] != "bas-apf")
+    expected = [(f"contiplan_{r['planner']}", r["total_time_s"], int(r["status"] == "reached"), 0)
+                for r in in_order]  # fmt: skip
+    assert [(n, pytest.approx(t, rel=1e-12), s, p) for n, t, s, p in rows] == expected
+    (name,) = sqlite3.connect(db).execute("SELECT name FROM experiments").fetchone()
+    assert name == "paper-double"

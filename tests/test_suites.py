@@ -8,6 +8,7 @@ import pytest
 from contiplan import tip
 from contiplan.planners import get_planner
 from contiplan.problem import Problem
+from contiplan.scenario import scenario_to_dict
 from contiplan.suites import SuiteSpec, generate, read_jsonl, write_jsonl
 from tests.checks import assert_path_free, path_min_clearance
 
@@ -59,3 +60,40 @@ def test_bas_apf_succeeds_on_95_percent_and_never_collides(suite):
             reached += 1
             assert result.tip_error_mm <= scenario.goal.tolerance
     assert reached >= 95
+
+
+@pytest.mark.parametrize("name", ["cluttered-200", "long-100"])
+def test_shipped_suites_are_what_their_definitions_draw(name):
+    """The shipped files are the generator's output for the definition's seed (the first
+    scenarios drawn again here) and are as described: segment and obstacle counts."""
+    from contiplan.suites import BUILTIN_SUITES, builtin_suite, draw_builtin
+
+    shipped = builtin_suite(name)
+    spec, count, _ = BUILTIN_SUITES[name]
+    assert len(shipped) == count
+    for a, b in zip(draw_builtin(name, 2), shipped[:2], strict=True):
+        assert scenario_to_dict(a) == scenario_to_dict(b)
+    for s in shipped:
+        assert s.robot.n_segments in spec.segments
+        assert spec.obstacles[0] <= len(s.scene.obstacles) <= spec.obstacles[1]
+        assert s.scene.clearance(s.robot, s.start) >= spec.margin
+        assert s.scene.clearance(s.robot, np.asarray(s.goal.angles)) >= spec.margin
+
+
+@pytest.mark.parametrize("planner", ["bas-apf", "rrt-connect"])
+def test_no_answer_is_lost_after_planning(planner):
+    """Issue 12: every plan the planner reaches on cluttered scenes comes back reached from
+    the pipeline (a verified trajectory), and the trajectory is free when sampled densely."""
+    from contiplan.audit import trajectory_clearance
+    from contiplan.pipeline import plan_scenario
+    from contiplan.suites import builtin_suite
+
+    reached = 0
+    for scenario in builtin_suite("cluttered-200")[:40]:
+        outcome = plan_scenario(scenario, planner, 0)
+        if outcome.result.reached:
+            reached += 1
+            assert outcome.reached, scenario.name
+            clearance = trajectory_clearance(scenario.robot, scenario.scene, outcome.trajectory)
+            assert clearance > 0, scenario.name
+    assert reached >= 38

@@ -464,6 +464,10 @@ def first_failing_chord(
     return -1
 
 
+#: Set once the Python entry points are loaded in this process (:meth:`Kernel.warm`).
+_WARM = False
+
+
 # Entry points for Python callers. Numba types a tuple argument in Python on every call
 # (microseconds), an array in C: these take the arrays one by one.
 
@@ -537,6 +541,18 @@ class Kernel:
             body=robot.collision == "body",
             work=new_work(lengths, k),
         )
+
+    def warm(self) -> None:
+        """Load (or compile) the entry points Python calls, once per process, so that the
+        first plan's timings do not include it."""
+        global _WARM
+        if _WARM:
+            return
+        q = np.zeros(self.lengths.shape[0] * 2)
+        self.evaluate(q)
+        self.motion_check(q, q, 1.0)
+        self.first_failing_chord(np.stack([q, q]), np.zeros(1), 1.0)
+        _WARM = True
 
     @property
     def args(self) -> tuple:

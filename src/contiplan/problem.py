@@ -93,6 +93,7 @@ class Problem:
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "goal", goal)
         kernel = Kernel.pack(self.robot, self.scene, self.field, goal, self.margin)
+        kernel.warm()
         object.__setattr__(self, "kernel", kernel)
 
     @classmethod

@@ -143,3 +143,38 @@ def test_history_records_the_descent():
     assert len(history["rho"]) == len(result.waypoints)
     assert history["rho"][-1] == pytest.approx(result.tip_error_mm)
     assert np.all(np.diff(history["iteration"]) >= 0)
+
+
+def _near_goal_iterations(result) -> int:
+    """Iterations spent after the tip first came within 10 mm of the goal."""
+    rho, stamps = result.history["rho"], result.history["iteration"]
+    return int(result.iterations - stamps[np.argmax(rho < 10.0)])
+
+
+def test_the_terminal_step_closes_the_last_centimetres_in_a_few_iterations():
+    problem = paper_problem("paper-double")
+    with_step = [plan(problem, seed) for seed in range(5)]
+    without = [plan(problem, seed, terminal_distance=0.0) for seed in range(5)]
+    assert all(r.reached for r in with_step + without)
+    assert max(_near_goal_iterations(r) for r in with_step) <= 3
+    assert min(_near_goal_iterations(r) for r in without) > 10
+
+
+def _stalling_scenario():
+    """The first scenario of cluttered-200 where the beetle stalls (seed 0)."""
+    from contiplan.suites import builtin_suite
+
+    for scenario in builtin_suite("cluttered-200")[:60]:
+        problem = Problem.from_scenario(scenario)
+        if plan(problem, 0, fallback=False).status is Status.LOCAL_MINIMUM:
+            return problem
+    pytest.fail("no stalling scenario among the first 60")
+
+
+def test_the_tree_fallback_finishes_where_the_search_stalls():
+    problem = _stalling_scenario()
+    result = plan(problem, 0)
+    assert result.reached and result.extra["fallback"] is True
+    assert result.tip_error_mm <= problem.tolerance
+    assert_path_free(problem.robot, problem.scene, result.waypoints)
+    np.testing.assert_array_equal(result.waypoints[0], problem.start)

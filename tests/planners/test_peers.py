@@ -41,3 +41,18 @@ def test_rrt_connect_reaches_the_goal_configuration():
 
 def test_every_planner_is_listed():
     assert {"bas-apf", "bas-apf-paper", "apf-traverse", "rrt-connect"} <= set(PLANNERS)
+
+
+def test_rrt_connect_takes_its_goal_from_ik_when_the_scenario_gives_a_position_only():
+    """Issue 12: a scenario with no goal.angles is solved (goal configurations from IK)."""
+    from contiplan import load_scenario
+    from contiplan.pipeline import plan_record, plan_scenario
+    from contiplan.scenario import scenario_from_dict, scenario_to_dict
+
+    doc = scenario_to_dict(load_scenario("paper-double"))
+    del doc["goal"]["angles"]
+    scenario = scenario_from_dict(doc)
+    record = plan_record(plan_scenario(scenario, "rrt-connect", 0))
+    assert record["status"] == "reached"
+    assert record["tip_error_mm"] <= scenario.goal.tolerance
+    assert_path_free(scenario.robot, scenario.scene, np.array(record["waypoints"]))

@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -91,6 +92,10 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
 @click.option("--dense-check", is_flag=True,
               help="Also re-check every reached path and trajectory by sampling the body "
                    "densely (numpy, independent of the planners' collision code).")  # fmt: skip
+@click.option("--ompl-log", "ompl_log", type=click.Path(dir_okay=False), default=None,
+              metavar="FILE",
+              help="Also write the runs in OMPL's benchmark log format (for "
+                   "ompl_benchmark_statistics and Planner Arena).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
 @click.option(
     "--out",
@@ -99,7 +104,7 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
     help="Write bench.json, runs.csv and box plots (PNG, SVG) into this folder.",
 )
 def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
-          scheduler: str | None, dense_check: bool, as_json: bool,
+          scheduler: str | None, dense_check: bool, ompl_log: str | None, as_json: bool,
           out: str | None) -> None:  # fmt: skip
     """Run every planner on every scenario of SUITE and seed; verify and compare.
 
@@ -119,15 +124,35 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
         raise InputError("--workers", workers, "must be >= 1")
     scenarios = lib.load_suite(suite_name)
     work = lib.tasks(scenarios, names, seeds, dense_check)
+    started = time.perf_counter()
     runs = _with_progress(work, lambda report: lib.run_tasks(
         work, workers or os.cpu_count() or 1, scheduler, report))  # fmt: skip
     record = lib.bench_record(runs, names, suite_name, seeds)
+    if ompl_log:
+        from contiplan import ompl_log as log
+
+        text = log.render(record, names, [s.name for s in scenarios], _version(),
+                          DEFAULT_TIME_LIMIT, time.perf_counter() - started)  # fmt: skip
+        _atomic_write(Path(ompl_log), lambda path: Path(path).write_text(text, "utf-8"))
     if out:
         _write_report(Path(out), record, names)
     if as_json:
         echo_json(record)
     else:
         _print_table(record, names)
+
+
+#: The planners' default time budget per run [s], the log's "seconds per run".
+DEFAULT_TIME_LIMIT = 10.0
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("contiplan")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def _with_progress(work, run):
