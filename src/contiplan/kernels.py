@@ -225,45 +225,42 @@ def _chain_piece(disks, joints, row, i, k, c):
 
 
 @_jit
-def clearance_of(
+def segment_clearances_into(
     work: tuple, k: int, reach: NDArray, centers: NDArray, limits: NDArray, chain: bool,
-    body: bool,
-) -> float:  # fmt: skip
-    """min distance - (D + d) [mm] over the robot and the obstacles; +inf with none.
+    body: bool, out: NDArray,
+) -> None:  # fmt: skip
+    """Per segment i, min distance - (D + d) [mm] over its part of the robot and every
+    obstacle, into out (N,); +inf with no obstacle.
 
     The robot is its disk centres (``body`` False, eq. 8) or its whole body axis (SPEC §11)
-    of the FK in ``work``. A segment is skipped for an obstacle when the bound of
-    :func:`_lower_gap` shows it cannot lower the minimum: exact, and less work for far
-    obstacles.
+    of the FK in ``work``; segment i holds its k disks, or its arc (or links) from its base.
+    A segment is skipped for an obstacle when the bound of :func:`_lower_gap` shows it
+    cannot lower that segment's minimum: exact, and less work for far obstacles.
     """
     disks, segs, joints = work
-    best = np.inf
+    for i in range(reach.shape[0]):
+        out[i] = np.inf
     for m in range(centers.shape[0]):
         c = centers[m]
         for i in range(reach.shape[0]):
+            best = out[i]
             if _lower_gap(disks, i, k, reach, c) - limits[m] >= best:
                 continue
             if body and chain:
                 for row in range(i * k, (i + 1) * k):
-                    gap = _chain_piece(disks, joints, row, i, k, c) - limits[m]
-                    if gap < best:
-                        best = gap
-                continue
-            if body:
+                    best = min(best, _chain_piece(disks, joints, row, i, k, c) - limits[m])
+            elif body:
                 u, w, dist = _arc_local(disks, segs, i, k, c)
                 if dist - limits[m] >= best:
                     continue  # not even the full circle comes closer
                 # on the arc, or else at one of its ends (the distance is unimodal)
                 if _arc_position(segs, i, u, w) < 0.0:
                     dist = min(_base_distance(disks, i, k, c), _distance(disks, (i + 1) * k - 1, c))
-                if dist - limits[m] < best:
-                    best = dist - limits[m]
-                continue
-            for row in range(i * k, (i + 1) * k):
-                gap = _distance(disks, row, c) - limits[m]
-                if gap < best:
-                    best = gap
-    return best
+                best = min(best, dist - limits[m])
+            else:
+                for row in range(i * k, (i + 1) * k):
+                    best = min(best, _distance(disks, row, c) - limits[m])
+            out[i] = best
 
 
 @_jit
@@ -282,7 +279,8 @@ def potential_of(
 
     The repulsion acts on each disk centre (``body`` False, eq. 11) or on the nearest point
     of each of the N*k pieces of the body axis between two disks. Segments that provably
-    neither repel, collide nor set the clearance are skipped, as in :func:`clearance_of`.
+    neither repel, collide nor set the clearance are skipped, as in
+    :func:`segment_clearances_into`.
     """
     disks, segs, joints = work
     ka, kr, d_att, d_0, paper = gains[0], gains[1], gains[2], gains[3], gains[4]
@@ -353,11 +351,13 @@ def evaluate(q: NDArray, model: tuple, target: NDArray, work: tuple) -> tuple[fl
 
 
 @_inline
-def clearance_at(q: NDArray, model: tuple, work: tuple) -> float:
-    """Clearance [mm] of configuration q (2N,) (see :func:`clearance_of`)."""
+def segment_clearances_at(q: NDArray, model: tuple, work: tuple, out: NDArray) -> float:
+    """Per-segment clearances [mm] of configuration q (2N,) into out (N,) (see
+    :func:`segment_clearances_into`); returns their minimum, the clearance."""
     lengths, k, chain, half, centers, limits, _, _, body = model
     frames_into(q, lengths, k, chain, half, work)
-    return clearance_of(work, k, lengths, centers, limits, chain, body)
+    segment_clearances_into(work, k, lengths, centers, limits, chain, body, out)
+    return out.min()
 
 
 @_jit
@@ -383,21 +383,23 @@ def evaluate_batch(qs: NDArray, model: tuple, out: NDArray) -> None:
 
 
 @_jit
-def motion_rate_sum(
-    qa: NDArray, qb: NDArray, lengths: NDArray, chain: bool, half: float, body: bool
-) -> float:
-    """Bound [mm] on any point's displacement along qa -> qb (as robot.motion_bound)."""
+def segment_rates_into(
+    qa: NDArray, qb: NDArray, lengths: NDArray, chain: bool, half: float, body: bool, out: NDArray
+) -> None:
+    """Per segment i, a bound [mm] on any of its points' displacement along qa -> qb, into
+    out (N,) (as robot.motion_bound, each joint's reach cut at the end of segment i)."""
     n = lengths.shape[0]
-    total = 0.0
-    reach = 0.0
     links = half if chain and body else 0.0  # the chain's joints sit l off the disks
-    for i in range(n - 1, -1, -1):
-        reach += lengths[i]
-        rate_beta = reach + (0.5 * math.pi * half if chain else 0.0) + links
-        beta_max = max(abs(qa[2 * i]), abs(qb[2 * i]))
-        total += rate_beta * abs(qb[2 * i] - qa[2 * i])
-        total += beta_max * (reach + links) * abs(qb[2 * i + 1] - qa[2 * i + 1])
-    return total
+    for i in range(n):
+        total = 0.0
+        reach = 0.0
+        for j in range(i, -1, -1):  # joints j <= i move segment i; reach: base j to end i
+            reach += lengths[j]
+            rate_beta = reach + (0.5 * math.pi * half if chain else 0.0) + links
+            beta_max = max(abs(qa[2 * j]), abs(qb[2 * j]))
+            total += rate_beta * abs(qb[2 * j] - qa[2 * j])
+            total += beta_max * (reach + links) * abs(qb[2 * j + 1] - qa[2 * j + 1])
+        out[i] = total
 
 
 @_jit
@@ -412,42 +414,53 @@ def motion_check(
 ) -> tuple[bool, float]:
     """(certified free?, lowest sampled clearance [mm]) of the straight motion qa -> qb.
 
-    Conservative advancement: along the motion no point of the robot moves faster than the
-    bound B of :func:`motion_rate_sum` (mm per unit of the motion parameter), so from a
-    sample with clearance c the next sample is placed ``max(c - margin, resolution / 2) / B``
-    further, with ``margin = resolution / 2 + extra_margin``. Everything in between then
-    clears by more than ``extra_margin`` as long as every sample clears by more than
-    ``margin``: the motion is certified free, however thin the obstacle. ``extra_margin``
-    [mm] is for callers whose true motion strays that far from the straight one. Far from
-    obstacles the samples are sparse; close to them they are ``resolution / 2`` of travel
-    apart.
+    Conservative advancement, segment by segment: along the motion no point of segment i
+    moves faster than the bound B_i of :func:`segment_rates_into` (mm per unit of the motion
+    parameter), so from a sample where segment i clears by c_i the next sample is placed
+    ``min_i max(c_i - margin, resolution / 2) / B_i`` further, with ``margin = resolution /
+    2 + extra_margin``. Everything in between then clears by more than ``extra_margin`` as
+    long as every sample clears by more than ``margin``: the motion is certified free,
+    however thin the obstacle. ``extra_margin`` [mm] is for callers whose true motion
+    strays that far from the straight one. Far from obstacles the samples are sparse; close
+    to them they are ``resolution / 2`` of travel apart; segments near the base move slower
+    than the tip, which the per-segment bounds exploit.
 
     With ``stop_early`` the scan ends at the first sample that fails and the clearance
     returned is the lowest seen so far; without it, steps are also kept below
-    ``(c - lowest) / B``, so the true minimum is at least the returned one minus
+    ``(c_i - lowest) / B_i``, so the true minimum is at least the returned one minus
     ``resolution / 2``.
     """
     lengths, _, chain, half, _, _, _, _, body = model
-    bound = motion_rate_sum(qa, qb, lengths, chain, half, body)
+    n = lengths.shape[0]
+    rates = np.empty(n)
+    segment_rates_into(qa, qb, lengths, chain, half, body, rates)
+    clear = np.empty(n)
     q = np.empty_like(qa)
     lowest = np.inf
     margin = 0.5 * resolution + extra_margin
+    moving = rates.max() > 0.0
     free = True
     t = 0.0
     while True:
         for j in range(qa.shape[0]):
             q[j] = qa[j] + t * (qb[j] - qa[j])
-        c = clearance_at(q, model, work)
+        c = segment_clearances_at(q, model, work, clear)
         if c < lowest:
             lowest = c
         if c <= margin:
             free = False
             if stop_early:
                 break
-        if t >= 1.0 or bound == 0.0:
+        if t >= 1.0 or not moving:
             break
-        gap = c - margin if stop_early else min(c - margin, c - lowest)
-        t = min(1.0, t + max(gap, 0.5 * resolution) / bound)
+        step = np.inf
+        for i in range(n):
+            if rates[i] > 0.0:
+                gap = clear[i] - margin
+                if not stop_early:
+                    gap = min(gap, clear[i] - lowest)
+                step = min(step, max(gap, 0.5 * resolution) / rates[i])
+        t = min(1.0, t + step)
     return free, lowest
 
 
