@@ -31,7 +31,8 @@ def paper_robot() -> Robot:
 def plan_path(tmp_path_factory):
     """A reached paper-single plan, saved as `contiplan plan --json` saves it."""
     from contiplan import load_scenario
-    from contiplan.pipeline import plan_record, plan_scenario
+    from contiplan.pipeline import plan_scenario
+    from contiplan.records import plan_record
 
     record = plan_record(plan_scenario(load_scenario("paper-single"), seed=0))
     assert record["status"] == "reached"

@@ -17,7 +17,9 @@ from click.testing import CliRunner
 
 from contiplan.backbone import backbone_samples
 from contiplan.cables import cable_length_changes
-from contiplan.cli import echo_json, jsonable, main
+from contiplan.cli import main
+from contiplan.cli.common import echo_json
+from contiplan.records import jsonable
 from contiplan.robot import disk_centers
 from contiplan.scenario import load_scenario, scenario_to_dict, to_toml
 

@@ -13,7 +13,8 @@ from click.testing import CliRunner
 from contiplan import load_scenario
 from contiplan.cli import main
 from contiplan.export import read_csv
-from contiplan.pipeline import plan_record, plan_scenario
+from contiplan.pipeline import plan_scenario
+from contiplan.records import plan_record
 
 mujoco = pytest.importorskip("mujoco")
 

@@ -20,9 +20,9 @@ from contiplan.export import (
     grid_rates,
     meta_from_comment,
     read_csv,
-    write_atomically,
 )
-from contiplan.pipeline import read_plan
+from contiplan.files import write_text
+from contiplan.records import read_plan
 from tests.test_cli import invoke
 
 RATE = 100.0
@@ -230,7 +230,8 @@ def test_unwritable_output_exits_2(plan_path, tmp_path):
     assert (
         result.exit_code == 2
         and "--out = " in result.stderr
-        and "cannot be written" in (result.stderr)
+        and "does not exist" in result.stderr
+        and result.stdout == ""
     )
 
 
@@ -248,16 +249,16 @@ def test_bad_arguments_in_a_real_process(plan_path, tmp_path):
 
 def test_atomic_write_leaves_the_old_file_when_interrupted(tmp_path, monkeypatch):
     target = tmp_path / "cmd.csv"
-    target.write_text("old\n")
+    target.write_text("# contiplan-cable-commands old\n")
 
     def interrupted(*_):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("contiplan.export.os.replace", interrupted)
+    monkeypatch.setattr("contiplan.files.os.replace", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        write_atomically(target, "new\n" * 1000)
-    assert target.read_text() == "old\n"
+        write_text(target, "# contiplan new\n" * 1000)
+    assert target.read_text() == "# contiplan-cable-commands old\n"
     assert [p.name for p in tmp_path.iterdir()] == ["cmd.csv"]
     monkeypatch.undo()
-    write_atomically(target, "new\n")
-    assert target.read_text() == "new\n" and len(list(tmp_path.iterdir())) == 1
+    write_text(target, "# contiplan new\n")
+    assert target.read_text() == "# contiplan new\n" and len(list(tmp_path.iterdir())) == 1

@@ -22,14 +22,10 @@ from PIL import Image
 
 from contiplan import load_scenario, tip
 from contiplan.cli import main
-from contiplan.pipeline import TIMING_FIELDS, plan_record, plan_scenario, trajectory_of
-from contiplan.report import (
-    MANIFEST,
-    ScenarioRun,
-    record_json,
-    trajectory_columns,
-    write_scenario_report,
-)
+from contiplan.files import MANIFEST
+from contiplan.pipeline import plan_scenario
+from contiplan.records import TIMING_FIELDS, plan_record, record_json, trajectory_of
+from contiplan.report import ScenarioRun, trajectory_columns, write_scenario_report
 from contiplan.viz import backbone, motion_samples
 from contiplan.viz import figures as figs
 from contiplan.viz.animation import FRAME_DPI, FRAME_SIZE, has_ffmpeg
@@ -145,8 +141,8 @@ def test_demo_results(demo):
 
 
 def test_demo_prints_where_the_report_is_and_a_table(tmp_path, monkeypatch):
-    monkeypatch.setattr("contiplan.report.DEMO_SCENARIOS", ("paper-single",))
-    monkeypatch.setattr("contiplan.commands.report.DEMO_SCENARIOS", ("paper-single",))
+    monkeypatch.setattr("contiplan.demo.DEMO_SCENARIOS", ("paper-single",))
+    monkeypatch.setattr("contiplan.cli.report.DEMO_SCENARIOS", ("paper-single",))
     out = tmp_path / "d"
     result = invoke("demo", "--out", str(out), "--frames", "2")
     assert result.exit_code == 0, result.stderr
@@ -331,7 +327,7 @@ def test_out_never_replaces_a_folder_that_is_not_a_report(tmp_path):
         result = invoke(*args, "--out", str(other))
         assert result.exit_code == 2
         assert result.stdout == ""
-        assert "--out" in result.stderr and "not a contiplan report" in result.stderr
+        assert "--out" in result.stderr and "not a contiplan folder" in result.stderr
     assert (other / "thesis.tex").read_text() == "precious"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
     afile = tmp_path / "afile"

@@ -22,7 +22,7 @@ from contiplan import Obstacle, Robot, cable_length_changes, hole_positions
 from contiplan.cables import straight_cable_lengths
 from contiplan.cli import main
 from contiplan.errors import InputError
-from contiplan.pipeline import read_plan
+from contiplan.records import read_plan
 from contiplan.robot import disk_frames, tip
 from contiplan.scenario import scenario_from_dict, scenario_to_dict
 from contiplan.sim import geometry
@@ -375,7 +375,8 @@ SPEC_KEYS = {"max_error_mm", "max_axis_error_mm", "relative_error", "contacts",
 def short_plan(tmp_path_factory):
     """A saved plan (``contiplan plan --json``) of a short motion of a small chain robot,
     and the same plan with an obstacle moved into its path afterwards."""
-    from contiplan.pipeline import plan_record, plan_scenario
+    from contiplan.pipeline import plan_scenario
+    from contiplan.records import plan_record
 
     robot = chain()
     goal = tip(robot, [0.5, 0.0, 0.3, 0.0])
@@ -540,7 +541,7 @@ def test_without_mujoco_simulate_exits_2_with_the_install_hint(short_plan, monke
 def test_the_rest_of_contiplan_never_imports_mujoco():
     code = (
         "import sys, contiplan, contiplan.cli, contiplan.pipeline, contiplan.sim, "
-        "contiplan.sim.geometry, contiplan.commands.simulate\n"
+        "contiplan.sim.geometry, contiplan.cli.simulate\n"
         "from click.testing import CliRunner\n"
         "out = CliRunner().invoke(contiplan.cli.main, ['--help']).output\n"
         "assert 'simulate' in out, out\n"

@@ -8,7 +8,8 @@ import pytest
 from contiplan import load_scenario, tip
 from contiplan.pipeline import plan_scenario, track_scenario
 from contiplan.problem import Problem
-from contiplan.trajectory import _fit_blend, shortcut, smooth
+from contiplan.smoothing import shortcut, smooth
+from contiplan.trajectory import fit_blend
 from tests.checks import assert_path_free
 
 
@@ -60,7 +61,7 @@ def test_speed_limit_is_respected():
 
 def test_rest_to_rest_blends_stay_on_the_polyline():
     points = np.array([[0.0, 0.0, 0.0, 0.0], [0.3, 1.0, 0.2, 0.0], [0.5, 1.0, 0.6, -0.5]])
-    traj = _fit_blend(points, 0.2)
+    traj = fit_blend(points, 0.2)
     t = np.linspace(0, traj.duration, 1001)
     q = traj.angles(t)
     for i in range(2):
@@ -102,7 +103,7 @@ def test_the_blend_fallback_of_a_certified_path_is_verified(planned, monkeypatch
     """With no spline allowed, the rest-to-rest blends through the certified waypoints are
     the answer, and they verify: their image is the certified polyline, however close it
     passes an obstacle (no widening for a curve's stray)."""
-    import contiplan.trajectory as trajectory
+    import contiplan.smoothing as trajectory
 
     monkeypatch.setattr(trajectory, "MAX_REFITS", 0)
     problem, path = planned.problem, planned.result.waypoints

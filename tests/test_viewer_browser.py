@@ -17,8 +17,10 @@ import pytest
 from PIL import Image
 
 from contiplan import load_scenario
-from contiplan.pipeline import plan_record, plan_scenario, track_record, track_scenario
-from contiplan.report import MANIFEST, ScenarioRun, record_json, write_scenario_report
+from contiplan.files import MANIFEST
+from contiplan.pipeline import plan_scenario, track_scenario
+from contiplan.records import plan_record, record_json, track_record
+from contiplan.report import ScenarioRun, write_scenario_report
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 

@@ -21,13 +21,8 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from PIL import Image
 
 from contiplan import Robot, cable_length_changes, disk_frames, load_scenario, tip
-from contiplan.pipeline import (
-    plan_record,
-    plan_scenario,
-    track_record,
-    track_scenario,
-    trajectory_of,
-)
+from contiplan.pipeline import plan_scenario, track_scenario
+from contiplan.records import plan_record, track_record, trajectory_of
 from contiplan.viz import backbone, disk_rings, edge_tip_path, figures, motion_samples, sphere
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -41,7 +36,7 @@ def colors(pixels: np.ndarray) -> int:
 
 def saved(record: dict) -> dict:
     """A record as it reads back from its JSON file (what the figures are drawn from)."""
-    from contiplan.report import record_json
+    from contiplan.records import record_json
 
     return json.loads(record_json(record))
 

@@ -22,14 +22,14 @@ import numpy as np
 
 from contiplan import audit
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
-from contiplan.pipeline import (
+from contiplan.pipeline import plan_scenario
+from contiplan.planners import get_planner
+from contiplan.records import (
     TIMING_FIELDS,
     joint_path_length,
-    plan_scenario,
     tip_path_length,
     trajectory_tip_path,
 )
-from contiplan.planners import get_planner
 from contiplan.scenario import Scenario, load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.suites import BUILTIN_SUITES, builtin_suite, read_jsonl
 
@@ -114,8 +114,8 @@ def run_one(task: Task) -> dict[str, Any]:
                          fields["dense_trajectory_clearance_mm"])  # fmt: skip
             verified = verified and lowest > problem.margin
         fields.update(
-            tip_path_mm=trajectory_tip_path(problem, outcome.trajectory),
-            raw_tip_path_mm=tip_path_length(problem, result.waypoints),
+            tip_path_mm=trajectory_tip_path(problem.robot, outcome.trajectory),
+            raw_tip_path_mm=tip_path_length(problem.robot, result.waypoints),
             joint_path_rad=joint_path_length(result.waypoints),
             verified=verified,
             wrong_answer=not verified,

@@ -36,10 +36,8 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -333,7 +331,7 @@ def commands_from_plan(
     A plan whose status is not ``reached`` is refused (InputError naming the plan) unless
     ``allow_failed``: its trajectory may not have been verified collision-free.
     """
-    from contiplan.pipeline import read_plan
+    from contiplan.records import read_plan
 
     scenario, record, trajectory = read_plan(path)
     if record.get("status") != "reached" and not allow_failed:
@@ -452,26 +450,6 @@ def render(commands: CommandTrajectory, fmt: str, with_lengths: bool = True) -> 
     if fmt == "json":
         return json.dumps(to_json(commands, with_lengths), allow_nan=False) + "\n"
     raise InputError("format", fmt, "must be csv or json")
-
-
-def write_atomically(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` so that it is either complete or absent.
-
-    The text goes to a temporary file in the same directory (same file system), is flushed
-    to disk, and is renamed over ``path``; on any failure the temporary file is removed.
-    """
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
-    handle, temp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as out:
-            out.write(text)
-            out.flush()
-            os.fsync(out.fileno())
-        os.replace(temp, target)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
 
 
 def read_csv(path: str | os.PathLike) -> tuple[str, list[str], NDArray[np.float64]]:

@@ -194,14 +194,17 @@ def draw_builtin(name: str, count: int | None = None) -> list[Scenario]:
 
 
 def write_jsonl(scenarios: Iterable[Scenario], path: str | os.PathLike) -> None:
-    """One SPEC §10 scenario object a line."""
+    """One SPEC §10 scenario object a line, after a ``# contiplan suite`` comment line
+    (comment lines are skipped on reading; the line tells contiplan's files from others)."""
+    items = list(scenarios)
     with open(path, "w", encoding="utf-8") as out:
-        for scenario in scenarios:
+        out.write(f"# contiplan suite: {len(items)} scenarios, one SPEC §10 scenario a line\n")
+        for scenario in items:
             out.write(json.dumps(scenario_to_dict(scenario)) + "\n")
 
 
 def read_jsonl(path: str | os.PathLike) -> list[Scenario]:
-    """The scenarios of a JSON-lines file (blank lines skipped).
+    """The scenarios of a JSON-lines file (blank lines and ``#`` comment lines skipped).
 
     Raises FileFormatError naming the file and line for a line that is not a JSON object,
     and the scenario's own error, prefixed with the file and line, for a bad scenario.
@@ -210,7 +213,7 @@ def read_jsonl(path: str | os.PathLike) -> list[Scenario]:
     try:
         with open(path, encoding="utf-8") as lines:
             for number, line in enumerate(lines, 1):
-                if line.strip():
+                if line.strip() and not line.lstrip().startswith("#"):
                     out.append(_scenario_line(f"{path}:{number}", line))
     except OSError as exc:
         raise FileFormatError(str(path), f"cannot be read ({exc.strerror})") from None

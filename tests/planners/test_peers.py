@@ -46,7 +46,8 @@ def test_every_planner_is_listed():
 def test_rrt_connect_takes_its_goal_from_ik_when_the_scenario_gives_a_position_only():
     """Issue 12: a scenario with no goal.angles is solved (goal configurations from IK)."""
     from contiplan import load_scenario
-    from contiplan.pipeline import plan_record, plan_scenario
+    from contiplan.pipeline import plan_scenario
+    from contiplan.records import plan_record
     from contiplan.scenario import scenario_from_dict, scenario_to_dict
 
     doc = scenario_to_dict(load_scenario("paper-double"))

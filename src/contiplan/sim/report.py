@@ -7,7 +7,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from contiplan.cli import jsonable
+from contiplan import files
+from contiplan.records import jsonable
 from contiplan.sim.run import SimulationResult
 
 #: The result's file in the folder (the same object as ``simulate --json``, with all series).
@@ -67,22 +68,19 @@ def write_simulation_files(
 
 
 def write_simulation_report(
-    result: SimulationResult, out: str | os.PathLike[str], extra: dict[str, Any] | None = None
+    result: SimulationResult,
+    out: str | os.PathLike[str],
+    extra: dict[str, Any] | None = None,
+    force: bool = False,
 ) -> Path:
-    """Write the files of :func:`write_simulation_files` and a ``report.json`` manifest to
-    the folder ``out``, atomically: built beside it and renamed into place; an existing
-    folder is replaced only if it is empty or a contiplan report
-    (:func:`contiplan.report.atomic_folder`).
+    """Write the files of :func:`write_simulation_files` and the manifest to the folder
+    ``out``, atomically (:func:`contiplan.files.atomic_folder`: built beside it and renamed
+    into place; an existing folder is replaced only if it is empty or contiplan's, or with
+    ``force``).
 
     Returns:
         The folder's absolute path.
     """
-    from contiplan.report import GENERATOR, MANIFEST, atomic_folder, check_target
-
-    target = check_target(out)
-    with atomic_folder(target) as building:
-        files = write_simulation_files(result, building, extra)
-        manifest = {"generator": GENERATOR, "kind": "simulation",
-                    "files": sorted(p.name for p in files)}  # fmt: skip
-        (building / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
-    return target
+    with files.atomic_folder(out, files.manifest("simulation"), "--out", force) as building:
+        write_simulation_files(result, building, extra)
+    return Path(out).absolute()

@@ -1,7 +1,7 @@
 """Figures, animation and the interactive viewer of saved results (imported lazily).
 
-Everything here draws *records*: the JSON objects of :func:`contiplan.pipeline.plan_record`
-and :func:`contiplan.pipeline.track_record` (or the files they were saved to) and the
+Everything here draws *records*: the JSON objects of :func:`contiplan.records.plan_record`
+and :func:`contiplan.records.track_record` (or the files they were saved to) and the
 trajectory rebuilt from them; nothing here plans. The drawing modules are
 
 * :mod:`contiplan.viz.figures` — matplotlib figures, the equivalents of the paper's
@@ -96,7 +96,7 @@ def edge_tip_path(robot: Robot, waypoints: ArrayLike, step: float = 0.01) -> NDA
     """The tip's path [mm], shape (n, 3), along the straight joint-space edges of a path.
 
     Each edge (waypoints (m, 2N) [rad]) is cut so no joint moves more than ``step`` [rad],
-    as :func:`contiplan.pipeline.tip_path_length` measures it.
+    as :func:`contiplan.records.tip_path_length` measures it.
     """
     path = np.atleast_2d(np.asarray(waypoints, dtype=float))
     if len(path) < 2:

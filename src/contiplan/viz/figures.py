@@ -33,7 +33,7 @@ from matplotlib.ticker import MultipleLocator
 from numpy.typing import NDArray
 
 from contiplan.cables import cable_length_changes
-from contiplan.pipeline import trajectory_of
+from contiplan.records import trajectory_of
 from contiplan.robot import Robot
 from contiplan.scenario import Scenario
 from contiplan.trajectory import Trajectory

@@ -8,7 +8,7 @@ from typing import Any
 import click
 import numpy as np
 
-from contiplan.cli import EXIT_NOT_REACHED, SCENARIO, echo_json
+from contiplan.cli.common import EXIT_NOT_REACHED, SCENARIO, echo_json
 from contiplan.errors import InputError
 from contiplan.ik import IKOptions, IKResult, solve_ik
 from contiplan.problem import Problem

@@ -14,32 +14,24 @@ lists the command without them.
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 from typing import Any
 
 import click
 
-from contiplan.cli import echo_json
-from contiplan.errors import InputError
+from contiplan import files
+from contiplan.cli.common import (
+    cable_limit_options,
+    cable_limits,
+    echo_json,
+    force_option,
+    key_values,
+    physics_option,
+)
+from contiplan.validate import positive
 
 #: Exit status when the integration blew up.
 EXIT_DIVERGED = 1
-
-
-def physics_overrides(items: tuple[str, ...]) -> dict[str, Any]:
-    """``--physics KEY=VALUE`` items as a dict; VALUE is JSON when it parses (numbers, lists)."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise InputError("--physics", item, "must be KEY=VALUE")
-        try:
-            out[key.strip()] = json.loads(text)
-        except json.JSONDecodeError:
-            out[key.strip()] = text
-    return out
 
 
 @click.command(name="simulate")
@@ -50,14 +42,8 @@ def physics_overrides(items: tuple[str, ...]) -> dict[str, Any]:
                    "else on, along -z).")  # fmt: skip
 @click.option("--rate", type=float, default=None, metavar="HZ",
               help="Control rate of the cable commands [Hz] (default 100).")  # fmt: skip
-@click.option("--max-cable-speed", type=float, default=None, metavar="MM_S",
-              help="Cable speed limit [mm/s]: the commands slow the plan down to respect "
-                   "it (as `contiplan export` does).")  # fmt: skip
-@click.option("--max-cable-accel", type=float, default=None, metavar="MM_S2",
-              help="Cable acceleration limit [mm/s^2].")  # fmt: skip
-@click.option("--physics", "physics", multiple=True, metavar="KEY=VALUE",
-              help="A physics parameter (repeatable), e.g. cable_stiffness=200; wins over "
-                   "the scenario's [physics] table.")  # fmt: skip
+@cable_limit_options
+@physics_option
 @click.option("--compensate/--no-compensate", default=False,
               help="Correct the cable commands for the robot's sag under gravity with the "
                    "physics model first (docs/compensation.md).")  # fmt: skip
@@ -65,6 +51,7 @@ def physics_overrides(items: tuple[str, ...]) -> dict[str, Any]:
               help="Folder for simulate.json and the figures (written atomically).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object (SPEC §10) with the tip series.")  # fmt: skip
+@force_option
 def simulate(
     plan_file: Path,
     gravity: bool | None,
@@ -75,6 +62,7 @@ def simulate(
     compensate: bool,
     out: Path | None,
     as_json: bool,
+    force: bool,
 ) -> None:
     """Execute PLAN_JSON (saved by `contiplan plan --json`) on the simulated robot.
 
@@ -87,33 +75,25 @@ def simulate(
     Exit status 0 when the simulation ran (contacts are a result, not an error), 1 when
     it became unstable, 2 for bad input or when the optional mujoco is not installed.
     """
-    from contiplan.pipeline import read_plan
+    from contiplan.records import read_plan
     from contiplan.sim.model import require_mujoco
 
     require_mujoco()  # the one-line install hint before any work
-    if rate is not None and not (math.isfinite(rate) and rate > 0):
-        raise InputError("--rate", rate, "must be a finite number > 0 [Hz]")
-    for flag, value in (("--max-cable-speed", max_cable_speed),
-                        ("--max-cable-accel", max_cable_accel)):  # fmt: skip
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise InputError(flag, value, "must be a finite number > 0")
+    if rate is not None:
+        positive("--rate", rate, "Hz")
+    limits = cable_limits(max_cable_speed, max_cable_accel)
     scenario, record, trajectory = read_plan(plan_file)
     from contiplan.sim import simulate_trajectory
     from contiplan.sim.report import result_record, write_simulation_report
 
     if out is not None:
-        from contiplan.report import check_target
-
-        check_target(out)  # a bad --out fails before the simulation, not after
-    from contiplan.export import CableLimits
-
-    limits = CableLimits(max_cable_speed, max_cable_accel)
-    overrides = physics_overrides(physics)
+        files.check_folder(out, "--out", force)  # before the simulation, not after
+    overrides = key_values("--physics", physics)
     result = simulate_trajectory(scenario, trajectory, gravity, rate, overrides, limits,
                                  compensate)  # fmt: skip
     extra = {"plan": str(plan_file), "plan_status": record.get("status"),
              "scenario": scenario.name}  # fmt: skip
-    folder = write_simulation_report(result, out, extra) if out is not None else None
+    folder = None if out is None else write_simulation_report(result, out, extra, force)
     if as_json:
         echo_json({**result_record(result, "tip"), **extra,
                    "out": None if folder is None else str(folder)})  # fmt: skip

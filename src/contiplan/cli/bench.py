@@ -1,20 +1,23 @@
-"""``contiplan suite`` and ``contiplan bench``: random suites, planners compared on them."""
+"""``contiplan suite``, ``bench`` and ``bench-kernels``: random suites, planners compared on
+them, the hot path timed."""
 
 from __future__ import annotations
 
 import csv
-import json
+import dataclasses
 import os
 import shutil
-import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import click
 
-from contiplan.cli import echo_json, jsonable
+from contiplan import files
+from contiplan.cli.common import echo_json, force_option
 from contiplan.errors import InputError
+from contiplan.records import record_json
 
 
 def _int_list(flag: str, text: str) -> tuple[int, ...]:
@@ -53,8 +56,9 @@ def _range(flag: str, text: str) -> tuple[int, int]:
 )
 @click.option("--out", type=click.Path(dir_okay=False), required=True,
               help="The JSON-lines file to write.")  # fmt: skip
+@force_option
 def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | None,
-          out: str) -> None:  # fmt: skip
+          out: str, force: bool) -> None:  # fmt: skip
     """Write a suite of random solvable scenarios, one SPEC §10 scenario a line.
 
     Obstacles are placed across the body's sweep along the straight joint-space motion from
@@ -67,6 +71,7 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
         raise InputError("--n", count, "must be >= 1")
     if seed < 0:
         raise InputError("--seed", seed, "must be >= 0")
+    files.check_file(out, "--out", force)  # before the work, not after
     if builtin is not None:
         if builtin not in BUILTIN_SUITES:
             raise InputError("--builtin", builtin, f"unknown suite ({', '.join(BUILTIN_SUITES)})")
@@ -75,7 +80,7 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
         spec = SuiteSpec(segments=_int_list("--segments", segments),
                          obstacles=_range("--obstacles", obstacles))  # fmt: skip
         scenarios = generate(spec, count, seed)
-    _atomic_write(Path(out), lambda path: write_jsonl(scenarios, path))
+    files.write_with(out, lambda path: write_jsonl(scenarios, path), "--out", force)
     click.echo(f"wrote {len(scenarios)} scenarios to {out}", err=True)
 
 
@@ -103,9 +108,10 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
     default=None,
     help="Write bench.json, runs.csv and box plots (PNG, SVG) into this folder.",
 )
+@force_option
 def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
           scheduler: str | None, dense_check: bool, ompl_log: str | None, as_json: bool,
-          out: str | None) -> None:  # fmt: skip
+          out: str | None, force: bool) -> None:  # fmt: skip
     """Run every planner on every scenario of SUITE and seed; verify and compare.
 
     Each run is the whole pipeline a user gets (plan, smooth, verify): success is a
@@ -122,6 +128,10 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
         raise InputError("--seeds", seeds, "must be >= 1")
     if workers is not None and workers < 1:
         raise InputError("--workers", workers, "must be >= 1")
+    if out:
+        files.check_folder(out, "--out", force)  # before the work, not after
+    if ompl_log:
+        files.check_file(ompl_log, "--ompl-log", force)
     scenarios = lib.load_suite(suite_name)
     work = lib.tasks(scenarios, names, seeds, dense_check)
     started = time.perf_counter()
@@ -131,11 +141,11 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
     if ompl_log:
         from contiplan import ompl_log as log
 
-        text = log.render(record, names, [s.name for s in scenarios], _version(),
+        text = log.render(record, names, [s.name for s in scenarios], files.contiplan_version(),
                           DEFAULT_TIME_LIMIT, time.perf_counter() - started)  # fmt: skip
-        _atomic_write(Path(ompl_log), lambda path: Path(path).write_text(text, "utf-8"))
+        files.write_text(ompl_log, text, "--ompl-log", force)
     if out:
-        _write_report(Path(out), record, names)
+        _write_report(Path(out), record, names, force)
     if as_json:
         echo_json(record)
     else:
@@ -144,15 +154,6 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
 
 #: The planners' default time budget per run [s], the log's "seconds per run".
 DEFAULT_TIME_LIMIT = 10.0
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("contiplan")
-    except PackageNotFoundError:
-        return "unknown"
 
 
 def _with_progress(work, run):
@@ -203,11 +204,13 @@ def _fmt(value: float | None, unit: str) -> str:
     return "-" if value is None else f"{value:.3g} {unit}"
 
 
-def _write_report(folder: Path, record: dict[str, Any], names: list[str]) -> None:
+def _write_report(folder: Path, record: dict[str, Any], names: list[str], force: bool) -> None:
     from contiplan.viz.bench import box_plots
 
-    def build(tmp: Path) -> None:
-        (tmp / "bench.json").write_text(json.dumps(jsonable(record), allow_nan=False))
+    content = files.manifest("bench", suite=str(record["suite"]), seeds=record["seeds"],
+                             planners=names)  # fmt: skip
+    with files.atomic_folder(folder, content, "--out", force) as tmp:
+        (tmp / "bench.json").write_text(record_json(record), encoding="utf-8")
         fields = [k for k in record["runs"][0] if k != "waypoints"] if record["runs"] else []
         with open(tmp / "runs.csv", "w", newline="", encoding="utf-8") as handle:
             writer = csv.DictWriter(handle, fields, extrasaction="ignore")
@@ -217,31 +220,62 @@ def _write_report(folder: Path, record: dict[str, Any], names: list[str]) -> Non
         figure.savefig(tmp / "boxplots.png", dpi=120)
         figure.savefig(tmp / "boxplots.svg")
 
-    _atomic_folder(folder, build)
+
+@click.command(name="bench-kernels")
+@click.option("--repeats", type=click.IntRange(min=3), default=15, show_default=True,
+              help="Repeats per figure (the median is reported).")  # fmt: skip
+@click.option(
+    "--scaling/--no-scaling",
+    default=False,
+    help="Also time a BAS-APF iteration over N x k x M (2,4,8 x 5,10,20 x 1,10,100).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="With --scaling: write scaling.json and the log-log plot (PNG, SVG) here.",
+)
+@force_option
+def bench_kernels(repeats: int, scaling: bool, as_json: bool, out: str | None,
+                  force: bool) -> None:  # fmt: skip
+    """Time FK + clearance + potential and BAS-APF planning (medians, one process)."""
+    from contiplan import perf
+
+    if out:
+        files.check_folder(out, "--out", force)
+    timings = [*perf.kernel_timings(repeats), perf.planning_timing("paper-single"),
+               perf.planning_timing("paper-double")]  # fmt: skip
+    rows = perf.scaling_table() if scaling else []
+    fit = perf.fit_scaling(rows) if rows else {}
+    record = {"timings": [dataclasses.asdict(t) for t in timings], "scaling": rows, "fit": fit}
+    if out and rows:
+        _write_scaling(out, record, force)
+    if as_json:
+        echo_json(record)
+        return
+    for t in timings:
+        scale, unit = (1e6, "us") if t.median_s < 1e-3 else (1e3, "ms")
+        click.echo(f"{t.name:<60} {t.median_s * scale:9.3f} {unit}  "
+                   f"({t.unit}, median of {t.repeats})")  # fmt: skip
+    if rows:
+        click.echo("\nBAS-APF time per iteration [us]   (N segments, k disks, M obstacles)")
+        for row in rows:
+            per_iteration = row["time_per_iteration_s"] * 1e6
+            per_pair = row["per_disk_obstacle_s"] * 1e9
+            click.echo(f"  N={row['segments']:<2} k={row['disks_per_segment']:<3} "
+                       f"M={row['obstacles']:<4} {per_iteration:10.2f}  "
+                       f"per disk-obstacle pair {per_pair:8.2f} ns")  # fmt: skip
+        click.echo(f"fit: t = {fit['intercept_s'] * 1e6:.2f} us + {fit['slope_s'] * 1e9:.3f} ns"
+                   f" x NkM, R^2 = {fit['r2']:.4f}; log-log slope at large NkM "
+                   f"{fit['exponent']:.3f}")  # fmt: skip
 
 
-def _atomic_write(path: Path, write) -> None:
-    """write(temp path) then rename over ``path``: never a half-written file."""
-    handle, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+def _write_scaling(out: str, record: Mapping[str, Any], force: bool) -> None:
+    from contiplan.viz.bench import scaling_plot
 
-
-def _atomic_folder(folder: Path, build) -> None:
-    """build(temp folder) beside ``folder``, then swap it in."""
-    folder = folder.resolve()
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
-    try:
-        build(tmp)
-        if folder.exists():
-            shutil.rmtree(folder)
-        os.replace(tmp, folder)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with files.atomic_folder(out, files.manifest("bench-kernels"), "--out", force) as folder:
+        (folder / "scaling.json").write_text(record_json(record), encoding="utf-8")
+        figure = scaling_plot(record["scaling"], record["fit"])
+        figure.savefig(folder / "scaling.png", dpi=120)
+        figure.savefig(folder / "scaling.svg")

@@ -21,11 +21,18 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from contiplan.cli import echo_json
+from contiplan import files
+from contiplan.cli.common import (
+    cable_limit_options,
+    cable_limits,
+    echo_json,
+    force_option,
+    key_values,
+)
 from contiplan.errors import InputError
+from contiplan.validate import positive
 
 if TYPE_CHECKING:
-    from contiplan.export import CableLimits
     from contiplan.stream import ControllerReport
 
 #: Exit status of a stream that stopped before its end (safely: nothing more was sent).
@@ -35,8 +42,8 @@ LINGER_S = 1.0
 
 
 def _positive(flag: str, value: float | None, unit: str) -> None:
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise InputError(flag, value, f"must be a finite number > 0 [{unit}]")
+    if value is not None:
+        positive(flag, value, unit)
 
 
 def _whole(flag: str, value: int | None) -> None:
@@ -44,18 +51,10 @@ def _whole(flag: str, value: int | None) -> None:
         raise InputError(flag, value, "must be a whole number >= 0")
 
 
-def _limits(max_speed: float | None, max_accel: float | None) -> CableLimits:
-    from contiplan.export import CableLimits
-
-    _positive("--max-cable-speed", max_speed, "mm/s")
-    _positive("--max-cable-accel", max_accel, "mm/s^2")
-    return CableLimits(max_speed, max_accel)
-
-
 def _rate(rate: float) -> float:
     from contiplan.export import MAX_RATE_HZ
 
-    _positive("--rate", rate, "Hz")
+    positive("--rate", rate, "Hz")
     if rate > MAX_RATE_HZ:
         raise InputError("--rate", rate, f"must be <= {MAX_RATE_HZ:g} [Hz]")
     return rate
@@ -97,10 +96,7 @@ def _open_port(device: str, baud: int, timeout: float) -> Any:
               help="Control rate [Hz]: one command every 1/rate s.")  # fmt: skip
 @click.option("--format", "fmt", type=click.Choice(["csv", "json"]), default="csv",
               show_default=True, help="CSV (comment, header, rows) or JSON.")  # fmt: skip
-@click.option("--max-cable-speed", type=float, default=None, metavar="MM_S",
-              help="Fastest cable length change [mm/s]; slows the motion.")  # fmt: skip
-@click.option("--max-cable-accel", type=float, default=None, metavar="MM_S2",
-              help="Largest cable acceleration [mm/s^2]; slows the motion.")  # fmt: skip
+@cable_limit_options
 @click.option("--lengths/--no-lengths", default=True, show_default=True,
               help="Also write absolute cable lengths [mm].")  # fmt: skip
 @click.option("--allow-failed", is_flag=True,
@@ -112,6 +108,7 @@ def _open_port(device: str, baud: int, timeout: float) -> Any:
               help="With --compensate: a physics parameter (repeatable).")  # fmt: skip
 @click.option("--out", default=None, metavar="FILE",
               help="Write to FILE (atomically) instead of stdout.")  # fmt: skip
+@force_option
 def export(
     plan: str,
     rate: float,
@@ -123,6 +120,7 @@ def export(
     compensate: bool,
     physics: tuple[str, ...],
     out: str | None,
+    force: bool,
 ) -> None:
     """Write PLAN.json's cable-length commands at a control rate, within cable limits.
 
@@ -134,23 +132,25 @@ def export(
     rest. Columns: t [s], the 4N cable length changes [mm] (SPEC §3 order), the absolute
     lengths [mm], the attitude angles [rad]. See docs/protocol.md.
     """
-    from contiplan.export import commands_from_plan, render, write_atomically
+    from contiplan.export import commands_from_plan, render
 
-    limits = _limits(max_cable_speed, max_cable_accel)
+    limits = cable_limits(max_cable_speed, max_cable_accel)
     if physics and not compensate:
         raise InputError("--physics", physics[0], "only applies with --compensate")
     if compensate:
         from contiplan.sim.model import require_mujoco
 
         require_mujoco()  # the install hint before any work
+    if out is not None:
+        files.check_file(out, "--out", force)  # before the work, not after
     commands = commands_from_plan(plan, _rate(rate), limits, allow_failed)
     if compensate:
-        from contiplan.commands.simulate import physics_overrides
-        from contiplan.pipeline import read_plan
+        from contiplan.records import read_plan
         from contiplan.sim import compensate_export
 
         scenario = read_plan(plan)[0]
-        commands, run = compensate_export(scenario, commands, physics=physics_overrides(physics))
+        overrides = key_values("--physics", physics)
+        commands, run = compensate_export(scenario, commands, physics=overrides)
         click.echo(
             f"export: compensated for gravity; predicted max tip error "
             f"{commands.predicted_max_error_mm:.3f} mm, {run.contacts} contacts",
@@ -161,7 +161,7 @@ def export(
         click.echo(text, nl=False)
         return
     try:
-        write_atomically(out, text)
+        files.write_text(out, text, "--out", force)
     except OSError as exc:
         raise InputError("--out", out, f"cannot be written ({exc.strerror or exc})") from None
     click.echo(
@@ -190,10 +190,7 @@ def export(
                    "{v0}..; default 'CMD {seq} {t:.6f} {values}'.")  # fmt: skip
 @click.option("--values", "kind", type=click.Choice(["changes", "lengths"]), default="changes",
               show_default=True, help="Send length changes or absolute lengths [mm].")  # fmt: skip
-@click.option("--max-cable-speed", type=float, default=None, metavar="MM_S",
-              help="Fastest cable length change [mm/s].")  # fmt: skip
-@click.option("--max-cable-accel", type=float, default=None, metavar="MM_S2",
-              help="Largest cable acceleration [mm/s^2].")  # fmt: skip
+@cable_limit_options
 @click.option("--realtime/--no-realtime", default=True, show_default=True,
               help="Pace at the control rate, or send each once ACKed.")  # fmt: skip
 @click.option("--dry-run", is_flag=True, help="Print the lines instead of sending them.")
@@ -236,7 +233,7 @@ def stream(
     _check_baud(baud)  # even for --dry-run: a bad value is bad whatever else is asked
     if port is None and not dry_run:
         raise InputError("--port", None, "is required (or use --dry-run)")
-    limits = _limits(max_cable_speed, max_cable_accel)
+    limits = cable_limits(max_cable_speed, max_cable_accel)
     commands = commands_from_plan(plan, _rate(rate), limits, allow_failed)
     check_template(template, commands.n_cables, "--format")
     values = commands.changes if kind == "changes" else commands.lengths

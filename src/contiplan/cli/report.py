@@ -13,8 +13,10 @@ from typing import Any
 
 import click
 
-from contiplan.cli import echo_json
-from contiplan.report import DEMO_FRAMES, DEMO_PLANNERS, DEMO_SCENARIOS
+from contiplan import files
+from contiplan.cli.common import echo_json, force_option
+from contiplan.demo import DEMO_PLANNERS, DEMO_SCENARIOS
+from contiplan.report import FRAMES
 
 
 def _cell(value: Any, fmt: str) -> str:
@@ -65,14 +67,15 @@ def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("contiplan-demo"), show_default=True,
               help="Report folder to write (replaced when it is a contiplan report).")  # fmt: skip
-@click.option("--frames", type=click.IntRange(min=2, max=2000), default=DEMO_FRAMES,
+@click.option("--frames", type=click.IntRange(min=2, max=2000), default=FRAMES,
               show_default=True,
               help="Animation and viewer frames per scenario (fewer is faster).")  # fmt: skip
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed of the planners' random generators.")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
               help="Print the results as one JSON object instead of the table.")  # fmt: skip
-def demo(out: Path, frames: int, seed: int, as_json: bool) -> None:
+@force_option
+def demo(out: Path, frames: int, seed: int, as_json: bool, force: bool) -> None:
     """Plan the paper's scenarios with BAS-APF and traversal APF, track the line, and write a
     report folder: figures (PNG, SVG), animation, data files and an interactive index.html.
 
@@ -89,9 +92,9 @@ def demo(out: Path, frames: int, seed: int, as_json: bool) -> None:
         TimeElapsedColumn,
     )
 
-    from contiplan.report import check_target, demo_steps, write_demo
+    from contiplan.demo import demo_steps, write_demo
 
-    check_target(out)
+    files.check_folder(out, "--out", force)
     total = demo_steps(DEMO_SCENARIOS, DEMO_PLANNERS)
     columns = (SpinnerColumn(), TextColumn("{task.description:<44}"), BarColumn(),
                MofNCompleteColumn(), TimeElapsedColumn())  # fmt: skip
@@ -106,7 +109,7 @@ def demo(out: Path, frames: int, seed: int, as_json: bool) -> None:
             bar.update(task, description=description)
             begun = True
 
-        result = write_demo(out, DEMO_SCENARIOS, DEMO_PLANNERS, seed, frames, step)
+        result = write_demo(out, DEMO_SCENARIOS, DEMO_PLANNERS, seed, frames, step, force)
         bar.update(task, completed=total, description="done")
     if as_json:
         echo_json({"report": str(result.path), "seconds": result.seconds,
@@ -122,12 +125,13 @@ def demo(out: Path, frames: int, seed: int, as_json: bool) -> None:
                 type=click.Path(dir_okay=False, path_type=Path))  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder of the figures (default: <plan>-figures beside PLAN_JSON).")  # fmt: skip
-def plot(plan_file: Path, out: Path | None) -> None:
+@force_option
+def plot(plan_file: Path, out: Path | None, force: bool) -> None:
     """Redraw the figures (PNG and SVG) of a plan saved by `contiplan plan --json`
     (or a report's plan.json; a track.json beside it adds the tracking figure)."""
     from contiplan.report import redraw
 
-    folder = redraw(plan_file, out)
+    folder = redraw(plan_file, out, force)
     click.echo(f"figures: {folder}")
     for path in sorted(folder.glob("*.png")):
         click.echo(f"  {path.name}")

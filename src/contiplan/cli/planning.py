@@ -1,0 +1,174 @@
+"""``contiplan plan`` and ``contiplan track`` (SPEC §10): plan a scenario, then follow its
+tracking line."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import click
+
+from contiplan import files
+from contiplan.cli.common import (
+    EXIT_NOT_REACHED,
+    SCENARIO,
+    clearance_text,
+    echo_json,
+    force_option,
+    planner_options,
+    planner_overrides,
+    vec,
+)
+from contiplan.errors import InputError
+from contiplan.scenario import Scenario
+from contiplan.validate import non_negative, positive
+
+
+@click.command()
+@click.argument("scenario", type=SCENARIO)
+@planner_options
+@click.option("--margin", type=float, default=None, metavar="MM",
+              help="Safety margin [mm]: the path and trajectory clear every obstacle by at "
+                   "least this (default: the scenario's [safety] margin, else 0).")  # fmt: skip
+@click.option(
+    "--verify-execution",
+    is_flag=True,
+    help="Also run the plan on the physics model (optional mujoco), plain and "
+    "gravity-compensated: predicted drift and contacts before hardware.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="Also write a report folder: plan.json (the --json object), "
+                   "trajectory.csv, figures, animation, index.html.")  # fmt: skip
+@force_option
+def plan(
+    scenario: Scenario,
+    planner: str | None,
+    seed: int | None,
+    options: tuple[str, ...],
+    time_limit: float | None,
+    as_json: bool,
+    margin: float | None = None,
+    verify_execution: bool = False,
+    out: str | None = None,
+    force: bool = False,
+) -> None:
+    """Plan a collision-free motion of SCENARIO's robot to its goal.
+
+    Exit status 0 when the goal is reached, 1 when it is not (the result is still printed,
+    and the report written), 2 for bad input.
+    """
+    from contiplan.pipeline import plan_scenario
+    from contiplan.records import plan_record
+
+    if out is not None:
+        from contiplan.report import write_plan_report
+
+        files.check_folder(out, "--out", force)  # before the planning, not after
+    if margin is not None:
+        non_negative("--margin", margin, "mm")
+    if verify_execution:
+        from contiplan.sim.model import require_mujoco
+
+        require_mujoco()  # the install hint before any work
+    overrides = planner_overrides(options, time_limit)
+    outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
+    record = plan_record(outcome)
+    if verify_execution and outcome.reached:
+        from contiplan.sim import execution_check
+
+        record["execution"] = execution_check(outcome.scenario, outcome.trajectory)
+    if out is not None:
+        # before printing, so a report that cannot be written is exit 2 with stdout empty
+        folder = write_plan_report(out, outcome.scenario, record, force=force)
+        click.echo(f"report: {folder}", err=True)
+    if as_json:
+        echo_json(record)
+    else:
+        _print_plan(record)
+    if record["status"] != "reached":
+        raise SystemExit(EXIT_NOT_REACHED)
+
+
+def _print_plan(record: Mapping[str, Any]) -> None:
+    lines = [
+        f"{record['scenario']['name']}: {record['planner']} (seed {record['seed']}): "
+        f"{record['status'].upper()}" + (f" - {record['reason']}" if record["reason"] else ""),
+        f"  iterations       {record['iterations']}",
+        f"  planning time    {record['planning_time_s'] * 1e3:.2f} ms",
+        f"  tip error        {record['tip_error_mm']:.4f} mm "
+        f"(tolerance {record['scenario']['goal']['tolerance']:g} mm)",
+        f"  min clearance    {clearance_text(record['min_clearance_mm'])} (waypoints and edges"
+        + (f"; margin {record['margin_mm']:g} mm)" if record["margin_mm"] else ")"),
+        f"  path             {len(record['waypoints'])} waypoints, tip path "
+        f"{record['tip_path_mm']:.1f} mm, joint path {record['joint_path_rad']:.3f} rad",
+        f"  trajectory       {record['spline']['method']}, "
+        f"{record['spline']['duration_s']:.2f} s through {len(record['spline']['knots'])} knots",
+    ]
+    execution = record.get("execution")
+    if execution:
+        gravity = "with gravity" if execution["gravity"] else "without gravity"
+        for name in ("uncompensated", "compensated"):
+            run = execution[name]
+            lines.append(
+                f"  physics, {name:<13} {gravity}: tip error {run['max_error_mm']:.3f} mm, "
+                f"{run['contacts']} contacts, body clearance "
+                f"{run['executed_min_body_clearance_mm']:.3f} mm"
+            )
+    click.echo("\n".join(lines))
+
+
+@click.command(name="track")
+@click.argument("scenario", type=SCENARIO)
+@planner_options
+@click.option("--bound", type=float, default=0.2, show_default=True,
+              help="Error bound of the interpolated tip [mm].")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+def track_command(
+    scenario: Scenario,
+    planner: str | None,
+    seed: int | None,
+    options: tuple[str, ...],
+    time_limit: float | None,
+    bound: float,
+    as_json: bool,
+) -> None:
+    """Reach SCENARIO's goal, then follow its [tracking] line with the tip (paper eq. 21)."""
+    from contiplan.pipeline import plan_scenario, track_scenario
+    from contiplan.records import track_record
+
+    if scenario.tracking is None:
+        raise InputError("tracking", None, f"scenario {scenario.name!r} has no [tracking] table")
+    positive("--bound", bound, "mm")
+    outcome = plan_scenario(scenario, planner, seed, planner_overrides(options, time_limit))
+    reached = outcome.result.reached and outcome.trajectory_clear
+    tracked = track_scenario(outcome, bound) if reached else None
+    record = track_record(outcome, tracked)
+    if as_json:
+        echo_json(record)
+    else:
+        _print_track(record)
+    if record["status"] != "reached":
+        raise SystemExit(EXIT_NOT_REACHED)
+
+
+def _print_track(record: Mapping[str, Any]) -> None:
+    approach = record["approach"]
+    lines = [
+        f"approach         {approach['status']} in {approach['iterations']} iterations, "
+        f"{approach['planning_time_s'] * 1e3:.2f} ms, tip error {approach['tip_error_mm']:.4f} mm",
+    ]
+    if "reference" in record:
+        ref = record["reference"]
+        lines += [
+            f"tracking         {record['status'].upper()}"
+            + (f" - {record['reason']}" if record["reason"] else ""),
+            f"  line           {len(ref['t']) - 1} steps over {ref['t'][-1]:g} s, from "
+            f"{vec(ref['points'][0])} to {vec(ref['points'][-1])} mm",
+            f"  max error      {record['max_error_mm']:.4f} mm from the reference "
+            f"(bound {record['bound_mm']:g} mm), {record['max_line_error_mm']:.4f} mm from "
+            "the line",
+        ]
+    else:
+        lines.append(f"tracking         FAILED - {record['reason']}")
+    click.echo("\n".join(lines))

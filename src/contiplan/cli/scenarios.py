@@ -1,0 +1,217 @@
+"""``contiplan scenarios``, ``show`` and ``fk``: the built-in scenarios, a scenario's
+summary, and the forward kinematics of one configuration (SPEC §10)."""
+
+from __future__ import annotations
+
+import click
+import numpy as np
+
+from contiplan.cables import cable_angles, cable_length_changes
+from contiplan.cli.common import (
+    ANGLES,
+    SCENARIO,
+    clearance_text,
+    configuration,
+    echo_json,
+    num,
+    vec,
+)
+from contiplan.robot import Robot, disk_centers, tip
+from contiplan.scenario import Scenario, builtin_names, load_scenario
+
+
+@click.command()
+def scenarios() -> None:
+    """List the built-in scenarios."""
+    loaded = [load_scenario(name) for name in builtin_names()]
+    width = max((len(s.name) for s in loaded), default=0)
+    for s in loaded:
+        click.echo(f"{s.name:<{width}}  {s.description}".rstrip())
+
+
+@click.command()
+@click.argument("scenario", type=SCENARIO)
+def show(scenario: Scenario) -> None:
+    """Summarise SCENARIO: robot, obstacles, goal, start and the straight robot."""
+    click.echo("\n".join(summary(scenario)))
+
+
+#: What each collision model (SPEC §11) checks, for ``show``.
+COLLISION_LABELS = {
+    "body": "the whole body (tube of radius d around the backbone)",
+    "disks": "the disk centres (paper eq. 8)",
+}
+
+
+def summary(scenario: Scenario) -> list[str]:
+    """Lines of a readable summary of the scenario (the ``show`` command)."""
+    robot, scene, goal = scenario.robot, scenario.scene, scenario.goal
+    n = robot.n_segments
+    title = f"{scenario.name}: {scenario.description}" if scenario.description else scenario.name
+    lines = [title, f"  source     {scenario.source}"]
+
+    model = robot.model
+    if robot.disk_half_spacing is not None:
+        model += f" (l = {num(robot.disk_half_spacing)} mm)"
+    lines += [
+        f"  robot      N = {n} segments, k = {robot.disks_per_segment} disks each, "
+        f"L = {vec(robot.segment_lengths)} mm (total {num(robot.total_length)} mm)",
+        f"             body radius d = {num(robot.body_radius)} mm, "
+        f"cable radius r = {num(robot.cable_radius)} mm, model {model}",
+        f"  collision  {COLLISION_LABELS[robot.collision]}"
+        + (f"; safety margin {num(scenario.safety.margin)} mm" if scenario.safety.margin else ""),
+    ]
+    for i in range(n):
+        lo, hi = robot.angle_min, robot.angle_max
+        assert lo is not None and hi is not None
+        lines.append(
+            f"  limits     segment {i + 1}: beta in [{num(lo[2 * i])}, {num(hi[2 * i])}], "
+            f"gamma in [{num(lo[2 * i + 1])}, {num(hi[2 * i + 1])}] rad"
+        )
+
+    if not scene.obstacles:
+        lines.append("  obstacles  none")
+    for j, o in enumerate(scene.obstacles):
+        label = "obstacles " if j == 0 else "          "
+        lines.append(f"  {label} {j + 1}: centre {vec(o.center)} mm, radius {num(o.radius)} mm")
+
+    position = np.asarray(goal.position)
+    distance = float(np.linalg.norm(position))
+    reach = (
+        "not obviously unreachable"
+        if distance <= robot.total_length
+        else f"beyond reach (longer than the robot's {num(robot.total_length)} mm)"
+    )
+    lines.append(
+        f"  goal       {vec(goal.position)} mm, tolerance {num(goal.tolerance)} mm; "
+        f"{num(distance)} mm from the base: {reach}"
+    )
+    for j, o in enumerate(scene.obstacles):
+        # The tip is a disk centre, so it can never come closer than D + d to a centre.
+        if float(np.linalg.norm(position - o.center)) <= o.radius + robot.body_radius:
+            lines.append(
+                f"             inside obstacle {j + 1} grown by the body radius: unreachable"
+            )
+    if goal.angles is not None:
+        lines.append(f"             goal angles (hint) {vec(goal.angles)} rad")
+
+    start_clear = scene.clearance(robot, scenario.start)
+    lines.append(
+        f"  start      {vec(scenario.start)} rad: "
+        + ("free" if start_clear > 0 else "IN COLLISION")
+        + f", clearance {clearance_text(start_clear)}"
+    )
+    straight = np.zeros(robot.dof)
+    lines.append(
+        f"  straight   tip {vec(tip(robot, straight))} mm, "
+        f"clearance {clearance_text(scene.clearance(robot, straight))}"
+    )
+
+    f = scenario.field
+    lines.append(
+        f"  potential  k_a = {num(f.k_a)}, k_r = {num(f.k_r)}, d_att = {num(f.d_att)} mm, "
+        f"d_0 = {num(f.d_0)} mm, attraction {f.attraction}"
+    )
+    if scenario.planner:
+        options = ", ".join(f"{k} = {v!r}" for k, v in scenario.planner.items())
+        lines.append(f"  planner    {options}")
+    if scenario.tracking is not None:
+        t = scenario.tracking
+        lines.append(
+            f"  tracking   direction {vec(t.direction)}, {t.steps} steps of "
+            f"{num(t.step)} mm, {num(t.step_time)} s each"
+        )
+    return lines
+
+
+@click.command()
+@click.argument("scenario", type=SCENARIO)
+@click.option(
+    "--angles",
+    "angles",
+    type=ANGLES,
+    required=True,
+    help="Configuration [rad]: beta_1,gamma_1,...,beta_N,gamma_N (2N values).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
+    """Forward kinematics of one configuration of SCENARIO's robot.
+
+    Tip and disk centres [mm], cable-length changes [mm] (segment-major, positive =
+    shortened) and clearance to the obstacles [mm] (SPEC §2-4, §11: of the whole body by
+    default; the disk centres' alone as clearance_disks_mm).
+    """
+    robot, scene = scenario.robot, scenario.scene
+    q = configuration(robot, angles)
+    centers = disk_centers(robot, q)
+    changes = cable_length_changes(robot, q)
+    clearance = float(scene.clearance(robot, q)) if scene.obstacles else None
+    disks = float(scene.disk_distances(robot, q).min()) if scene.obstacles else None
+    within = bool(np.all((q >= robot.lower) & (q <= robot.upper)))
+    result = {
+        "scenario": scenario.name,
+        "angles": q,
+        "within_limits": within,
+        "tip": centers[-1],
+        "disk_centers": centers,
+        "cable_length_changes": changes,
+        "clearance_mm": clearance,
+        "free": None if clearance is None else clearance > 0,
+        "collision": robot.collision,
+        "clearance_disks_mm": disks,
+    }
+    if as_json:
+        echo_json(result)
+        return
+    _print_fk(robot, q, centers, changes, clearance, disks, within)
+
+
+def _print_fk(
+    robot: Robot,
+    q: np.ndarray,
+    centers: np.ndarray,
+    changes: np.ndarray,
+    clearance: float | None,
+    disk_clearance: float | None,
+    within: bool,
+) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    # markup=False: "[mm]" in titles is a unit here, not a rich style tag.
+    console = Console(highlight=False, markup=False)
+    k = robot.disks_per_segment
+    config = Table(title="configuration [rad]")
+    for column in ("segment", "beta", "gamma"):
+        config.add_column(column, justify="right")
+    for i in range(robot.n_segments):
+        config.add_row(str(i + 1), f"{q[2 * i]:.6f}", f"{q[2 * i + 1]:.6f}")
+    console.print(config)
+    if not within:
+        console.print("outside the robot's joint limits")
+
+    disks = Table(title="disk centres [mm]")
+    for column in ("segment", "disk", "x", "y", "z"):
+        disks.add_column(column, justify="right")
+    for index, p in enumerate(centers):
+        disks.add_row(str(index // k + 1), str(index % k + 1), *(f"{v:.5f}" for v in p))
+    console.print(disks)
+
+    psi = cable_angles(robot.n_segments)
+    cables = Table(title="cable length changes [mm] (+ = shortened)")
+    for column in ("segment", "cable", "psi [rad]", "change"):
+        cables.add_column(column, justify="right")
+    for index, change in enumerate(changes):
+        cables.add_row(
+            str(index // 4 + 1), str(index % 4 + 1), f"{psi[index]:.4f}", f"{change:.5f}"
+        )
+    console.print(cables)
+
+    console.print("tip [mm]: [" + ", ".join(f"{v:.5f}" for v in centers[-1]) + "]")
+    if clearance is None or disk_clearance is None:
+        console.print("clearance: no obstacles")
+    else:
+        console.print(
+            f"clearance [mm]: {clearance:.4f} ({'free' if clearance > 0 else 'in collision'}; "
+            f"{robot.collision}), disk centres {disk_clearance:.4f}"
+        )
