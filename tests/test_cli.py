@@ -184,7 +184,7 @@ def test_show_paper_single():
         "beta in [-3.1416, 3.1416], gamma in [-3.1416, 3.1416] rad",
         "1: centre [150, 0, 490] mm, radius 20 mm",
         "[207.96, 0, 431.75] mm, tolerance 0.5 mm",
-        "not obviously unreachable",
+        "verdict    no obstacle to planning found",
         "collision  the whole body (tube of radius d around the backbone)",
         # the straight backbone passes 150 mm from the obstacle's centre: 150 - (20 + 30)
         "start      [0, 0, 0, 0] rad: free, clearance 100.000 mm",
@@ -200,7 +200,7 @@ def test_show_flags_a_goal_beyond_reach_and_a_start_in_collision(tmp_path):
         obstacles=[{"center": [0.0, 0.0, 250.0], "radius": 10.0}],
     )
     text = invoke("show", str(path)).stdout
-    assert "600 mm from the base: beyond reach" in text
+    assert "600 mm from the base" in text and "beyond the robot's reach" in text
     assert "IN COLLISION, clearance -40.000 mm" in text
 
 
@@ -208,7 +208,9 @@ def test_show_flags_a_goal_inside_an_obstacle(tmp_path):
     path = write_scenario(
         tmp_path / "inside.toml", obstacles=[{"center": [207.0, 0.0, 431.0], "radius": 5.0}]
     )
-    assert "inside obstacle 1" in invoke("show", str(path)).stdout
+    text = invoke("show", str(path)).stdout
+    assert "cannot be solved: invalid goal: goal is inside the envelope" in text
+    assert "of obstacles[0]" in text
 
 
 def test_errors_in_process_leave_stdout_empty(tmp_path):

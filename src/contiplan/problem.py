@@ -195,41 +195,47 @@ class Problem:
     def check(self) -> tuple[Status, str] | None:
         """Why the problem cannot be solved, found up front; None when nothing is found.
 
-        Detects a start outside the limits or in collision, a goal beyond the robot's reach,
-        and a goal inside an obstacle's envelope (the tip disk could not get within the
-        tolerance without colliding).
+        The first of :meth:`findings`: a start outside the limits or in collision (or
+        within the safety margin), a goal beyond the robot's reach, a goal inside an
+        obstacle's envelope (the tip could not get within the tolerance without
+        colliding).
         """
+        found = self.findings()
+        return found[0] if found else None
+
+    def findings(self) -> list[tuple[Status, str]]:
+        """Every reason found up front why the problem cannot be solved, start first."""
+        out: list[tuple[Status, str]] = []
         q = self.start
         for j, (v, lo, hi) in enumerate(zip(q, self.lower, self.upper, strict=True)):
             if not lo <= v <= hi:
-                return Status.INVALID_START, f"start angle {j} = {v} is outside [{lo}, {hi}]"
-        clear = self.clearance(q)
-        if clear <= 0:
-            return Status.INVALID_START, f"start is in collision (clearance {clear:.3f} mm)"
-        if clear <= self.margin:
-            return Status.INVALID_START, (
-                f"start clears the obstacles by {clear:.3f} mm, not more than the safety "
-                f"margin of {self.margin:g} mm"
-            )
+                out.append((Status.INVALID_START, f"start angle {j} = {v} is outside [{lo}, {hi}]"))
+                break
+        else:
+            clear = self.clearance(q)
+            if clear <= 0:
+                out.append((Status.INVALID_START,
+                            f"start is in collision (clearance {clear:.3f} mm)"))  # fmt: skip
+            elif clear <= self.margin:
+                out.append((Status.INVALID_START,
+                            f"start clears the obstacles by {clear:.3f} mm, not more than the "
+                            f"safety margin of {self.margin:g} mm"))  # fmt: skip
         reach = self.robot.total_length
         distance = float(np.linalg.norm(self.goal))
         if distance > reach + self.tolerance:
-            return (
-                Status.INVALID_GOAL,
-                f"goal is {distance:.3f} mm from the base, beyond the robot's reach "
-                f"of {reach:.3f} mm",
-            )
+            out.append((Status.INVALID_GOAL,
+                        f"goal is {distance:.3f} mm from the base, beyond the robot's reach "
+                        f"of {reach:.3f} mm"))  # fmt: skip
         inflated = self.kernel.limits
         gaps = np.linalg.norm(self.scene.centers - self.goal, axis=1) - inflated
         envelope = "D + d + margin" if self.margin > 0 else "D + d"
         for m, gap in enumerate(gaps):
             if gap + self.tolerance <= 0:
-                return (
-                    Status.INVALID_GOAL,
-                    f"goal is inside obstacle {m}'s envelope {envelope} = {inflated[m]:.3f} mm "
-                    f"(by {-gap:.3f} mm)",
-                )
-        return None
+                out.append((Status.INVALID_GOAL,
+                            f"goal is inside the envelope {envelope} = {inflated[m]:.3f} mm of "
+                            f"obstacles[{m}] (by {-gap:.3f} mm)"))  # fmt: skip
+                break
+        return out
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from contiplan.cli.common import (
     num,
     vec,
 )
+from contiplan.problem import Problem
 from contiplan.robot import Robot, disk_centers, tip
 from contiplan.scenario import Scenario, builtin_names, load_scenario
 
@@ -75,23 +76,18 @@ def summary(scenario: Scenario) -> list[str]:
         label = "obstacles " if j == 0 else "          "
         lines.append(f"  {label} {j + 1}: centre {vec(o.center)} mm, radius {num(o.radius)} mm")
 
-    position = np.asarray(goal.position)
-    distance = float(np.linalg.norm(position))
-    reach = (
-        "not obviously unreachable"
-        if distance <= robot.total_length
-        else f"beyond reach (longer than the robot's {num(robot.total_length)} mm)"
-    )
+    distance = float(np.linalg.norm(np.asarray(goal.position)))
     lines.append(
         f"  goal       {vec(goal.position)} mm, tolerance {num(goal.tolerance)} mm; "
-        f"{num(distance)} mm from the base: {reach}"
+        f"{num(distance)} mm from the base (reach {num(robot.total_length)} mm)"
     )
-    for j, o in enumerate(scene.obstacles):
-        # The tip is a disk centre, so it can never come closer than D + d to a centre.
-        if float(np.linalg.norm(position - o.center)) <= o.radius + robot.body_radius:
-            lines.append(
-                f"             inside obstacle {j + 1} grown by the body radius: unreachable"
-            )
+    # what planners find: the same checks, the same tolerances as `contiplan plan`
+    found = Problem.from_scenario(scenario).findings()
+    if not found:
+        lines.append("  verdict    no obstacle to planning found")
+    for j, (status, reason) in enumerate(found):
+        label = "verdict   " if j == 0 else "          "
+        lines.append(f"  {label} cannot be solved: {status}: {reason}")
     if goal.angles is not None:
         lines.append(f"             goal angles (hint) {vec(goal.angles)} rad")
 

@@ -1,0 +1,130 @@
+"""The package's layout, read from its imports: dependencies point one way.
+
+Every ``import`` of a contiplan module anywhere in a module counts, at the top or inside a
+function (a lazy import is a dependency all the same); only imports for type checkers
+(under ``if TYPE_CHECKING:``) do not.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SOURCE = Path(__file__).resolve().parents[1] / "src"
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for path in (SOURCE / "contiplan").rglob("*.py"):
+        parts = path.relative_to(SOURCE).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        out[name] = path
+    return out
+
+
+def _runtime_nodes(tree: ast.AST):
+    """Every node, except those under ``if TYPE_CHECKING:``."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        yield node
+        for child in ast.iter_child_nodes(node):
+            typing_only = isinstance(child, ast.If) and (
+                (isinstance(child.test, ast.Name) and child.test.id == "TYPE_CHECKING")
+                or (isinstance(child.test, ast.Attribute) and child.test.attr == "TYPE_CHECKING")
+            )
+            if not typing_only:
+                stack.append(child)
+
+
+def imports() -> dict[str, set[str]]:
+    """For each contiplan module, the contiplan modules it imports."""
+    known = modules()
+    graph: dict[str, set[str]] = {}
+    for name, path in known.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        found: set[str] = set()
+        for node in _runtime_nodes(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*up, base] if base else up)
+                targets = [f"{base}.{alias.name}" for alias in node.names] + [base]
+            else:
+                continue
+            found |= {t for t in targets if t in known and t != name}
+        graph[name] = found
+    return graph
+
+
+def test_no_library_module_imports_the_command_line():
+    graph = imports()
+    offenders = sorted(
+        name
+        for name, deps in graph.items()
+        if not (name == "contiplan.cli" or name.startswith("contiplan.cli."))
+        and name != "contiplan.__main__"
+        and any(d == "contiplan.cli" or d.startswith("contiplan.cli.") for d in deps)
+    )
+    assert offenders == []
+
+
+def test_no_two_modules_import_each_other_even_through_others():
+    """No cycle of any length (a package importing its own modules is not a cycle)."""
+    graph = {
+        name: {d for d in deps if not d.startswith(name + ".")} for name, deps in imports().items()
+    }
+    state: dict[str, int] = {}
+    cycles: list[list[str]] = []
+
+    def visit(node: str, trail: list[str]) -> None:
+        state[node] = 1
+        for dep in sorted(graph[node]):
+            if state.get(dep) == 1:
+                cycles.append(trail[trail.index(dep) :] + [dep])
+            elif dep not in state:
+                visit(dep, [*trail, dep])
+        state[node] = 2
+
+    for name in sorted(graph):
+        if name not in state:
+            visit(name, [name])
+    assert cycles == []
+
+
+def test_leaf_modules_stay_leaves():
+    """Records, files, validation and errors need no planner, kernel, figure or CLI."""
+    graph = imports()
+    heavy = {"contiplan.kernels", "contiplan.pipeline", "contiplan.planners", "contiplan.viz",
+             "contiplan.cli", "contiplan.sim", "contiplan.problem"}  # fmt: skip
+
+    def reach(name: str, seen: set[str]) -> set[str]:
+        for dep in graph[name]:
+            if dep not in seen:
+                seen.add(dep)
+                reach(dep, seen)
+        return seen
+
+    for leaf in ("contiplan.records", "contiplan.files", "contiplan.validate",
+                 "contiplan.errors", "contiplan.trajectory"):  # fmt: skip
+        pulled = {m for m in reach(leaf, set()) if any(m == h or m.startswith(h + ".")
+                                                       for h in heavy)}  # fmt: skip
+        assert pulled == set(), (leaf, pulled)
+
+
+def test_drawing_a_saved_plan_imports_no_planner_and_no_numba():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import contiplan.records, contiplan.viz.figures, contiplan.report\n"
+        "assert 'numba' not in sys.modules, 'numba'\n"
+        "assert 'contiplan.planners' not in sys.modules, 'planners'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
