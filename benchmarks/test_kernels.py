@@ -49,3 +49,35 @@ def test_plan_paper_scenario(benchmark, name):
     seeds = iter(range(10**6))
     spec.plan(problem, options, np.random.default_rng(10**7))  # warm-up
     benchmark(lambda: spec.plan(problem, options, np.random.default_rng(next(seeds))))
+
+
+# What the unit tests used to time (issue 16): measured here, never asserted.
+
+
+def test_plan_smooth_and_verify_through_the_pipeline(benchmark):
+    from contiplan.pipeline import plan_scenario
+
+    scenario = load_scenario("paper-single")
+    seeds = iter(range(10**6))
+    plan_scenario(scenario, "bas-apf", 10**7)  # warm-up
+    benchmark(lambda: plan_scenario(scenario, "bas-apf", next(seeds)))
+
+
+def test_inverse_kinematics(benchmark):
+    from contiplan.ik import solve_ik
+
+    problem = Problem.from_scenario(load_scenario("paper-double"))
+    seeds = iter(range(10**6))
+    solve_ik(problem, np.random.default_rng(10**7))
+    benchmark(lambda: solve_ik(problem, np.random.default_rng(next(seeds))))
+
+
+@pytest.mark.parametrize("name", ["ompl-rrtconnect", "ompl-bitstar"])
+def test_ompl_peer_on_the_paper_scenario(benchmark, name):
+    pytest.importorskip("ompl")
+    problem = Problem.from_scenario(load_scenario("paper-single"))
+    spec = get_planner(name)
+    options = spec.make_options()
+    seeds = iter(range(1, 10**6))
+    spec.plan(problem, options, np.random.default_rng(10**7))
+    benchmark(lambda: spec.plan(problem, options, np.random.default_rng(next(seeds))))

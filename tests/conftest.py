@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -9,7 +10,8 @@ import pytest
 from hypothesis import settings
 from hypothesis import strategies as st
 
-from contiplan import Obstacle, Robot, Scene
+from contiplan import Obstacle, PotentialField, Robot, Scene, disk_centers, tip
+from contiplan.problem import Problem
 
 settings.register_profile("ci", deadline=None, max_examples=60)
 settings.load_profile("ci")
@@ -72,3 +74,18 @@ def configurations(draw, robot: Robot, special: bool = True) -> np.ndarray:
             pool.append(st.sampled_from([v for v in (0.0, 1e-12, -1e-12, 1e-9) if lo <= v <= hi]))
         values.append(draw(st.one_of(pool)))
     return np.array(values)
+
+
+def caged_start_problem() -> Problem:
+    """A one-segment robot whose straight tip sits under a closed cap of spheres: it cannot
+    bend more than about 0.18 rad in any direction, so no collision-free motion leads to the
+    free goal configuration [1.2, 0.5] outside the cap (the start and goal are in different
+    components of the free space)."""
+    robot = Robot((250.0,), 5, 30.0, 20.0)
+    top = disk_centers(robot, np.zeros(2))[-1]
+    directions = np.array([d for d in itertools.product([-1, 0, 1], repeat=3) if any(d)], float)
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    cap = [Obstacle(tuple(top + 75.0 * d), 25.0) for d in directions if d[2] >= 0]
+    goal_q = np.array([1.2, 0.5])
+    return Problem(robot, Scene(cap), PotentialField(), np.zeros(2), tip(robot, goal_q), 0.5,
+                   goal_configuration=goal_q)  # fmt: skip

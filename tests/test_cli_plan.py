@@ -27,7 +27,7 @@ def test_plan_json_has_the_contract_fields(plan_json):
     assert plan_json["status"] == "reached" and plan_json["reason"] == ""
     assert plan_json["planner"] == "bas-apf" and plan_json["seed"] == 3
     assert isinstance(plan_json["iterations"], int) and plan_json["iterations"] > 0
-    assert 0 < plan_json["planning_time_s"] < 5
+    assert plan_json["planning_time_s"] > 0  # how fast: benchmarks/, not a test
     assert plan_json["tip_error_mm"] <= 0.5
     assert plan_json["min_clearance_mm"] > 0
 

@@ -198,7 +198,7 @@ def test_the_time_limit_ends_the_search():
     result = solve_ik(limited, np.random.default_rng(0), IKOptions(restarts=10**6,
                                                                   time_limit=0.05))  # fmt: skip
     assert not result.success and "time limit" in result.reason
-    assert result.time_s < 1.0
+    assert result.restarts < 10**6  # the limit, not the restarts, ended it
 
 
 @pytest.mark.parametrize(

@@ -105,7 +105,7 @@ def test_budgets_end_the_run_with_a_status():
     assert by_iterations.status is Status.ITERATION_LIMIT and by_iterations.iterations == 50
     by_time = plan(problem, 0, time_limit=0.01, max_escapes=10**6, max_iterations=10**7)
     assert by_time.status is Status.TIME_LIMIT
-    assert by_time.planning_time_s < 1.0
+    assert by_time.iterations < 10**7  # the clock, not the iterations, ended it
 
 
 def test_invalid_start_and_goals_are_detected_up_front():

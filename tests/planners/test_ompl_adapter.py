@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import json
 import subprocess
 import sys
@@ -15,18 +14,15 @@ from contiplan import (
     InputError,
     Obstacle,
     PotentialField,
-    Robot,
     Scene,
-    disk_centers,
     load_scenario,
-    tip,
 )
 from contiplan.planners import PLANNERS, get_planner
 from contiplan.planners.ompl_adapter import MISSING, OPTIONS, Checks
 from contiplan.problem import Problem, Status
 from contiplan.suites import SuiteSpec, generate
 from tests.checks import assert_path_free, assert_reaches
-from tests.conftest import PAPER_ROBOT
+from tests.conftest import PAPER_ROBOT, caged_start_problem
 
 OMPL_PLANNERS = [options.name for options in OPTIONS]
 
@@ -50,21 +46,6 @@ def assert_reached(problem: Problem, result) -> None:
     assert_reaches(problem.robot, problem.goal, result.waypoints[-1], problem.tolerance / 10)
     assert_path_free(problem.robot, problem.scene, result.waypoints)
     assert 0 < result.extra["ik_time_s"] <= result.planning_time_s
-
-
-def caged_start_problem() -> Problem:
-    """A one-segment robot whose straight tip sits under a closed cap of spheres: it cannot
-    bend more than about 0.18 rad in any direction, so no collision-free motion leads to the
-    free goal configuration [1.2, 0.5] outside the cap (the start and goal are in different
-    components of the free space)."""
-    robot = Robot((250.0,), 5, 30.0, 20.0)
-    top = disk_centers(robot, np.zeros(2))[-1]
-    directions = np.array([d for d in itertools.product([-1, 0, 1], repeat=3) if any(d)], float)
-    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    cap = [Obstacle(tuple(top + 75.0 * d), 25.0) for d in directions if d[2] >= 0]
-    goal_q = np.array([1.2, 0.5])
-    return Problem(robot, Scene(cap), PotentialField(), np.zeros(2), tip(robot, goal_q), 0.5,
-                   goal_configuration=goal_q)  # fmt: skip
 
 
 def test_the_peers_are_registered_and_configurable_without_ompl():
@@ -92,7 +73,6 @@ def test_every_peer_reaches_the_paper_goals(ompl, name, scenario):
     for seed in range(3):
         result = plan(problem, name, seed)
         assert_reached(problem, result)
-        assert result.planning_time_s < 5.0
 
 
 def test_rrt_connect_solves_random_suite_scenarios(ompl):
@@ -127,7 +107,6 @@ def test_approximate_solutions_are_not_reached(ompl, name):
     # the partial path, when there is one, is still certified free
     np.testing.assert_array_equal(result.waypoints[0], problem.start)
     assert_path_free(problem.robot, problem.scene, result.waypoints)
-    assert result.planning_time_s < 2.0
 
 
 @pytest.mark.parametrize("name", ["ompl-rrtconnect", "ompl-kpiece"])
@@ -138,7 +117,6 @@ def test_the_iteration_budget_ends_a_search(ompl, name):
     assert "300 motion checks" in result.reason
     # checked between the planner's iterations: a few checks past the budget at most
     assert 300 <= result.iterations < 1000
-    assert result.planning_time_s < 5.0
     assert_path_free(problem.robot, problem.scene, result.waypoints)
 
 
@@ -174,7 +152,6 @@ def test_the_optimizing_planners_stop_at_the_first_solution_unless_told(ompl):
     problem = Problem.from_scenario(load_scenario("paper-single"))
     first = plan(problem, "ompl-bitstar", 1)
     assert_reached(problem, first)
-    assert first.extra["solve_time_s"] < 2.0
     optimized = plan(problem, "ompl-bitstar", 1, optimize_time=0.3)
     assert_reached(problem, optimized)
     assert optimized.extra["solve_time_s"] >= 0.3

@@ -8,6 +8,7 @@ from contiplan import load_scenario
 from contiplan.planners import PLANNERS, get_planner
 from contiplan.problem import Problem, Status
 from tests.checks import assert_path_free
+from tests.conftest import caged_start_problem
 
 
 def run(name: str, scenario: str, seed: int = 0, **options):
@@ -57,3 +58,34 @@ def test_rrt_connect_takes_its_goal_from_ik_when_the_scenario_gives_a_position_o
     assert record["status"] == "reached"
     assert record["tip_error_mm"] <= scenario.goal.tolerance
     assert_path_free(scenario.robot, scenario.scene, np.array(record["waypoints"]))
+
+
+def _run_on(problem, name: str, **options):
+    spec = get_planner(name)
+    return spec.plan(problem, spec.make_options(options), np.random.default_rng(0))
+
+
+def test_rrt_connect_budgets_end_the_run_with_a_status():
+    """Issue 16: the iteration, node and time budgets of rrt-connect each end a search that
+    cannot succeed (start and goal in different components of the free space)."""
+    problem = caged_start_problem()
+    by_iterations = _run_on(problem, "rrt-connect", max_iterations=200, goal="hint")
+    assert by_iterations.status is Status.ITERATION_LIMIT
+    assert by_iterations.iterations == 200 and "200 iterations" in by_iterations.reason
+    by_nodes = _run_on(problem, "rrt-connect", max_nodes=50, goal="hint")
+    assert by_nodes.status is Status.ITERATION_LIMIT and "max_nodes" in by_nodes.reason
+    by_time = _run_on(problem, "rrt-connect", time_limit=0.05, max_iterations=10**7, goal="hint")
+    assert by_time.status is Status.TIME_LIMIT and by_time.iterations < 10**7
+    for result in (by_iterations, by_nodes, by_time):
+        np.testing.assert_array_equal(result.waypoints, problem.start[None, :])
+
+
+def test_apf_traverse_budgets_end_the_run_with_a_status():
+    problem = Problem.from_scenario(load_scenario("paper-double"))
+    by_iterations = _run_on(problem, "apf-traverse", max_iterations=3)
+    assert by_iterations.status is Status.ITERATION_LIMIT and by_iterations.iterations == 3
+    assert "3 iterations" in by_iterations.reason
+    assert_path_free(problem.robot, problem.scene, by_iterations.waypoints)
+    by_time = _run_on(problem, "apf-traverse", time_limit=1e-6, max_iterations=10**6)
+    assert by_time.status is Status.TIME_LIMIT and "time limit" in by_time.reason
+    assert by_time.iterations < 10**6
