@@ -107,7 +107,7 @@ def test_the_compensated_command_file_is_what_the_model_follows(plans, tmp_path)
     comment, names, table = read_csv(target)
     assert "compensated=True" in comment
     dl = [i for i, n in enumerate(names) if n.startswith("dl_")]
-    beta = names.index("beta_1")
+    beta = names.index("beta_1_rad")
     commands = CableCommands(table[:, 0], table[:, dl], table[:, beta : beta + 4])
     scenario = outcome.scenario
     result = simulate(scenario, commands, physics_options(scenario, True, None))

@@ -139,11 +139,11 @@ def test_csv_values_are_the_spec_cable_changes_at_the_resampled_angles(plan, pla
     assert result.exit_code == 0, result.output
     comment, names, table = read_csv(out)
     meta = meta_from_comment(comment)
-    assert comment.startswith("# ") and "t [s]" in comment and "[mm]" in comment
+    assert comment.startswith("# contiplan") and "units in the column names" in comment
     assert float(meta["rate_hz"]) == 50.0 and meta["max_cable_speed_mm_s"] == "2.5"
     assert int(meta["commands"]) == len(table)
-    assert names[:2] == ["t", "dl_1_1"] and names[-4:] == ["beta_1", "gamma_1", "beta_2",
-                                                          "gamma_2"]  # fmt: skip
+    assert names[:2] == ["t_s", "dl_1_1_mm"] and names[9] == "len_1_1_mm"
+    assert names[-4:] == ["beta_1_rad", "gamma_1_rad", "beta_2_rad", "gamma_2_rad"]
     assert len(names) == table.shape[1] == 1 + 8 + 8 + 4
     t, changes, lengths, angles = table[:, 0], table[:, 1:9], table[:, 9:17], table[:, 17:]
     np.testing.assert_array_equal(t, np.arange(len(t)) / 50.0)

@@ -343,14 +343,15 @@ def commands_from_plan(
 
 
 def column_names(n_segments: int, with_lengths: bool = True) -> list[str]:
-    """CSV column names: ``t``, ``dl_<segment>_<cable>`` (4N), ``len_<segment>_<cable>`` (4N,
-    when ``with_lengths``), then ``beta_<i>``, ``gamma_<i>`` (2N)."""
+    """CSV column names, each ending in its unit (the convention of every contiplan CSV):
+    ``t_s``, ``dl_<segment>_<cable>_mm`` (4N), ``len_<segment>_<cable>_mm`` (4N, when
+    ``with_lengths``), then ``beta_<i>_rad``, ``gamma_<i>_rad`` (2N)."""
     cables = [f"{i}_{m}" for i in range(1, n_segments + 1) for m in range(1, 5)]
-    names = ["t", *(f"dl_{c}" for c in cables)]
+    names = ["t_s", *(f"dl_{c}_mm" for c in cables)]
     if with_lengths:
-        names += [f"len_{c}" for c in cables]
+        names += [f"len_{c}_mm" for c in cables]
     for i in range(1, n_segments + 1):
-        names += [f"beta_{i}", f"gamma_{i}"]
+        names += [f"beta_{i}_rad", f"gamma_{i}_rad"]
     return names
 
 
@@ -398,10 +399,10 @@ def to_csv(commands: CommandTrajectory, with_lengths: bool = True) -> str:
     meta = header(commands)
     pairs = " ".join(f"{k}={_meta(v)}" for k, v in meta.items() if k not in ("format",))
     units = (
-        "units: t [s]; dl_<segment>_<cable> cable length change [mm] (+ = shortened, SPEC 3 "
-        "order)"
-        + ("; len_<segment>_<cable> absolute cable length [mm]" if with_lengths else "")
-        + "; beta_<i>, gamma_<i> attitude angles [rad]"
+        "units in the column names: t_s time; dl_<segment>_<cable>_mm cable length change "
+        "(+ = shortened, SPEC 3 order)"
+        + ("; len_<segment>_<cable>_mm absolute cable length" if with_lengths else "")
+        + "; beta_<i>_rad, gamma_<i>_rad attitude angles"
     )
     lines = [f"# {FORMAT_NAME} {pairs}; {units}", ",".join(column_names(commands.n_segments,
                                                                         with_lengths))]  # fmt: skip
