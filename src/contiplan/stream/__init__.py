@@ -1,0 +1,67 @@
+"""The controller line protocol (``docs/protocol.md``): command lines, the host-side streamer
+with its safe stop, and a simulated controller.
+
+The protocol is ASCII lines ending in ``\\n`` (a ``\\r`` before it is ignored), stop-and-wait:
+
+* host ``HELLO contiplan 1 CABLES <4N> RATE <Hz> COUNT <n> VALUES <changes|lengths>``,
+  controller ``READY ...`` (or ``ERR <text>``);
+* per control tick, host ``CMD <seq> <t> <v_1> ... <v_4N>`` (seq = 0, 1, ...; t [s]; values
+  [mm], SPEC §3 order; the layout is a configurable template), controller ``ACK <seq>``;
+  the host sends the next command only once this one is acknowledged;
+* host ``END <n>``, controller ``DONE <n>``.
+
+Controller lines starting with ``#`` are comments and are ignored. The stream stops safely on
+a missing acknowledgement within the timeout, an ``ERR`` reply, an unexpected reply or a
+closed port: no further command is sent, a best-effort ``STOP`` line tells the controller
+to hold (unless the port is gone), and the result names the last acknowledged command.
+
+Ports are anything with ``read``/``write`` (a pyserial port, a pseudo-terminal's master as
+a file): :class:`LineChannel` frames lines and times out reads with ``select`` on the port's
+file descriptor when it has one, else with the port's own ``timeout``.
+
+One module a job: :mod:`~contiplan.stream.channel` (lines over a port),
+:mod:`~contiplan.stream.protocol` (the lines), :mod:`~contiplan.stream.host` (the
+streamer), :mod:`~contiplan.stream.controller` (the simulated controller).
+"""
+
+from contiplan.stream.channel import MAX_LINE, LineChannel, LinkClosed
+from contiplan.stream.controller import (
+    ActuatorModel,
+    ControllerReport,
+    Faults,
+    SimulatedController,
+)
+from contiplan.stream.host import Streamer, StreamResult, StreamStatus
+from contiplan.stream.protocol import (
+    DEFAULT_TEMPLATE,
+    PROTOCOL_VERSION,
+    VALUE_DECIMALS,
+    VALUE_KINDS,
+    check_template,
+    command_line,
+    command_lines,
+    greeting,
+    template_fields,
+)
+
+__all__ = [
+    "DEFAULT_TEMPLATE",
+    "MAX_LINE",
+    "PROTOCOL_VERSION",
+    "VALUE_DECIMALS",
+    "VALUE_KINDS",
+    "ActuatorModel",
+    "ControllerReport",
+    "Faults",
+    "LineChannel",
+    "LinkClosed",
+    "SimulatedController",
+    "StreamResult",
+    "StreamStatus",
+    "Streamer",
+    "check_template",
+    "command_line",
+    "command_lines",
+    "greeting",
+    "template_fields",
+]
