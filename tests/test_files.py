@@ -39,8 +39,10 @@ FOLDER_COMMANDS = {
 FILE_COMMANDS = {
     "suite": (["suite", "--n", "1"], "--out"),
     "export": (["export", "{plan}"], "--out"),
-    "bench --ompl-log": (["bench", "paper-single", "--planners", "bas-apf", "--workers", "1"],
-                         "--ompl-log"),  # fmt: skip
+    "bench --ompl-log": (
+        ["bench", "paper-single", "--planners", "bas-apf", "--workers", "1"],
+        "--ompl-log",
+    ),  # fmt: skip
 }
 
 

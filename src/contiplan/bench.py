@@ -274,7 +274,9 @@ def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dic
             out[planner]["dense_min_clearance_mm"] = min(
                 min(r["dense_path_clearance_mm"], r["dense_trajectory_clearance_mm"]) for r in dense
             )
-    first = out[planners[0]] if planners else None
+    if not planners:
+        return out
+    first = out[planners[0]]
     for stats in out.values():
         stats["ratios_to_first"] = {
             key: _ratio(stats[key], first[key])

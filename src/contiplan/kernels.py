@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -40,10 +41,11 @@ from contiplan.potential import PotentialField
 from contiplan.robot import SERIES_BELOW, Robot
 from contiplan.scene import Scene
 
-_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+# Typed as Any: numba's dispatchers take whatever their compiled signatures take.
+_jit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
 #: Small functions called in the hottest loops with arrays or tuples of arrays: inlined into
 #: their callers, which saves the reference counting of every array at each call.
-_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+_inline: Any = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 
 @_jit

@@ -11,6 +11,7 @@ clearances reported stay those of SPEC §4 (against ``D + d``). A planner result
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass, field
@@ -72,7 +73,7 @@ class Problem:
     resolution: float = DEFAULT_RESOLUTION
     goal_configuration: NDArray[np.float64] | None = None
     margin: float = 0.0
-    kernel: Kernel = field(init=False, repr=False)
+    kernel: Kernel = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         start = self.robot.check_configuration(self.start, "start.angles").reshape(-1).copy()

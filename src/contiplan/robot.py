@@ -306,7 +306,7 @@ def _x_over_tan(x: NDArray) -> NDArray:
 
 def _float_tuple(name: str, values: object) -> tuple[float, ...]:
     try:
-        items = tuple(float(v) for v in values)  # type: ignore[union-attr]
+        items = tuple(float(v) for v in values)  # type: ignore[attr-defined]
     except (TypeError, ValueError):
         raise InputError(name, values, "must be a list of numbers") from None
     for i, v in enumerate(items):

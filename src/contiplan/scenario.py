@@ -787,7 +787,7 @@ def _finite_vector(name: str, values: object) -> tuple[float, ...]:
     if isinstance(values, str | bytes | Mapping):
         raise InputError(name, values, "must be a list of numbers")
     try:
-        items = tuple(values)  # type: ignore[arg-type]
+        items: tuple[Any, ...] = tuple(values)  # type: ignore[arg-type]
     except TypeError:
         raise InputError(name, values, "must be a list of numbers") from None
     out = []

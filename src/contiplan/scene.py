@@ -10,7 +10,7 @@ free.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,9 +132,7 @@ class Scene:
         t = np.linspace(0.0, 1.0, steps + 1)[:, None]
         return np.asarray(self.clearance(robot, a + t * (b - a)))
 
-    def path_clearance(
-        self, robot: Robot, waypoints: Sequence[ArrayLike] | NDArray, resolution: float = 1.0
-    ) -> float:
+    def path_clearance(self, robot: Robot, waypoints: ArrayLike, resolution: float = 1.0) -> float:
         """Lowest sampled clearance [mm] along a waypoint path, edges included."""
         path = np.atleast_2d(robot.check_configuration(waypoints))
         if len(path) == 1:

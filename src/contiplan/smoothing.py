@@ -13,13 +13,14 @@ back as a verified trajectory. ``track`` follows the scenario's straight line wi
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.problem import Problem
+from contiplan.problem import PlanResult, Problem
 from contiplan.robot import motion_rates, tip
 from contiplan.trajectory import (
     Trajectory,
@@ -208,7 +209,7 @@ def track(
     step: float,
     steps: int,
     step_time: float,
-    solve,
+    solve: Callable[[Problem], PlanResult],
     bound: float = 0.2,
     samples_per_step: int = 10,
     max_refinements: int = 4,
@@ -234,7 +235,7 @@ def track(
     """
     direction = np.asarray(direction, dtype=float)
     x0 = problem.goal
-    ref_t = np.arange(steps + 1) * step_time
+    ref_t = np.arange(steps + 1, dtype=np.float64) * step_time
     ref = x0 + np.outer(np.arange(steps + 1) * step, direction)
 
     def reference(t: NDArray) -> NDArray:

@@ -156,8 +156,8 @@ def _draw(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | No
             "body_radius": robot.body_radius,
             "cable_radius": robot.cable_radius,
             "model": "fixed-arc",
-            "angle_min": list(robot.angle_min),
-            "angle_max": list(robot.angle_max),
+            "angle_min": robot.lower.tolist(),
+            "angle_max": robot.upper.tolist(),
         },
         "start": {"angles": start.tolist()},
         "goal": {

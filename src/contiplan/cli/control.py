@@ -246,7 +246,7 @@ def stream(
     device = _open_port(port, baud, timeout)
     channel = LineChannel(device)
     try:
-        result = Streamer(channel, timeout, realtime).run(hello, lines, commands.t)
+        result = Streamer(channel, timeout, realtime).run(hello, lines, commands.t.tolist())
     finally:
         channel.close()
     if not result.completed:

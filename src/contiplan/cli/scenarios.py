@@ -51,7 +51,7 @@ def summary(scenario: Scenario) -> list[str]:
     title = f"{scenario.name}: {scenario.description}" if scenario.description else scenario.name
     lines = [title, f"  source     {scenario.source}"]
 
-    model = robot.model
+    model: str = robot.model
     if robot.disk_half_spacing is not None:
         model += f" (l = {num(robot.disk_half_spacing)} mm)"
     lines += [
@@ -95,12 +95,12 @@ def summary(scenario: Scenario) -> list[str]:
     lines.append(
         f"  start      {vec(scenario.start)} rad: "
         + ("free" if start_clear > 0 else "IN COLLISION")
-        + f", clearance {clearance_text(start_clear)}"
+        + f", clearance {clearance_text(float(start_clear))}"
     )
     straight = np.zeros(robot.dof)
     lines.append(
         f"  straight   tip {vec(tip(robot, straight))} mm, "
-        f"clearance {clearance_text(scene.clearance(robot, straight))}"
+        f"clearance {clearance_text(float(scene.clearance(robot, straight)))}"
     )
 
     f = scenario.field

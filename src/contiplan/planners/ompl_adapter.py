@@ -314,9 +314,10 @@ def plan(problem: Problem, options: OmplOptions, rng: np.random.Generator) -> Pl
         status = setup.solve(ending)
     kind = ob.PlannerStatus.PlannerStatusType
     exact = status is not None and status.getStatus() == kind.EXACT_SOLUTION
-    if exact and objective is not None and options.optimize_time > 0:
+    optimize_time = float(getattr(options, "optimize_time", 0.0))  # the optimising peers'
+    if exact and objective is not None and optimize_time > 0:
         objective.setCostThreshold(ob.Cost(0.0))  # now no path is good enough: optimise
-        setup.solve(ob.timedPlannerTerminationCondition(options.optimize_time))
+        setup.solve(ob.timedPlannerTerminationCondition(optimize_time))
         exact = setup.haveExactSolutionPath()
     run.extra["solve_time_s"] = time.perf_counter() - solve_started
     run.extra["ompl_status"] = "not run: no time left" if status is None else status.asString()
@@ -328,8 +329,9 @@ def plan(problem: Problem, options: OmplOptions, rng: np.random.Generator) -> Pl
             reason = f"{options.max_iterations} motion checks used without an exact solution"
         # an approximate path is kept as the partial result if it is certified free
         # (PlanResult promises certified edges whatever the status)
-        keep = partial is not None and _anchored(problem, partial) and problem.path_is_free(partial)
-        return run.done(partial if keep else problem.start[None, :], outcome, reason)
+        if partial is not None and _anchored(problem, partial) and problem.path_is_free(partial):
+            return run.done(partial, outcome, reason)
+        return run.done(problem.start[None, :], outcome, reason)
 
     path = _states(setup.getSolutionPath(), dof)
     if options.simplify:

@@ -88,11 +88,12 @@ def compensate(
         gains.append(gain)
         # longer targets are shorter changes (SPEC §3: + = shortened)
         static.append((loaded - unloaded) / o.cable_stiffness - correction(sag, gain))
-    changes = commands.changes + _interpolate(picked, np.array(static), len(q))
+    changes: NDArray[np.float64] = commands.changes + _interpolate(picked, np.array(static),
+                                                                   len(q))  # fmt: skip
     errors: list[float] = []
     contacts: list[int] = []
     best: tuple[float, CableCommands, SimulationResult] | None = None
-    gain = LEARNING_GAIN
+    learning = LEARNING_GAIN
     for round_ in range(rounds + 1):
         trial = dataclasses.replace(commands, changes=changes, source="compensated")
         result = simulate(scenario, trial, o, model)
@@ -102,13 +103,13 @@ def compensate(
         if best is None or (error < best[0] and result.status == "completed"):
             best = (error, trial, result)
         elif round_ > 0:
-            gain *= 0.5  # that correction overshot: learn from the best run, more gently
+            learning *= 0.5  # that correction overshot: learn from the best run, more gently
         if error <= TARGET_ERROR or round_ == rounds:
             break
         seen = _smoothed(_command_errors(best[2], len(q)), picked)
         learnt = np.array([correction(e, g) for e, g in zip(seen, gains, strict=True)])
         # a longer target is a shorter change
-        changes = best[1].changes - gain * _interpolate(picked, learnt, len(q))
+        changes = best[1].changes - learning * _interpolate(picked, learnt, len(q))
     assert best is not None
     result = dataclasses.replace(best[2], compensation_errors=tuple(errors))
     return Compensation(best[1], result, tuple(errors), tuple(contacts))

@@ -297,9 +297,13 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
     """The MJCF document of the model (SI units); see the module docstring.
 
     Args:
-        robot: the robot; scene: its obstacles; options: physics parameters.
+        robot: the robot; scene: its obstacles; options: physics parameters (their
+            timestep chosen).
     """
     o = options
+    step = o.timestep
+    if step is None:
+        raise ValueError("the timestep has not been chosen yet (see build_model)")
     k, n_disks = robot.disks_per_segment, robot.n_disks
     d, r = robot.body_radius * M, robot.cable_radius * M
     links = gap_links(robot, o.reference_angles)[gap_segments(robot)] * M  # (N*k, 2): a, w
@@ -339,7 +343,7 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
     lines = [
         '<mujoco model="contiplan">',
         '  <compiler angle="radian" autolimits="true"/>',
-        f'  <option timestep="{_f(o.timestep)}" gravity="{_v(np.asarray(o.gravity) * M)}" '
+        f'  <option timestep="{_f(step)}" gravity="{_v(np.asarray(o.gravity) * M)}" '
         'integrator="implicitfast"/>',
         "  <default>",
         # Robot tubes collide with obstacles only (contype/conaffinity), never with each
@@ -403,7 +407,7 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
         lines.append("  <equality>")
         lines += [
             f'    <joint joint1="{b}_h2" joint2="{b}_h0" polycoef="0 1 0 0 0" '
-            f'solref="{_f(2 * o.timestep)} 1" solimp="0.9999 0.9999 0.001"/>'
+            f'solref="{_f(2 * step)} 1" solimp="0.9999 0.9999 0.001"/>'
             for b in bodies
         ]
         lines.append("  </equality>")

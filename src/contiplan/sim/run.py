@@ -299,6 +299,7 @@ def simulate(
     if model is None:
         model = build_model(scenario, options)
     o = model.options
+    assert o.timestep is not None  # build_model chose it
     robot = scenario.robot
     if len(commands.t) > 1 and not math.isclose(commands.rate, o.control_rate, rel_tol=1e-6):
         raise InputError("commands", f"{commands.rate:g} Hz",
@@ -312,7 +313,7 @@ def simulate(
     n_cmd = len(commands.t)
     total = settle + n_cmd + hold
     index = np.clip(np.arange(total) - settle, 0, n_cmd - 1)  # command held at each tick
-    t = (np.arange(total) - settle) * period
+    t = (np.arange(total, dtype=np.float64) - settle) * period
     targets = drive_targets(model, commands.changes, commands.angles) * M  # mm -> m
     data.ctrl[model.actuators] = targets[0]
     mujoco.mj_forward(m, data)  # the first sample's tensions are the first command's

@@ -98,6 +98,7 @@ class LineChannel:
         raise LinkClosed("end of stream")
 
     def _read_fd(self, timeout: float | None) -> bytes | None:
+        assert self._fd is not None
         try:
             ready, _, _ = select.select([self._fd], [], [], timeout)
             if not ready:

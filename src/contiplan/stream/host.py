@@ -94,7 +94,8 @@ class Streamer:
         timeout: the longest wait for ``READY``, for each ``ACK`` and for ``DONE`` [s].
         realtime: pace command j at ``start + t_j`` (the control rate); else send each as
             soon as the previous one is acknowledged.
-        clock, sleep: monotonic clock [s] and sleep, replaceable in tests.
+        clock: monotonic clock [s], replaceable in tests.
+        sleep: sleep [s], replaceable in tests.
     """
 
     def __init__(

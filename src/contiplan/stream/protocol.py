@@ -68,7 +68,7 @@ def command_lines(
     """The command lines of a command trajectory: times (n,) [s], values (n, 4N) [mm]."""
     values = np.atleast_2d(np.asarray(values, dtype=float))
     check_template(template, values.shape[1])
-    pairs = enumerate(zip(times, values, strict=True))
+    pairs = enumerate(zip(np.asarray(times, dtype=float).tolist(), values, strict=True))
     return [command_line(template, j, t, v) for j, (t, v) in pairs]
 
 

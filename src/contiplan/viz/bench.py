@@ -42,7 +42,8 @@ def scaling_plot(rows: Sequence[Mapping[str, Any]], fit: Mapping[str, float]) ->
     for n in sorted({r["segments"] for r in rows}):
         picked = [(w, r["time_per_iteration_s"] * 1e6)
                   for w, r in zip(work, rows, strict=True) if r["segments"] == n]  # fmt: skip
-        axis.scatter(*zip(*picked, strict=True), label=f"N = {n}", s=28)
+        xs, ys = zip(*picked, strict=True)
+        axis.scatter(xs, ys, label=f"N = {n}", s=28)
     line = sorted(set(work))
     axis.plot(line, [(fit["intercept_s"] + fit["slope_s"] * w) * 1e6 for w in line], "k--",
               label=f"t = {fit['intercept_s'] * 1e6:.2f} us + {fit['slope_s'] * 1e9:.2f} ns "

@@ -56,7 +56,7 @@ SIZE_WIDE = (12.0, 6.5)
 SIZE_TALL = (12.0, 8.5)
 
 #: Text and line sizes readable on a projected slide.
-STYLE = {
+STYLE: Any = {  # Any: matplotlib types the rcParams keys as literals
     "font.size": 12,
     "axes.titlesize": 14,
     "axes.labelsize": 13,

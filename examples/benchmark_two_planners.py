@@ -1,0 +1,35 @@
+"""Benchmark two planners on a small suite of random cluttered scenes, through the pipeline.
+
+    python3 examples/benchmark_two_planners.py [COUNT]
+
+Draws COUNT (default 8) solvable scenarios, runs BAS-APF and RRT-Connect on each (plan,
+smooth, verify; every reached run re-checked densely by contiplan.audit), and prints the
+summary a `contiplan bench` table shows.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from contiplan.bench import bench_record, run_tasks, tasks
+from contiplan.suites import SuiteSpec, generate
+
+PLANNERS = ["bas-apf", "rrt-connect"]
+
+
+def main(count: int) -> None:
+    suite = generate(SuiteSpec(segments=(2, 3), obstacles=(3, 6)), count, seed=5)
+    runs = run_tasks(tasks(suite, PLANNERS, seeds=1, dense_check=True), workers=1)
+    record = bench_record(runs, PLANNERS, "example", 1)
+    for name in PLANNERS:
+        s = record["planners"][name]
+        print(f"{name:12} reached {s['reached']}/{s['runs']}, median total "
+              f"{s['median_time_s'] * 1e3:.2f} ms (planning {s['median_planning_time_s'] * 1e3:.2f}"
+              f" ms), median tip path {s['median_tip_path_mm']:.0f} mm, wrong answers "
+              f"{s['wrong_answers']}, densely checked clearance {s['dense_min_clearance_mm']:.2f} mm")  # fmt: skip
+    if any(record["planners"][n]["wrong_answers"] for n in PLANNERS):
+        raise SystemExit(1)
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 8)

@@ -1,0 +1,33 @@
+site_name: contiplan
+site_description: Collision-free motion planning (BAS-APF) and cable-length commands for cable-driven continuum robots
+repo_url: ""
+docs_dir: docs
+site_dir: build/site
+strict: true
+theme:
+  name: mkdocs
+nav:
+  - Home: index.md
+  - Guides:
+      - Executing a plan (body, margin, compensation): compensation.md
+      - Driving a robot (protocol and files): protocol.md
+  - API reference:
+      - Robot and body: api/robot.md
+      - Obstacles and potential: api/scene.md
+      - Problems and planners: api/planning.md
+      - Trajectories: api/trajectories.md
+      - Scenarios, records and files: api/io.md
+      - Benchmarks: api/bench.md
+      - Controllers and physics: api/control.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            filters: ["!^_"]
