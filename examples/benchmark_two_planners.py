@@ -23,10 +23,11 @@ def main(count: int) -> None:
     record = bench_record(runs, PLANNERS, "example", 1)
     for name in PLANNERS:
         s = record["planners"][name]
-        print(f"{name:12} reached {s['reached']}/{s['runs']}, median total "
-              f"{s['median_time_s'] * 1e3:.2f} ms (planning {s['median_planning_time_s'] * 1e3:.2f}"
-              f" ms), median tip path {s['median_tip_path_mm']:.0f} mm, wrong answers "
-              f"{s['wrong_answers']}, densely checked clearance {s['dense_min_clearance_mm']:.2f} mm")  # fmt: skip
+        total, planning = s["median_time_s"] * 1e3, s["median_planning_time_s"] * 1e3
+        print(f"{name:12} reached {s['reached']}/{s['runs']}, median total {total:.2f} ms "
+              f"(planning {planning:.2f} ms), median tip path {s['median_tip_path_mm']:.0f} mm, "
+              f"wrong answers {s['wrong_answers']}, densely checked clearance "
+              f"{s['dense_min_clearance_mm']:.2f} mm")  # fmt: skip
     if any(record["planners"][n]["wrong_answers"] for n in PLANNERS):
         raise SystemExit(1)
 
