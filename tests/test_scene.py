@@ -9,8 +9,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from contiplan import InputError, Obstacle, Robot, Scene, disk_centers
+from contiplan import InputError, Obstacle, PotentialField, Robot, Scene, disk_centers
 from contiplan.backbone import backbone_samples
+from contiplan.problem import Problem
 from tests.conftest import PAPER_DISKS, PAPER_ROBOT, SINGLE, configurations, robots
 
 #: Points per piece of the densely sampled backbone (brute force for the body model).
@@ -117,3 +118,30 @@ def test_bad_obstacle(center, radius, field):
     with pytest.raises(InputError) as err:
         Obstacle(center, radius)
     assert err.value.field == field
+
+
+@given(st.data())
+def test_chained_chord_check_agrees_with_one_motion_check_per_chord(data):
+    """The smoothing verifier's compiled chain (each joint evaluated once) fails at the same
+    chord as certified motion checks run chord by chord with the same extra margins."""
+    robot = data.draw(robots(max_segments=3))
+    scene = data.draw(scenes())
+    chords = data.draw(st.integers(1, 6))
+    qs = np.array([data.draw(configurations(robot, special=False)) for _ in range(chords + 1)])
+    extras = np.array([data.draw(st.floats(0.0, 20.0)) for _ in range(chords)])
+    problem = Problem(robot, scene, PotentialField(), qs[0], np.zeros(3), 1.0, 2.0)
+    expected = next(
+        (s for s in range(chords)
+         if not problem.motion_is_free(qs[s], qs[s + 1], float(extras[s]))),
+        -1,
+    )  # fmt: skip
+    assert problem.kernel.first_failing_chord(qs, extras, problem.resolution) == expected
+
+
+def test_chained_chord_check_judges_each_joint_by_the_margin_of_the_chord_it_starts():
+    """A joint shared by two chords is judged again with the second chord's margin: the
+    start clears paper-single's obstacle by 100 mm, enough for no extra margin, not for 150."""
+    problem = Problem(PAPER_ROBOT, SINGLE, PotentialField(), np.zeros(4), np.zeros(3), 1.0, 2.0)
+    still = np.zeros((3, 4))
+    assert problem.kernel.first_failing_chord(still, np.array([0.0, 150.0]), 2.0) == 1
+    assert problem.kernel.first_failing_chord(still, np.array([0.0, 90.0]), 2.0) == -1

@@ -432,21 +432,38 @@ def motion_check(
     ``(c_i - lowest) / B_i``, so the true minimum is at least the returned one minus
     ``resolution / 2``.
     """
+    clear = np.empty(model[0].shape[0])
+    start = segment_clearances_at(qa, model, work, clear)
+    return _advance(qa, qb, resolution, model, work, stop_early, extra_margin, clear, start)
+
+
+@_jit
+def _advance(
+    qa: NDArray,
+    qb: NDArray,
+    resolution: float,
+    model: tuple,
+    work: tuple,
+    stop_early: bool,
+    extra_margin: float,
+    clear: NDArray,
+    start: float,
+) -> tuple[bool, float]:
+    """:func:`motion_check` from its first sample: ``clear`` (N,) holds the segments'
+    clearances at qa on entry (``start`` their minimum), and at the last sample on return
+    (qb's when the motion is free), so that a chain of motions evaluates each joint once."""
     lengths, _, chain, half, _, _, _, _, body = model
     n = lengths.shape[0]
     rates = np.empty(n)
     segment_rates_into(qa, qb, lengths, chain, half, body, rates)
-    clear = np.empty(n)
     q = np.empty_like(qa)
     lowest = np.inf
     margin = 0.5 * resolution + extra_margin
     moving = rates.max() > 0.0
     free = True
     t = 0.0
+    c = start
     while True:
-        for j in range(qa.shape[0]):
-            q[j] = qa[j] + t * (qb[j] - qa[j])
-        c = segment_clearances_at(q, model, work, clear)
         if c < lowest:
             lowest = c
         if c <= margin:
@@ -463,6 +480,9 @@ def motion_check(
                     gap = min(gap, clear[i] - lowest)
                 step = min(step, max(gap, 0.5 * resolution) / rates[i])
         t = min(1.0, t + step)
+        for j in range(qa.shape[0]):
+            q[j] = qa[j] + t * (qb[j] - qa[j])
+        c = segment_clearances_at(q, model, work, clear)
     return free, lowest
 
 
@@ -472,10 +492,14 @@ def first_failing_chord(
 ) -> int:
     """Index of the first motion ``qs[s] -> qs[s + 1]`` (qs (n, 2N)) that is not certified
     free with ``extras[s]`` [mm] of extra margin (see :func:`motion_check`), or -1."""
+    clear = np.empty(model[0].shape[0])
+    start = segment_clearances_at(qs[0], model, work, clear)
     for s in range(qs.shape[0] - 1):
-        free, _ = motion_check(qs[s], qs[s + 1], resolution, model, work, True, extras[s])
+        free, _ = _advance(qs[s], qs[s + 1], resolution, model, work, True, extras[s], clear,
+                           start)  # fmt: skip
         if not free:
             return s
+        start = clear.min()  # the chord ended on qs[s + 1]: its clearances are in clear
     return -1
 
 
