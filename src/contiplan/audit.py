@@ -75,3 +75,52 @@ def trajectory_clearance(robot: Robot, scene: Scene, trajectory) -> float:
     """Lowest sampled clearance [mm] along a timed trajectory."""
     q = trajectory.angles(dense_times(trajectory))
     return float(sampled_clearance(robot, scene, q).min())
+
+
+def timed_clearance(
+    robot: Robot,
+    scene: Scene,
+    times: ArrayLike,
+    angles: ArrayLike,
+    joint_step: float = JOINT_STEP,
+    travel: float = 0.25,
+) -> float:
+    """Lowest sampled clearance [mm] of a timed motion among moving obstacles (SPEC §12).
+
+    The motion is ``angles`` (n, 2N) [rad] at ``times`` (n,) [s], straight in joint space in
+    between (as a robot following those commands moves). Each step is cut so that no joint
+    moves more than ``joint_step`` [rad] and no obstacle more than ``travel`` [mm] between
+    samples, and each sample is taken against the obstacles where they truly are then.
+    """
+    t = np.asarray(times, dtype=float).reshape(-1)
+    q = np.atleast_2d(np.asarray(angles, dtype=float))
+    speed = scene.max_speed
+    dense_t, dense_q = [t[:1]], [q[:1]]
+    for i in range(len(t) - 1):
+        dq = float(np.abs(q[i + 1] - q[i]).max())
+        count = max(1, math.ceil(dq / joint_step), math.ceil(speed * (t[i + 1] - t[i]) / travel))
+        w = np.linspace(0.0, 1.0, count + 1)[1:]
+        dense_t.append(t[i] + w * (t[i + 1] - t[i]))
+        dense_q.append(q[i] + w[:, None] * (q[i + 1] - q[i]))
+    all_t, all_q = np.concatenate(dense_t), np.concatenate(dense_q)
+    if not scene.obstacles:
+        return math.inf
+    lowest = math.inf
+    for start in range(0, len(all_t), CHUNK):
+        part_t, part_q = all_t[start : start + CHUNK], all_q[start : start + CHUNK]
+        if robot.collision == "disks":
+            points = disk_centers(robot, part_q)
+        else:
+            points = backbone_samples(robot, part_q, PER_PIECE)
+        centers = np.stack([_true_centers(o, part_t) for o in scene.obstacles], axis=1)
+        gaps = np.linalg.norm(points[:, :, None, :] - centers[:, None, :, :], axis=-1)
+        gaps -= scene.radii + robot.body_radius
+        lowest = min(lowest, float(gaps.min()))
+    return lowest
+
+
+def _true_centers(obstacle, t: NDArray) -> NDArray:
+    """The obstacle's centre [mm], shape (n, 3), at times t (n,) [s]."""
+    if obstacle.motion is None:
+        return np.broadcast_to(np.asarray(obstacle.center, dtype=float), (len(t), 3))
+    return obstacle.motion.position(obstacle.center, t)

@@ -6,7 +6,7 @@ A scenario is a TOML or JSON document with one structure::
     [robot]      segment_lengths, disks_per_segment, body_radius, cable_radius, model, ...
     [start]      angles                       # [rad], 2N values
     [goal]       position, tolerance, angles  # [mm], [mm], optional hint [rad]
-    [[obstacles]] center, radius              # [mm]
+    [[obstacles]] center, radius, motion      # [mm]; motion: SPEC §12 (optional)
     [safety]     margin                       # [mm] (optional)
     [potential]  k_a, k_r, d_att, d_0, attraction       (optional)
     [planner]    name, seed, planner options             (optional, kept as given)
@@ -49,6 +49,7 @@ from contiplan.errors import (
     ScenarioNotFound,
     join_path,
 )
+from contiplan.motion import motion_from_dict
 from contiplan.potential import PotentialField
 from contiplan.robot import COLLISIONS, MODELS, Robot, tip
 from contiplan.scene import Obstacle, Scene
@@ -273,6 +274,7 @@ class _GoalTable(_Table):
 class _ObstacleTable(_Table):
     center: list[Num]
     radius: Num
+    motion: dict[str, Any] | None = None  # checked by contiplan.motion
 
 
 class _PotentialTable(_Table):
@@ -424,7 +426,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
         ),
     )
     obstacles = [
-        _within(f"obstacles[{i}]", lambda o=o: Obstacle(tuple(o.center), o.radius))  # type: ignore[misc]
+        _within(f"obstacles[{i}]", lambda o=o: _build_obstacle(o))  # type: ignore[misc]
         for i, o in enumerate(doc.obstacles)
     ]
     potential = doc.potential.model_dump(exclude_none=True) if doc.potential else {}
@@ -499,9 +501,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         robot=robot,
         start={"angles": list(scenario.start)},
         goal=goal,
-        obstacles=[
-            {"center": list(o.center), "radius": o.radius} for o in scenario.scene.obstacles
-        ],
+        obstacles=[obstacle_to_dict(o) for o in scenario.scene.obstacles],
         potential={
             "k_a": float(f.k_a),
             "k_r": float(f.k_r),
@@ -741,6 +741,19 @@ def _build_robot(table: _RobotTable) -> Robot:
                     f"l = {spacing:g})",
                 )
     return robot
+
+
+def _build_obstacle(table: _ObstacleTable) -> Obstacle:
+    motion = None if table.motion is None else motion_from_dict(table.motion)
+    return Obstacle(tuple(table.center), table.radius, motion)  # type: ignore[arg-type]
+
+
+def obstacle_to_dict(obstacle: Obstacle) -> dict[str, Any]:
+    """One ``[[obstacles]]`` table (SPEC §10, §12)."""
+    out: dict[str, Any] = {"center": list(obstacle.center), "radius": obstacle.radius}
+    if obstacle.motion is not None:
+        out["motion"] = obstacle.motion.to_dict()
+    return out
 
 
 def _within(prefix: str, build: Callable[[], T]) -> T:

@@ -18,15 +18,18 @@ from numpy.typing import ArrayLike, NDArray
 
 from contiplan.backbone import piece_distances
 from contiplan.errors import InputError
+from contiplan.motion import Motion, Waypoints
 from contiplan.robot import Robot, disk_centers, motion_bound
 
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A sphere: centre [mm], shape (3,), and radius D [mm]."""
+    """A sphere: centre [mm], shape (3,), and radius D [mm]; with a ``motion`` (SPEC §12)
+    the centre is its position at t = 0."""
 
     center: tuple[float, float, float]
     radius: float
+    motion: Motion | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -46,6 +49,22 @@ class Obstacle:
             raise InputError("radius", self.radius, "must be a finite number > 0")
         object.__setattr__(self, "center", c)
         object.__setattr__(self, "radius", r)
+        if self.motion is not None and not isinstance(self.motion, Motion):
+            raise InputError("motion", self.motion, "must be a contiplan.motion.Motion")
+        if isinstance(self.motion, Waypoints):
+            self.motion.check_center(c)
+
+    @property
+    def moving(self) -> bool:
+        """True when the obstacle moves at some time."""
+        return self.motion is not None and self.motion.max_speed > 0
+
+    def center_at(self, t: float) -> tuple[float, float, float]:
+        """Centre [mm] at time t [s]."""
+        if self.motion is None:
+            return self.center
+        x, y, z = self.motion.position(self.center, t)
+        return float(x), float(y), float(z)
 
 
 @dataclass(frozen=True)
@@ -56,6 +75,20 @@ class Scene:
 
     def __init__(self, obstacles: Iterable[Obstacle] = ()) -> None:
         object.__setattr__(self, "obstacles", tuple(obstacles))
+
+    @property
+    def moving(self) -> bool:
+        """True when some obstacle moves."""
+        return any(o.moving for o in self.obstacles)
+
+    @property
+    def max_speed(self) -> float:
+        """The fastest any obstacle moves [mm/s]."""
+        return max((o.motion.max_speed for o in self.obstacles if o.motion), default=0.0)
+
+    def at(self, t: float) -> Scene:
+        """The obstacles standing where they are at time t [s] (no motion)."""
+        return Scene(Obstacle(o.center_at(t), o.radius) for o in self.obstacles)
 
     @property
     def centers(self) -> NDArray[np.float64]:

@@ -101,7 +101,7 @@ def _scenarios(spec: SuiteSpec, count: int, seed: int) -> Iterator[Scenario]:
     rng = np.random.default_rng(seed)
     made = 0
     while made < count:
-        scenario = _draw(spec, rng, f"suite-{seed}-{made:04d}")
+        scenario = draw_scenario(spec, rng, f"suite-{seed}-{made:04d}")
         if scenario is None:
             continue
         if spec.verify and not _solvable(scenario, spec, rng):
@@ -110,7 +110,9 @@ def _scenarios(spec: SuiteSpec, count: int, seed: int) -> Iterator[Scenario]:
         yield scenario
 
 
-def _draw(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | None:
+def draw_scenario(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | None:
+    """One scenario drawn as the module docstring says (not yet verified solvable); None
+    when too few obstacles could be placed."""
     n = int(rng.choice(spec.segments))
     robot = Robot((spec.segment_length,) * n, spec.disks_per_segment, spec.body_radius,
                   spec.cable_radius)  # fmt: skip

@@ -37,6 +37,7 @@ COMMANDS: dict[str, str] = {
     "stream": "contiplan.cli.control:stream",
     "controller-sim": "contiplan.cli.control:controller_sim",
     "simulate": "contiplan.cli.simulate:simulate",
+    "dynamic": "contiplan.cli.dynamic:dynamic",
 }
 
 

@@ -15,6 +15,7 @@ PLANNERS: dict[str, PlannerSpec] = {
             "BAS-APF, default mode: reaches the goal (SPEC §6)",
             bas_apf.BasApfOptions,
             bas_apf.plan,
+            warm=bas_apf.warm,
         ),
         PlannerSpec(
             "bas-apf-paper",
@@ -44,6 +45,7 @@ PLANNERS: dict[str, PlannerSpec] = {
                 f"OMPL's {options.ompl_class} to an IK goal (needs the 'ompl' package)",
                 options,
                 ompl_adapter.plan,
+                warm=ompl_adapter.warm,
             )
             for options in ompl_adapter.OPTIONS
         ),

@@ -156,6 +156,19 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
     return dataclasses.replace(result, extra=extra)
 
 
+def warm(problem: Problem) -> None:
+    """Load (or compile) the search loop and its fallback's IK and tree search, once per
+    process, so that a later run's time is planning alone (an online replanner's first
+    fallback would otherwise pay for it)."""
+    rng = np.random.default_rng(0)
+    plan(problem, BasApfOptions(time_limit=1.0), rng)
+    goals, _ = goal_configurations(problem, "ik", 1, 1.0, rng, problem.start[None, :])
+    if goals is not None:
+        start = problem.start[None, :]
+        connect(problem, start, goals, rng, RrtConnectOptions(max_iterations=8, time_limit=1.0),
+                1.0)  # fmt: skip
+
+
 def _fall_back(
     problem: Problem,
     waypoints: NDArray[np.float64],

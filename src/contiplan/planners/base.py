@@ -30,6 +30,8 @@ class PlannerSpec:
         plan: ``plan(problem, options, rng) -> PlanResult``.
         defaults: option values that differ from the dataclass defaults for this name
             (``bas-apf-paper`` is BAS-APF with ``mode="paper"``).
+        warm: ``warm(problem)`` loads the planner's compiled code before a clock starts;
+            None when its first run does that itself.
     """
 
     name: str
@@ -37,6 +39,7 @@ class PlannerSpec:
     options: type
     plan: PlanFunction
     defaults: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    warm: Callable[[Problem], None] | None = None
 
     def make_options(self, *layers: Mapping[str, Any]) -> Any:
         """Options from the defaults overridden by each mapping in turn (file, then CLI).

@@ -381,6 +381,12 @@ class Checks:
         return bool(self.kernel.motion_check(qa, qb, self.resolution)[0])
 
 
+def warm(problem: Problem) -> None:
+    """Load OMPL and the compiled code it calls, before a clock starts."""
+    _import_ompl("ompl")
+    _load_compiled(problem)
+
+
 def _load_compiled(problem: Problem) -> None:
     """Load (or, in a fresh checkout, compile) the compiled IK and motion check before the
     clock starts, so that planning time is planning, as for contiplan's own planners."""
