@@ -35,6 +35,8 @@ FOLDER_COMMANDS = {
     "bench-kernels": ["bench-kernels", "--scaling"],
     "plot": ["plot", "{plan}"],
     "simulate": ["simulate", "{plan}", "--json"],
+    "dynamic": ["dynamic", "paper-single", "--duration", "1"],
+    "dynamic --suite": ["dynamic", "dynamic-100", "--suite", "--limit", "1"],
 }
 FILE_COMMANDS = {
     "suite": (["suite", "--n", "1"], "--out"),

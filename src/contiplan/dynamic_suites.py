@@ -132,7 +132,8 @@ def _add_moving(
     keep_clear = np.concatenate([backbone_samples(robot, base.start, 4),
                                  backbone_samples(robot, goal, 4)])  # fmt: skip
     reach = float(sum(robot.segment_lengths))
-    wanted = int(rng.integers(spec.moving[0], spec.moving[1] + 1))
+    blocked = rng.random() < spec.goal_blocked
+    wanted = max(1, int(rng.integers(spec.moving[0], spec.moving[1] + 1)) - int(blocked))
     moving: list[Obstacle] = []
     for _ in range(50 * wanted):
         if len(moving) == wanted:
@@ -156,7 +157,7 @@ def _add_moving(
             moving.append(obstacle)
     if len(moving) < spec.moving[0]:
         return None
-    if rng.random() < spec.goal_blocked:
+    if blocked:
         blocker = _goal_blocker(base, plan, spec, rng, keep_clear)
         if blocker is not None:
             moving.append(blocker)

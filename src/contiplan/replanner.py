@@ -264,18 +264,18 @@ class Replanner:
             return None
 
         current = None
-        if self._path is not None and self.options.reuse:
+        if self._path is not None:
             current = self._path.between(t, max(t, self._path.end))
             current = TimedPath(current.times, np.concatenate([[q], current.angles[1:]]))
-            kept = certified(current, Action.KEEP)
-            if kept is not None:
-                return self._commit(kept)
-            for wait in self.options.waits:
-                waited = certified(current.delayed(wait), Action.WAIT)
-                if waited is not None:
-                    return self._commit(waited)
+        arrives = current is not None and self._at_goal(current.final)
+        if current is not None and arrives and self.options.reuse:
+            for wait in (0.0, *self.options.waits):
+                action = Action.WAIT if wait else Action.KEEP
+                found = certified(current.delayed(wait), action)
+                if found is not None:
+                    return self._commit(found)
         budget_end = started + (self.options.cycle_budget if budget is None else budget)
-        if t >= self._next_replan or self._path is None or not self.options.reuse:
+        if t >= self._next_replan or current is None or not (self.options.reuse and arrives):
             fresh = self._replan(t, q, centers, seen, velocities, grow, budget_end)
             if fresh is not None:
                 for wait in (0.0, *self.options.waits):
@@ -283,20 +283,26 @@ class Replanner:
                     if replanned is not None:
                         return self._commit(replanned)
             self._next_replan = t + self.options.backoff
-        for back in self.options.retreats:
-            retreat = self._retreat(t, q, back)
-            if retreat is not None:
-                certified(retreat, Action.RETREAT, "retreating: no motion is certified")
-        hold = certified(TimedPath.hold(q, t, horizon), Action.HOLD,
-                         "holding: no motion towards the goal is certified")  # fmt: skip
-        if hold is not None:
-            return self._commit(hold)
+        if current is not None and not (self.options.reuse and arrives):
+            # the motion committed last cycle stays certified until its horizon: the safety
+            # net of a stop (waiting for a way to the goal) and of replanning from scratch
+            kept = certified(current, Action.KEEP)
+            if kept is not None:
+                return self._commit(kept)
+        stops = [(TimedPath.hold(q, t, horizon), Action.HOLD)]
+        stops += [(path, Action.RETREAT) for back in self.options.retreats
+                  if (path := self._retreat(t, q, back)) is not None]  # fmt: skip
+        for path, action in stops:
+            found = certified(path, action, f"{action.value}: no motion towards the goal is "
+                              "certified")  # fmt: skip
+            if found is not None:
+                return self._commit(found)
         assert best is not None
         command = best[1]
         reason = (f"{command.action.value}: safe only until t = {command.safe_until:.3f} s "
                   "(the safest motion found)")  # fmt: skip
-        return self._commit(Command(command.path, command.action, command.safe_until, True,
-                                    reason))  # fmt: skip
+        return self._commit(Command(command.path, command.action, command.safe_until,
+                                    command.action is not Action.KEEP, reason))  # fmt: skip
 
     def _commit(self, command: Command) -> Command:
         if command.action is not Action.KEEP:
@@ -306,10 +312,14 @@ class Replanner:
     def _window_end(self, path: TimedPath, horizon: float) -> float:
         """Where a path's check ends: the horizon, or its end if it ends at the goal (the
         run is over then)."""
-        tip = self._kernel.disk_centers(np.ascontiguousarray(path.final))[-1]
-        if path.end < horizon and float(np.linalg.norm(tip - self.goal)) <= self.tolerance:
+        if path.end < horizon and self._at_goal(path.final):
             return max(path.end, path.start)
         return horizon
+
+    def _at_goal(self, q: NDArray) -> bool:
+        """True when the tip of q (2N,) is within the goal's tolerance."""
+        tip = self._kernel.disk_centers(np.ascontiguousarray(q))[-1]
+        return float(np.linalg.norm(tip - self.goal)) <= self.tolerance
 
     def _replan(self, t, q, centers, seen, velocities, grow, budget_end):
         """A path from q to the goal around the obstacles' predicted sweep, timed from t;

@@ -139,10 +139,8 @@ def _write_run(out: Path, scenario, result, summary, force: bool) -> None:
                                                  status=result.status),
                              force=force) as folder:  # fmt: skip
         (folder / "dynamic.json").write_text(record_json(summary), encoding="utf-8")
-        try:
-            from contiplan.viz.dynamic import write_dynamic_figures
-        except ImportError:  # the figures module is optional until it lands
-            return
+        from contiplan.viz.dynamic import write_dynamic_figures
+
         write_dynamic_figures(folder, scenario, result)
 
 
