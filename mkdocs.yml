@@ -11,6 +11,7 @@ nav:
   - Guides:
       - Executing a plan (body, margin, compensation): compensation.md
       - Driving a robot (protocol and files): protocol.md
+      - Moving obstacles (online replanning): dynamic.md
   - API reference:
       - Robot and body: api/robot.md
       - Obstacles and potential: api/scene.md
@@ -19,6 +20,7 @@ nav:
       - Scenarios, records and files: api/io.md
       - Benchmarks: api/bench.md
       - Controllers and physics: api/control.md
+      - Moving obstacles: api/dynamic.md
 plugins:
   - search
   - mkdocstrings:

@@ -50,7 +50,7 @@ def without_source(s: Scenario) -> Scenario:
 
 
 def test_builtin_names():
-    assert builtin_names() == ["paper-double", "paper-single"]
+    assert builtin_names() == ["paper-double", "paper-single", "shelf", "vessel", "vessel-cloud"]
 
 
 @pytest.mark.parametrize("name", ["paper-single", "paper-double"])
@@ -104,7 +104,7 @@ def test_builtin_single_blocks_the_straight_joint_line():
 
 def test_builtin_toml_comments_say_whose_values():
     folder = Path(contiplan.__file__).parent / "scenarios"
-    for name in builtin_names():
+    for name in ("paper-single", "paper-double"):  # the paper's, reconstructed
         text = (folder / f"{name}.toml").read_text()
         assert "(paper)" in text and "(ours)" in text and "SPEC §8" in text
 

@@ -33,7 +33,7 @@ def sampled_clearance(robot: Robot, scene: Scene, q: ArrayLike) -> NDArray[np.fl
     centres (``collision = "disks"``) or points along the whole backbone (``"body"``)."""
     q = np.atleast_2d(robot.check_configuration(q))
     out = np.full(len(q), np.inf)
-    if not scene.obstacles:
+    if not (scene.obstacles or scene.shapes or robot.self_collision):
         return out
     for start in range(0, len(q), CHUNK):
         part = q[start : start + CHUNK]
@@ -42,8 +42,30 @@ def sampled_clearance(robot: Robot, scene: Scene, q: ArrayLike) -> NDArray[np.fl
         else:
             points = backbone_samples(robot, part, PER_PIECE)
         gaps = np.linalg.norm(points[:, :, None, :] - scene.centers, axis=-1) - scene.radii
-        out[start : start + CHUNK] = gaps.min(axis=(1, 2)) - robot.body_radius
+        lowest = gaps.min(axis=(1, 2)) if scene.obstacles else np.full(len(part), np.inf)
+        for shape in scene.shapes:
+            flat = shape.lower_distance(points.reshape(-1, 3)).reshape(points.shape[:2])
+            lowest = np.minimum(lowest, flat.min(axis=1))
+        if robot.self_collision:
+            lowest = np.minimum(lowest, _self_gaps(robot, points) - robot.body_radius)
+        out[start : start + CHUNK] = lowest - robot.body_radius
     return out
+
+
+def _self_gaps(robot: Robot, points: NDArray) -> NDArray:
+    """Per configuration, the smallest distance [mm] between sampled backbone points of
+    segments two or more apart, shape (n,) (points (n, P, 3) as backbone_samples gives,
+    base first, the same count per segment)."""
+    n_seg = robot.n_segments
+    per = (points.shape[1] - 1) // n_seg
+    segment = np.minimum(np.arange(points.shape[1]) // per, n_seg - 1)
+    best = np.full(points.shape[0], np.inf)
+    for i in range(n_seg):
+        for o in range(i + 2, n_seg):
+            a, b = points[:, segment == i], points[:, segment == o]
+            gap = np.linalg.norm(a[:, :, None, :] - b[:, None, :, :], axis=-1).min(axis=(1, 2))
+            best = np.minimum(best, gap)
+    return best
 
 
 def dense_path(path: ArrayLike, step: float = JOINT_STEP) -> NDArray[np.float64]:

@@ -62,6 +62,7 @@ class DynamicResult:
         actions: cycles per action (keep, wait, replan, hold, retreat).
         observations: received and dropped observations (by kind).
         clearance_against: "scenario" (the scenario's motions) or "observations".
+        planner_faults: replans whose planner returned a path its own check refused.
     """
 
     status: str
@@ -77,6 +78,7 @@ class DynamicResult:
     actions: dict[str, int] = field(default_factory=dict)
     observations: dict[str, Any] = field(default_factory=dict)
     clearance_against: str = "scenario"
+    planner_faults: int = 0
 
     @property
     def reached(self) -> bool:
@@ -107,6 +109,7 @@ class DynamicResult:
             "actions": dict(self.actions),
             "observations": dict(self.observations),
             "clearance_against": self.clearance_against,
+            "planner_faults": self.planner_faults,
         }
 
 
@@ -218,7 +221,7 @@ def run_dynamic(
     return DynamicResult(status, reason if status != "reached" else "", reached_at, times_a,
                          angles_a, tip(scenario.robot, angles_a), clearance, np.asarray(cycles),
                          replans, initial or 0.0, dict(actions), observations,
-                         against)  # fmt: skip
+                         against, replanner.planner_faults)  # fmt: skip
 
 
 def _goal_time(scenario: Scenario, path: Any, t0: float, t1: float) -> float | None:
@@ -250,7 +253,7 @@ def _observed_scene(scene: Scene, moving: tuple[int, ...], log: list[Observation
         track = Waypoints(tuple((o.t, *o.center) for o in rows))
         obstacles[i] = Obstacle(tuple(track.position(rows[0].center, 0.0)), obstacles[i].radius,
                                 track)  # fmt: skip
-    return Scene(obstacles)
+    return Scene(obstacles, scene.shapes)
 
 
 class _Clock:

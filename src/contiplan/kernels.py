@@ -40,6 +40,7 @@ from contiplan.backbone import STRAIGHT_BELOW
 from contiplan.potential import PotentialField
 from contiplan.robot import SERIES_BELOW, Robot
 from contiplan.scene import Scene
+from contiplan.shape_kernels import piece_parts, piece_sample, shape_gap
 
 # Typed as Any: numba's dispatchers take whatever their compiled signatures take.
 _jit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
@@ -265,6 +266,92 @@ def segment_clearances_into(
             out[i] = best
 
 
+@_inline
+def _body_distance(disks, segs, joints, o, k, chain, c):
+    """Exact distance [mm] from point c (3,) to segment o's body axis."""
+    if chain:
+        best = np.inf
+        for row in range(o * k, (o + 1) * k):
+            best = min(best, _chain_piece(disks, joints, row, o, k, c))
+        return best
+    u, w, dist = _arc_local(disks, segs, o, k, c)
+    if _arc_position(segs, o, u, w) < 0.0:
+        return min(_base_distance(disks, o, k, c), _distance(disks, (o + 1) * k - 1, c))
+    return dist
+
+
+@_inline
+def _piece_gaps(work, i, j, k, chain, body, shapes, point):
+    """(gap to the shapes, gap to the non-adjacent outer segments, their index) [mm] of
+    piece j of segment i: lower bounds over its samples (their half spacing subtracted);
+    the self gap is the smallest over segments o >= i + 2 (inf without self-collision)."""
+    disks, segs, joints = work
+    n = segs.shape[0]
+    self_limit = shapes[6]
+    to_shapes, to_self, which = np.inf, np.inf, -1
+    if body:
+        m, slack = piece_parts(segs, disks, joints, i, j, k, chain, shapes[5])
+    else:
+        m, slack = 1, 0.0
+    for sample in range(m):
+        if body:
+            x, y, z = piece_sample(segs, disks, joints, i, j, k, chain, m, sample)
+        else:
+            row = i * k + j
+            x, y, z = disks[row, 0], disks[row, 1], disks[row, 2]
+        if shapes[0].shape[0] > 0:
+            to_shapes = min(to_shapes, shape_gap(shapes, x, y, z) - slack)
+        if self_limit > 0.0:
+            point[0], point[1], point[2] = x, y, z
+            for o in range(i + 2, n):
+                gap = _body_distance(disks, segs, joints, o, k, chain, point) - self_limit - slack
+                if gap < to_self:
+                    to_self, which = gap, o
+    return to_shapes, to_self, which
+
+
+@_jit
+def shape_clearances_into(work, k, chain, body, shapes, out):
+    """Lower each segment's clearance in out (N,) [mm] by its gap to the shapes and, with
+    self-collision, to the non-adjacent segments: a pair's gap closes at most at the sum
+    of both segments' motion rates, at most twice the outer one's (rates grow outwards),
+    so half the gap goes to the outer segment (see :mod:`contiplan.shape_kernels`)."""
+    if shapes[0].shape[0] == 0 and shapes[6] <= 0.0:
+        return
+    n = work[1].shape[0]
+    point = np.empty(3)
+    for i in range(n):
+        for j in range(k):
+            to_shapes, to_self, o = _piece_gaps(work, i, j, k, chain, body, shapes, point)
+            if to_shapes < out[i]:
+                out[i] = to_shapes
+            if o >= 0 and 0.5 * to_self < out[o]:
+                out[o] = 0.5 * to_self
+
+
+@_jit
+def shape_potential(work, k, chain, body, shapes, gains, u, clear):
+    """(U, clearance) with the shapes' and self-collision's repulsion added: each piece
+    repelled as by a sphere touching the shape where its gap is (distance ``gap + d +
+    margin`` from the body axis, eq. 11)."""
+    if shapes[0].shape[0] == 0 and shapes[6] <= 0.0:
+        return u, clear
+    kr, d_0 = gains[1], gains[3]
+    n = work[1].shape[0]
+    point = np.empty(3)
+    for i in range(n):
+        for j in range(k):
+            to_shapes, to_self, o = _piece_gaps(work, i, j, k, chain, body, shapes, point)
+            for gap, limit in ((to_shapes, shapes[7]), (to_self, shapes[6])):
+                if gap < clear:
+                    clear = gap
+                if gap <= 0.0:
+                    u = np.inf
+                elif gap + limit <= d_0:
+                    u += kr * (1.0 / (gap + limit) - 1.0 / d_0)
+    return u, clear
+
+
 @_jit
 def potential_of(
     work: tuple,
@@ -347,18 +434,21 @@ def potential_of(
 def evaluate(q: NDArray, model: tuple, target: NDArray, work: tuple) -> tuple[float, float, float]:
     """(U, rho [mm], clearance [mm]) of configuration q (2N,) pulled towards ``target``
     (3,) [mm]; ``model`` is :attr:`Kernel.args`, ``work`` is :meth:`Kernel.new_work`."""
-    lengths, k, chain, half, centers, limits, _, gains, body = model
+    lengths, k, chain, half, centers, limits, _, gains, body, shapes = model
     frames_into(q, lengths, k, chain, half, work)
-    return potential_of(work, k, lengths, centers, limits, target, gains, chain, body)
+    u, rho, clear = potential_of(work, k, lengths, centers, limits, target, gains, chain, body)
+    u, clear = shape_potential(work, k, chain, body, shapes, gains, u, clear)
+    return u, rho, clear
 
 
 @_inline
 def segment_clearances_at(q: NDArray, model: tuple, work: tuple, out: NDArray) -> float:
     """Per-segment clearances [mm] of configuration q (2N,) into out (N,) (see
     :func:`segment_clearances_into`); returns their minimum, the clearance."""
-    lengths, k, chain, half, centers, limits, _, _, body = model
+    lengths, k, chain, half, centers, limits, _, _, body, shapes = model
     frames_into(q, lengths, k, chain, half, work)
     segment_clearances_into(work, k, lengths, centers, limits, chain, body, out)
+    shape_clearances_into(work, k, chain, body, shapes, out)
     return out.min()
 
 
@@ -369,13 +459,20 @@ def new_work(lengths: NDArray, k: int) -> tuple:
     return np.empty((n * k, 3)), np.empty((n, SEG_FIELDS)), np.empty((n * k, 3))
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def evaluate_batch(qs: NDArray, model: tuple, out: NDArray) -> None:
-    """(U, rho, clearance) of every configuration qs (n, 2N) into out (n, 3), in parallel."""
-    lengths, k, target = model[0], model[1], model[6]
+_parallel: Any = numba.njit(cache=True, nogil=True, parallel=True)
+
+
+@_parallel
+def evaluate_batch(qs, lengths, k, chain, half, centers, limits, target, gains, body, sk, sp, sm,
+                   ss, sv, step, self_limit, shape_limit, out):  # fmt: skip
+    """(U, rho, clearance) of every configuration qs (n, 2N) into out (n, 3), in parallel;
+    the model's members one by one (the parallel back end passes no tuple of arrays into
+    its threads: the tuples are made in each)."""
     n = qs.shape[0]
     chunks = min(n, 256)
     for chunk in numba.prange(chunks):
+        shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit)
+        model = (lengths, k, chain, half, centers, limits, target, gains, body, shapes)
         work = new_work(lengths, k)  # per chunk: allocation is dearer than an evaluation
         for i in range(chunk * n // chunks, (chunk + 1) * n // chunks):
             u, rho, clear = evaluate(qs[i], model, target, work)
@@ -452,7 +549,7 @@ def _advance(
     """:func:`motion_check` from its first sample: ``clear`` (N,) holds the segments'
     clearances at qa on entry (``start`` their minimum), and at the last sample on return
     (qb's when the motion is free), so that a chain of motions evaluates each joint once."""
-    lengths, _, chain, half, _, _, _, _, body = model
+    lengths, _, chain, half, _, _, _, _, body, _ = model
     n = lengths.shape[0]
     rates = np.empty(n)
     segment_rates_into(qa, qb, lengths, chain, half, body, rates)
@@ -512,25 +609,71 @@ _WARM = False
 
 
 @_jit
-def _evaluate_py(q, lengths, k, chain, half, centers, limits, target, gains, body, disks, segs,
-                 joints):  # fmt: skip
-    model = (lengths, k, chain, half, centers, limits, target, gains, body)
+def _evaluate_py(q, lengths, k, chain, half, centers, limits, target, gains, body, sk, sp, sm, ss,
+                 sv, step, self_limit, shape_limit, disks, segs, joints):  # fmt: skip
+    shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit)
+    model = (lengths, k, chain, half, centers, limits, target, gains, body, shapes)
     return evaluate(q, model, target, (disks, segs, joints))
 
 
 @_jit
 def _motion_check_py(qa, qb, resolution, lengths, k, chain, half, centers, limits, target, gains,
-                     body, disks, segs, joints, stop_early, extra_margin):  # fmt: skip
-    model = (lengths, k, chain, half, centers, limits, target, gains, body)
+                     body, sk, sp, sm, ss, sv, step, self_limit, shape_limit, disks, segs,
+                     joints, stop_early, extra_margin):  # fmt: skip
+    shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit)
+    model = (lengths, k, chain, half, centers, limits, target, gains, body, shapes)
     return motion_check(qa, qb, resolution, model, (disks, segs, joints), stop_early,
                         extra_margin)  # fmt: skip
 
 
 @_jit
 def _first_failing_chord_py(qs, extras, resolution, lengths, k, chain, half, centers, limits,
-                            target, gains, body, disks, segs, joints):  # fmt: skip
-    model = (lengths, k, chain, half, centers, limits, target, gains, body)
+                            target, gains, body, sk, sp, sm, ss, sv, step, self_limit,
+                            shape_limit, disks, segs, joints):  # fmt: skip
+    shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit)
+    model = (lengths, k, chain, half, centers, limits, target, gains, body, shapes)
     return first_failing_chord(qs, extras, resolution, model, (disks, segs, joints))
+
+
+#: Sampling step [mm] of the body axis against shapes other than spheres (and against the
+#: robot's own segments): every point of the axis is within half of it of a sample.
+SHAPE_STEP = 5.0
+
+
+def pack_shapes(scene: Scene, robot: Robot, margin: float = 0.0) -> tuple:
+    """The scene's shapes and the robot's self-collision packed for the compiled code:
+    ``(kinds (S,), params (S, 16), grid_meta (G, 9), grid_start (G,), grid_values (flat),
+    step, self_limit, shape_limit)`` (see :mod:`contiplan.shape_kernels`)."""
+    from contiplan.shapes import PARAMS
+
+    kinds: list[int] = []
+    params: list[NDArray] = []
+    meta: list[list[float]] = []
+    starts: list[int] = []
+    chunks: list[NDArray] = []
+    offset = 0
+    limit = robot.body_radius + margin
+    for shape in scene.shapes:
+        kind, p, grids = shape.pack()
+        p = p.copy()
+        if grids:
+            p[0], p[1] = len(meta), len(grids)
+            for g in grids:
+                nx, ny, nz = g.values.shape
+                meta.append([*g.origin, g.spacing, nx, ny, nz, g.error, g.outside])
+                starts.append(offset)
+                chunks.append(g.values.ravel())
+                offset += g.values.size
+        p[15] = limit
+        kinds.append(kind)
+        params.append(p)
+    values = np.concatenate(chunks).astype(np.float32) if chunks else np.zeros(1, np.float32)
+    self_limit = 2.0 * robot.body_radius + margin if robot.self_collision else 0.0
+    return (np.asarray(kinds, dtype=np.int64),
+            np.asarray(params, dtype=np.float64).reshape(-1, PARAMS),
+            np.asarray(meta, dtype=np.float64).reshape(-1, 9),
+            np.asarray(starts, dtype=np.int64), values, SHAPE_STEP, self_limit,
+            limit)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -550,6 +693,7 @@ class Kernel:
     target: NDArray[np.float64]
     gains: NDArray[np.float64]
     body: bool
+    shapes: tuple
     work: tuple
 
     @classmethod
@@ -578,6 +722,7 @@ class Kernel:
             target=np.ascontiguousarray(target, dtype=np.float64),
             gains=np.asarray(gains, dtype=np.float64),
             body=robot.collision == "body",
+            shapes=pack_shapes(scene, robot, margin),
             work=new_work(lengths, k),
         )
 
@@ -596,19 +741,19 @@ class Kernel:
     @property
     def args(self) -> tuple:
         """The packed model as one tuple for compiled code:
-        ``(lengths, k, chain, half, centers, limits, target, gains, body)``."""
+        ``(lengths, k, chain, half, centers, limits, target, gains, body, shapes)``."""
         return (self.lengths, self.k, self.chain, self.half, self.centers, self.limits,
-                self.target, self.gains, self.body)  # fmt: skip
+                self.target, self.gains, self.body, self.shapes)  # fmt: skip
 
     def evaluate(self, q: NDArray[np.float64]) -> tuple[float, float, float]:
         """(U, rho [mm], clearance [mm]) of one configuration q (2N,)."""
-        return _evaluate_py(q, *self.args, *self.work)
+        return _evaluate_py(q, *self.args[:9], *self.shapes, *self.work)
 
     def evaluate_batch(self, qs: NDArray[np.float64]) -> NDArray[np.float64]:
         """(U, rho [mm], clearance [mm]) of configurations qs (n, 2N), shape (n, 3)."""
         qs = np.ascontiguousarray(qs, dtype=np.float64)
         out = np.empty((qs.shape[0], 3))
-        evaluate_batch(qs, self.args, out)
+        evaluate_batch(qs, *self.args[:9], *self.shapes, out)
         return out
 
     def disk_centers(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -626,7 +771,8 @@ class Kernel:
         extra_margin: float = 0.0,
     ) -> tuple[bool, float]:
         """(certified free?, lowest sampled clearance [mm]) of the motion qa -> qb."""
-        return _motion_check_py(qa, qb, resolution, *self.args, *self.work, stop_early,
+        return _motion_check_py(qa, qb, resolution, *self.args[:9], *self.shapes, *self.work,
+                                stop_early,
                                 extra_margin)  # fmt: skip
 
     def first_failing_chord(self, qs: NDArray, extras: NDArray, resolution: float) -> int:
@@ -634,4 +780,8 @@ class Kernel:
         ``extras[s]`` [mm] of extra margin, or -1."""
         qs = np.ascontiguousarray(qs, dtype=np.float64)
         extras = np.ascontiguousarray(extras, dtype=np.float64)
-        return int(_first_failing_chord_py(qs, extras, resolution, *self.args, *self.work))
+        return int(
+            _first_failing_chord_py(
+                qs, extras, resolution, *self.args[:9], *self.shapes, *self.work
+            )
+        )

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
+from contiplan.validate import vector
 
 #: A waypoint track whose position at t = 0 is farther than this [mm] from the obstacle's
 #: ``center`` contradicts it.
@@ -54,7 +55,7 @@ class ConstantVelocity(Motion):
     velocity: tuple[float, float, float]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "velocity", _vector("velocity", self.velocity, 3))
+        object.__setattr__(self, "velocity", vector("velocity", self.velocity, 3))
 
     @property
     def max_speed(self) -> float:
@@ -80,7 +81,7 @@ class Waypoints(Motion):
             raise InputError("waypoints", self.rows, "must be a list of [t, x, y, z] rows")
         if len(self.rows) == 0:
             raise InputError("waypoints", [], "must hold at least one [t, x, y, z] row")
-        rows = tuple(_vector(f"waypoints[{i}]", r, 4) for i, r in enumerate(self.rows))
+        rows = tuple(vector(f"waypoints[{i}]", r, 4) for i, r in enumerate(self.rows))
         for i in range(1, len(rows)):
             if not rows[i][0] > rows[i - 1][0]:
                 raise InputError(
@@ -143,22 +144,6 @@ def track_position(
     out[early] += (flat[early] - times[0])[:, None] * before
     out[late] += (flat[late] - times[-1])[:, None] * after
     return out.reshape(t.shape + (3,))
-
-
-def _vector(name: str, values: object, size: int) -> tuple[float, ...]:
-    if isinstance(values, str | bytes | dict) or not hasattr(values, "__iter__"):
-        raise InputError(name, values, f"must be a list of {size} numbers")
-    items = list(values)
-    if len(items) != size:
-        raise InputError(name, items, f"must be a list of {size} numbers, not {len(items)}")
-    out = []
-    for i, v in enumerate(items):
-        if isinstance(v, bool) or not isinstance(v, int | float | np.number):
-            raise InputError(f"{name}[{i}]", v, "must be a number")
-        if not math.isfinite(float(v)):
-            raise InputError(f"{name}[{i}]", float(v), "must be finite")
-        out.append(float(v))
-    return tuple(out)
 
 
 def _within(prefix: str, build):

@@ -180,10 +180,10 @@ class Replanner:
         ) if moving_ids is None else tuple(moving_ids)  # fmt: skip
         self.scene = scene
         self.standing = Scene(
-            Obstacle(o.center, o.radius)
-            for i, o in enumerate(scene.obstacles)
-            if i not in self.moving_ids
-        )
+            (Obstacle(o.center, o.radius)
+             for i, o in enumerate(scene.obstacles) if i not in self.moving_ids),
+            scene.shapes,
+        )  # fmt: skip
         self._radii = np.array([scene.obstacles[i].radius for i in self.moving_ids])
         self.field = field
         self.goal = np.asarray(goal, dtype=float)
@@ -197,6 +197,8 @@ class Replanner:
             maxlen=max(2, int(HISTORY * self.options.rate))
         )
         self._next_replan = -math.inf
+        #: Replans whose planner returned a "reached" path that its own check refused.
+        self.planner_faults = 0
 
     @classmethod
     def from_scenario(
@@ -334,7 +336,13 @@ class Replanner:
             if left <= 0:
                 return None
             options = self._planner.make_options({"time_limit": left})
-            result = self._planner.plan(problem, options, self.rng)
+            try:
+                result = self._planner.plan(problem, options, self.rng)
+            except AssertionError:
+                # the planner's own result check (problem.finish) refused its path: a planner
+                # fault, counted; the loop goes on with the motions it can certify
+                self.planner_faults += 1
+                return None
             if result.reached:
                 return TimedPath.through(result.waypoints, t, self.options.joint_speed)
             return None
@@ -353,7 +361,7 @@ class Replanner:
             for s in np.linspace(0.0, sweep, count + 1) if travel > 0 else (0.0,):
                 c = centers[j] + v * (t + s - seen[j])
                 obstacles.append(Obstacle(tuple(c), radius + grow))
-        return Scene(obstacles)
+        return Scene(obstacles, self.standing.shapes)
 
     def _retreat(self, t: float, q: NDArray, back: float) -> TimedPath | None:
         """Back along the executed motion for ``back`` seconds of it, then hold."""

@@ -52,6 +52,9 @@ class Robot:
             tube of radius d around the whole backbone (every point of every arc; for the
             disk-chain model the links through the joints, see :mod:`contiplan.backbone`);
             ``"disks"``, the paper's eq. 8, only the disk centres.
+        self_collision: when True, non-adjacent segments' bodies (tubes of radius d) must
+            not meet (SPEC §13): part of the clearance, the certified check and the
+            potential.
     """
 
     segment_lengths: tuple[float, ...]
@@ -63,6 +66,7 @@ class Robot:
     angle_min: tuple[float, ...] | None = field(default=None)
     angle_max: tuple[float, ...] | None = field(default=None)
     collision: Collision = "body"
+    self_collision: bool = False
 
     def __post_init__(self) -> None:
         lengths = _float_tuple("segment_lengths", self.segment_lengths)
@@ -79,6 +83,8 @@ class Robot:
         _check_positive("cable_radius", self.cable_radius, allow_zero=True)
         if self.model not in MODELS:
             raise InputError("model", self.model, f"must be one of {', '.join(MODELS)}")
+        if not isinstance(self.self_collision, bool | np.bool_):
+            raise InputError("self_collision", self.self_collision, "must be true or false")
         if self.collision not in COLLISIONS:
             raise InputError("collision", self.collision, f"must be one of {', '.join(COLLISIONS)}")
         if self.model == "disk-chain":

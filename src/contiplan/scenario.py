@@ -53,6 +53,7 @@ from contiplan.motion import motion_from_dict
 from contiplan.potential import PotentialField
 from contiplan.robot import COLLISIONS, MODELS, Robot, tip
 from contiplan.scene import Obstacle, Scene
+from contiplan.shapes import Shape
 
 #: File suffixes a scenario can have, and so the formats :func:`save_scenario` writes.
 SUFFIXES: tuple[str, ...] = (".toml", ".json")
@@ -259,6 +260,7 @@ class _RobotTable(_Table):
     angle_min: list[Num] | None = None
     angle_max: list[Num] | None = None
     collision: Str = "body"
+    self_collision: Annotated[bool, Strict()] = False
 
 
 class _StartTable(_Table):
@@ -272,9 +274,19 @@ class _GoalTable(_Table):
 
 
 class _ObstacleTable(_Table):
-    center: list[Num]
-    radius: Num
+    shape: Str = "sphere"
+    center: list[Num] | None = None
+    radius: Num | None = None
     motion: dict[str, Any] | None = None  # checked by contiplan.motion
+    a: list[Num] | None = None  # capsule
+    b: list[Num] | None = None
+    half_extents: list[Num] | None = None  # box
+    rotation: list[Num] | None = None  # box, mesh
+    file: Str | None = None  # mesh, points
+    scale: Num | None = None  # mesh
+    position: list[Num] | None = None  # mesh
+    sign: Str | None = None  # mesh
+    resolution: Num | None = None  # mesh, points: grid spacing [mm]
 
 
 class _PotentialTable(_Table):
@@ -425,10 +437,13 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
             angles=None if goal_angles is None else tuple(goal_angles),
         ),
     )
-    obstacles = [
-        _within(f"obstacles[{i}]", lambda o=o: _build_obstacle(o))  # type: ignore[misc]
+    base = _base_dir(source)
+    built = [
+        _within(f"obstacles[{i}]", lambda o=o: _build_obstacle(o, base))  # type: ignore[misc]
         for i, o in enumerate(doc.obstacles)
     ]
+    obstacles = [o for o in built if isinstance(o, Obstacle)]
+    shapes = [o for o in built if not isinstance(o, Obstacle)]
     potential = doc.potential.model_dump(exclude_none=True) if doc.potential else {}
     field_ = _within("potential", lambda: PotentialField(**potential))
     tracking = None
@@ -451,7 +466,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
             robot=robot,
             start=tuple(doc.start.angles),
             goal=goal,
-            scene=Scene(obstacles),
+            scene=Scene(obstacles, shapes),
             field=field_,
             planner=planner,
             tracking=tracking,
@@ -482,6 +497,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         "cable_radius": float(r.cable_radius),
         "model": r.model,
         "collision": r.collision,
+        **({"self_collision": True} if r.self_collision else {}),
     }
     if r.disk_half_spacing is not None:
         robot["disk_half_spacing"] = float(r.disk_half_spacing)
@@ -501,7 +517,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         robot=robot,
         start={"angles": list(scenario.start)},
         goal=goal,
-        obstacles=[obstacle_to_dict(o) for o in scenario.scene.obstacles],
+        obstacles=[obstacle_to_dict(o) for o in scenario.scene.obstacles]
+        + [s.to_dict() for s in scenario.scene.shapes],
         potential={
             "k_a": float(f.k_a),
             "k_r": float(f.k_r),
@@ -726,6 +743,7 @@ def _build_robot(table: _RobotTable) -> Robot:
         angle_min=None if table.angle_min is None else tuple(table.angle_min),
         angle_max=None if table.angle_max is None else tuple(table.angle_max),
         collision=table.collision,  # type: ignore[arg-type]
+        self_collision=table.self_collision,
     )
     if chain:
         # The disk-chain kinematics use 2*k*l as the straight length and would silently
@@ -743,9 +761,44 @@ def _build_robot(table: _RobotTable) -> Robot:
     return robot
 
 
-def _build_obstacle(table: _ObstacleTable) -> Obstacle:
-    motion = None if table.motion is None else motion_from_dict(table.motion)
-    return Obstacle(tuple(table.center), table.radius, motion)  # type: ignore[arg-type]
+def _build_obstacle(table: _ObstacleTable, base: Path | None) -> Obstacle | Shape:
+    """A sphere (:class:`Obstacle`) or another shape (SPEC §13) from its table."""
+    given = {k for k, v in table.model_dump().items() if v is not None} - {"shape"}
+    if table.shape not in SHAPE_FIELDS:
+        raise InputError("shape", table.shape, f"must be one of {', '.join(SHAPE_FIELDS)}")
+    required, optional = SHAPE_FIELDS[table.shape]
+    for name in required:
+        if name not in given:
+            raise MissingField("", name)
+    extra = sorted(given - set(required) - set(optional))
+    if extra:
+        raise InputError(extra[0], getattr(table, extra[0]),
+                         f"is not a field of a {table.shape} obstacle")  # fmt: skip
+    if table.shape == "sphere":
+        motion = None if table.motion is None else motion_from_dict(table.motion)
+        return Obstacle(tuple(table.center), table.radius, motion)  # type: ignore[arg-type]
+    from contiplan import shape_files
+
+    return shape_files.build(table.shape, table.model_dump(exclude_none=True), base)
+
+
+#: Per obstacle shape: (required fields, optional fields) of its table.
+SHAPE_FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "sphere": (("center", "radius"), ("motion",)),
+    "capsule": (("a", "b", "radius"), ()),
+    "box": (("center", "half_extents"), ("rotation",)),
+    "mesh": (("file",), ("scale", "position", "rotation", "sign", "resolution")),
+    "points": (("file", "radius"), ("resolution",)),
+}
+
+
+def _base_dir(source: str) -> Path | None:
+    """The folder that relative file names of a scenario are relative to: its file's (a
+    suite line ``file:line`` too), or the built-in scenarios' folder."""
+    if source in _builtin_names():
+        return Path(str(resources.files("contiplan").joinpath("scenarios")))
+    path = Path(re.sub(r":\d+$", "", source))
+    return path.parent if path.exists() else None
 
 
 def obstacle_to_dict(obstacle: Obstacle) -> dict[str, Any]:

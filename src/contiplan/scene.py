@@ -20,6 +20,7 @@ from contiplan.backbone import piece_distances
 from contiplan.errors import InputError
 from contiplan.motion import Motion, Waypoints
 from contiplan.robot import Robot, disk_centers, motion_bound
+from contiplan.shapes import Shape
 
 
 @dataclass(frozen=True)
@@ -69,12 +70,15 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class Scene:
-    """The obstacles around the robot."""
+    """The obstacles around the robot: spheres (:class:`Obstacle`, which may move) and
+    other shapes (:mod:`contiplan.shapes`: capsules, boxes, meshes, point clouds)."""
 
     obstacles: tuple[Obstacle, ...] = ()
+    shapes: tuple[Shape, ...] = ()
 
-    def __init__(self, obstacles: Iterable[Obstacle] = ()) -> None:
+    def __init__(self, obstacles: Iterable[Obstacle] = (), shapes: Iterable[Shape] = ()) -> None:
         object.__setattr__(self, "obstacles", tuple(obstacles))
+        object.__setattr__(self, "shapes", tuple(shapes))
 
     @property
     def moving(self) -> bool:
@@ -88,7 +92,7 @@ class Scene:
 
     def at(self, t: float) -> Scene:
         """The obstacles standing where they are at time t [s] (no motion)."""
-        return Scene(Obstacle(o.center_at(t), o.radius) for o in self.obstacles)
+        return Scene((Obstacle(o.center_at(t), o.radius) for o in self.obstacles), self.shapes)
 
     @property
     def centers(self) -> NDArray[np.float64]:

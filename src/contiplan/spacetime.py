@@ -32,8 +32,10 @@ from contiplan.kernels import (
     _jit,
     frames_into,
     new_work,
+    pack_shapes,
     segment_clearances_into,
     segment_rates_into,
+    shape_clearances_into,
 )
 from contiplan.robot import Robot
 from contiplan.scene import Scene
@@ -67,13 +69,14 @@ def timed_check(qa, qb, t0, t1, resolution, model, still, moving, track, speed, 
     """(certified free?, lowest sampled clearance [mm], time [s] of the first failing
     sample or t1) of the timed motion qa at t0 -> qb at t1.
 
-    ``model`` = ``(lengths, k, chain, half, body)`` of the robot; ``still`` = ``(centers
+    ``model`` = ``(lengths, k, chain, half, body, shapes)`` of the robot and the standing
+    shapes (:func:`contiplan.kernels.pack_shapes`); ``still`` = ``(centers
     (S, 3), limits (S,))`` of the standing obstacles, ``moving`` = ``(centers (M, 3) work
     space, limits (M,))`` of the moving ones, ``track`` their packed tracks
     (:func:`place_into`) and ``speed`` [mm/s] a bound on how fast any of them moves. A sample
     passes when it clears by more than ``resolution / 2``.
     """
-    lengths, k, chain, half, body = model
+    lengths, k, chain, half, body, shapes = model
     s_centers, s_limits = still
     m_centers, m_limits = moving
     times, points, counts, before, after = track
@@ -98,6 +101,7 @@ def timed_check(qa, qb, t0, t1, resolution, model, still, moving, track, speed, 
         place_into(times, points, counts, before, after, tau, m_centers)
         frames_into(q, lengths, k, chain, half, work)
         segment_clearances_into(work, k, lengths, s_centers, s_limits, chain, body, cs)
+        shape_clearances_into(work, k, chain, body, shapes, cs)
         segment_clearances_into(work, k, lengths, m_centers, m_limits, chain, body, cm)
         c = min(cs.min(), cm.min())
         if c < lowest:
@@ -181,7 +185,7 @@ class SpaceTime:
         """The scene's obstacles as they truly move (their ``motion``); ``margin`` [mm] as in
         SPEC §11."""
         moving = [o for o in scene.obstacles if o.moving]
-        standing = Scene(o for o in scene.obstacles if not o.moving)
+        standing = Scene((o for o in scene.obstacles if not o.moving), scene.shapes)
         tracks = [o.motion.track(o.center) for o in moving]  # type: ignore[union-attr]
         speed = max((o.motion.max_speed for o in moving), default=0.0)  # type: ignore[union-attr]
         radii = np.array([o.radius for o in moving])
@@ -223,7 +227,7 @@ class SpaceTime:
         lengths = np.ascontiguousarray(robot.straight_lengths, dtype=np.float64)
         k = robot.disks_per_segment
         model = (lengths, k, robot.model == "disk-chain", float(robot.disk_half_spacing or 0.0),
-                 robot.collision == "body")  # fmt: skip
+                 robot.collision == "body", pack_shapes(standing, robot, margin))  # fmt: skip
         still = (np.ascontiguousarray(standing.centers.reshape(-1, 3)),
                  np.ascontiguousarray(standing.radii + robot.body_radius + margin))  # fmt: skip
         moving = (np.zeros((len(radii), 3)),

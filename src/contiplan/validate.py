@@ -68,3 +68,20 @@ def count(name: str, value: object, minimum: int = 1) -> int:
     if value < minimum:
         raise InputError(name, value, f"must be a whole number >= {minimum}")
     return int(value)
+
+
+def vector(name: str, values: object, size: int) -> tuple[float, ...]:
+    """``values`` as ``size`` finite floats; InputError naming ``name`` (or ``name[i]``)."""
+    if isinstance(values, str | bytes | dict) or not hasattr(values, "__iter__"):
+        raise InputError(name, values, f"must be a list of {size} numbers")
+    items = list(values)
+    if len(items) != size:
+        raise InputError(name, items, f"must be a list of {size} numbers, not {len(items)}")
+    out = []
+    for i, v in enumerate(items):
+        if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.number):
+            raise InputError(f"{name}[{i}]", v, "must be a number")
+        if not math.isfinite(float(v)):
+            raise InputError(f"{name}[{i}]", float(v), "must be finite")
+        out.append(float(v))
+    return tuple(out)

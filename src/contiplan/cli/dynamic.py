@@ -139,9 +139,12 @@ def _write_run(out: Path, scenario, result, summary, force: bool) -> None:
                                                  status=result.status),
                              force=force) as folder:  # fmt: skip
         (folder / "dynamic.json").write_text(record_json(summary), encoding="utf-8")
+        from rich.console import Console
+
         from contiplan.viz.dynamic import write_dynamic_figures
 
-        write_dynamic_figures(folder, scenario, result)
+        with Console(stderr=True).status("drawing the animation, clearance and viewer page"):
+            write_dynamic_figures(folder, scenario, result)
 
 
 def _print_run(name: str, summary: dict[str, Any]) -> None:

@@ -7,7 +7,9 @@ trajectory rebuilt from them; nothing here plans. The drawing modules are
 * :mod:`contiplan.viz.figures` — matplotlib figures, the equivalents of the paper's
   Fig. 6-13 and a clearance plot;
 * :mod:`contiplan.viz.animation` — the robot moving along its trajectory (GIF, MP4);
-* :mod:`contiplan.viz.viewer` — a self-contained interactive HTML page (plotly).
+* :mod:`contiplan.viz.viewer` — a self-contained interactive HTML page (plotly);
+* :mod:`contiplan.viz.shapes` — how each obstacle shape beyond the sphere is drawn, for
+  both matplotlib and plotly.
 
 This module holds what they share and imports neither matplotlib nor plotly: the robot's
 drawable geometry (backbone curve, spacer-disk rings, sphere meshes) computed with the
@@ -164,8 +166,9 @@ def scene_bounds(
     robot: Robot, scene: Scene, *point_sets: ArrayLike, margin: float = 20.0
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(low, high) corners [mm], shape (3,) each, of a box that holds the base, the given
-    robot points (n, 3) grown by the body radius (the disks stick out of the backbone by d)
-    and the obstacles' ``D + d`` envelopes, with ``margin`` [mm] around."""
+    robot points (n, 3) grown by the body radius (the disks stick out of the backbone by d),
+    the spheres' ``D + d`` envelopes and the other shapes' bounds (``Shape.bounds``), with
+    ``margin`` [mm] around."""
     low = np.zeros(3)
     high = np.zeros(3)
     for points in point_sets:
@@ -177,4 +180,7 @@ def scene_bounds(
         envelope = (scene.radii + robot.body_radius)[:, None]
         low = np.minimum(low, (scene.centers - envelope).min(axis=0))
         high = np.maximum(high, (scene.centers + envelope).max(axis=0))
+    for shape in scene.shapes:
+        lo, hi = shape.bounds()
+        low, high = np.minimum(low, lo), np.maximum(high, hi)
     return low - margin, high + margin

@@ -2,9 +2,10 @@
 
 Frames come from :func:`contiplan.viz.motion_samples`: the smoothed approach rebuilt from the
 plan record, then, when a track record is given, the motion along the tracking line. The
-scene (obstacles, envelopes, goal, the planned tip path) is drawn once; each frame moves the
-robot's backbone and disks and extends the tip trace. The GIF is written with matplotlib's
-PillowWriter; the MP4 with its FFMpegWriter, only when ``ffmpeg`` is on PATH.
+scene (obstacles, envelopes, the other shapes, goal, the planned tip path) is drawn once;
+each frame moves the robot's backbone and disks and extends the tip trace. The GIF is
+written with matplotlib's PillowWriter; the MP4 with its FFMpegWriter, only when ``ffmpeg``
+is on PATH.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from contiplan.viz.figures import (
     STYLE,
     equal_axes,
 )
+from contiplan.viz.shapes import draw_matplotlib
 
 #: Size [in] and resolution [dpi] of the frames: 720 x 720 pixels.
 FRAME_SIZE = (7.5, 7.5)
@@ -42,7 +44,11 @@ def has_ffmpeg() -> bool:
     return shutil.which(str(mpl.rcParams["animation.ffmpeg_path"])) is not None
 
 
-def _frame_figure(scenario: Scenario, motion: Motion, planned: Any | None) -> tuple[Figure, Any]:
+def _frame_figure(
+    scenario: Scenario, motion: Motion, planned: Any | None
+) -> tuple[Figure, Any, list[Any]]:
+    """The frame figure, its 3-D axes with what stands still, and the shapes' legend
+    handles."""
     robot, scene = scenario.robot, scenario.scene
     fig = Figure(figsize=FRAME_SIZE, dpi=FRAME_DPI, layout="constrained")
     FigureCanvasAgg(fig)
@@ -52,6 +58,9 @@ def _frame_figure(scenario: Scenario, motion: Motion, planned: Any | None) -> tu
                         alpha=0.85, linewidth=0, shade=True)  # fmt: skip
         ax.plot_wireframe(*sphere(obstacle.center, obstacle.radius + robot.body_radius, 14),
                           color=OBSTACLE_COLOR, alpha=0.12, linewidth=0.6)  # fmt: skip
+    # the artists are made once; every grabbed frame renders them again (matplotlib has no
+    # static layer under a 3-D axes), which a 22k-triangle mesh does in a fraction of a second
+    handles = draw_matplotlib(ax, scene.shapes, OBSTACLE_COLOR)
     goal = np.asarray(scenario.goal.position, dtype=float)
     ax.scatter(*goal, marker="*", s=200, color=GOAL_COLOR, edgecolor="black", depthshade=False)
     clouds = [backbone(robot, motion.angles).reshape(-1, 3), goal[None]]
@@ -61,7 +70,7 @@ def _frame_figure(scenario: Scenario, motion: Motion, planned: Any | None) -> tu
     low, high = scene_bounds(robot, scene, *clouds)
     equal_axes(ax, low, high, zoom=0.85)
     ax.view_init(elev=18.0, azim=-62.0)
-    return fig, ax
+    return fig, ax, handles
 
 
 def write_animation(
@@ -91,23 +100,22 @@ def write_animation(
     rings = disk_rings(robot, motion.angles)  # (F, N*k, R, 3)
     tips = lines[:, -1, :]
     with mpl.rc_context(STYLE):
-        fig, ax = _frame_figure(scenario, motion, planned)
+        fig, ax, shape_handles = _frame_figure(scenario, motion, planned)
         body = ax.plot([], [], [], color=ROBOT_COLOR, lw=3)[0]
         disks = [ax.plot([], [], [], color=ROBOT_COLOR, lw=1.2, alpha=0.8)[0]
                  for _ in range(rings.shape[1])]  # fmt: skip
         trace = ax.plot([], [], [], color="tab:green", lw=2)[0]
         title = ax.set_title(" ")
-        fig.legend(
-            handles=[
-                Line2D([], [], color=ROBOT_COLOR, lw=3, label="robot"),
-                Line2D([], [], color="tab:green", lw=2, label="tip trace"),
-                Line2D([], [], color="tab:blue", lw=1, alpha=0.5, label="planned tip path"),
-                Line2D([], [], color=OBSTACLE_COLOR, lw=6, label="obstacle"),
-            ],
-            loc="outside lower center",
-            ncols=4,
-            fontsize=10,
-        )
+        handles = [
+            Line2D([], [], color=ROBOT_COLOR, lw=3, label="robot"),
+            Line2D([], [], color="tab:green", lw=2, label="tip trace"),
+            Line2D([], [], color="tab:blue", lw=1, alpha=0.5, label="planned tip path"),
+        ]
+        if scenario.scene.obstacles or not shape_handles:
+            handles.append(Line2D([], [], color=OBSTACLE_COLOR, lw=6, label="obstacle"))
+        handles += shape_handles
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=4 if len(handles) <= 4 else 2, fontsize=10)  # fmt: skip
         writers: list[tuple[Any, Path]] = [(PillowWriter(fps=fps), stem.with_suffix(".gif"))]
         if mp4:
             # yuv420p and even pixel sizes: the MP4 plays in browsers and common players

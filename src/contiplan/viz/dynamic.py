@@ -78,8 +78,9 @@ def frame_indices(times: ArrayLike, fps: int = FPS, frames: int | None = None) -
 
 
 def standing_and_moving(scene: Scene) -> tuple[Scene, Scene]:
-    """The scene split in two: the obstacles that never move, and those that do."""
-    return (Scene(o for o in scene.obstacles if not o.moving),
+    """The scene split in two: what never moves (the spheres without motion and every other
+    shape), and the spheres that do."""
+    return (Scene((o for o in scene.obstacles if not o.moving), scene.shapes),
             Scene(o for o in scene.obstacles if o.moving))  # fmt: skip
 
 
@@ -167,14 +168,16 @@ def view_bounds(
     scenario: Scenario, shown: DynamicFrames
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(low, high) corners [mm], shape (3,) each, of the drawn box: the robot over the frames,
-    the goal, and each obstacle at the frames where it is within the robot's reach (a sphere
-    flying far away would shrink the robot to a speck; the drawings clip it at the box)."""
+    the goal, the standing shapes' bounds, and each sphere at the frames where it is within
+    the robot's reach (a sphere flying far away would shrink the robot to a speck; the
+    drawings clip it at the box)."""
     robot, scene = scenario.robot, scenario.scene
     radii = np.broadcast_to(scene.radii, shown.centers.shape[:2])
     reach = robot.total_length + robot.body_radius
     near = np.linalg.norm(shown.centers, axis=-1) - radii <= reach
-    snapshots = Scene(Obstacle(tuple(c), r) for c, r in zip(shown.centers[near], radii[near],
-                                                           strict=True))  # fmt: skip
+    snapshots = Scene((Obstacle(tuple(c), r) for c, r in zip(shown.centers[near], radii[near],
+                                                            strict=True)),
+                      scene.shapes)  # fmt: skip
     goal = np.asarray(scenario.goal.position, dtype=float)[None]
     return scene_bounds(robot, snapshots, backbone(robot, shown.angles).reshape(-1, 3), goal)
 
@@ -190,8 +193,8 @@ def title_at(scenario: Scenario, t: float, clearance: float) -> str:
 
 
 def _animation_axes(scenario: Scenario, shown: DynamicFrames) -> tuple[Any, Any]:
-    """The frame figure and its 3-D axes with what stands still: the standing obstacles,
-    the goal, the box and the legend."""
+    """The frame figure and its 3-D axes with what stands still, drawn once: the standing
+    spheres, the shapes, the goal, the box and the legend."""
     from matplotlib.lines import Line2D
 
     from contiplan.viz.animation import FRAME_SIZE
@@ -203,11 +206,13 @@ def _animation_axes(scenario: Scenario, shown: DynamicFrames) -> tuple[Any, Any]
         _figure,
         equal_axes,
     )
+    from contiplan.viz.shapes import draw_matplotlib
 
     standing, _ = standing_and_moving(scenario.scene)
     fig = _figure(FRAME_SIZE)
     ax = fig.add_subplot(projection="3d")
-    _draw_obstacles(ax, dataclasses.replace(scenario, scene=standing))
+    _draw_obstacles(ax, dataclasses.replace(scenario, scene=Scene(standing.obstacles)))
+    shape_handles = draw_matplotlib(ax, standing.shapes, OBSTACLE_COLOR)
     goal = np.asarray(scenario.goal.position, dtype=float)
     ax.scatter(*goal, marker="*", s=200, color=GOAL_COLOR, edgecolor="black", depthshade=False)
     low, high = view_bounds(scenario, shown)
@@ -229,6 +234,7 @@ def _animation_axes(scenario: Scenario, shown: DynamicFrames) -> tuple[Any, Any]
                 markersize=12,
                 label="goal",
             ),
+            *shape_handles,
         ],  # fmt: skip
         loc="outside lower center",
         ncols=3,
@@ -390,10 +396,10 @@ def _compact(trace: Any) -> Any:
 
 def viewer_figure(scenario: Scenario, shown: DynamicFrames) -> Any:
     """The plotly figure of the viewer: :func:`contiplan.viz.viewer.scene_view` of the
-    standing obstacles with the robot along the frames, plus each moving obstacle, drawn in
-    every frame where it is at that frame's time. Frame k (named
-    :func:`contiplan.viz.viewer.frame_name` ``(k)``) shows frame k; its title gives t and the
-    clearance. The box is :func:`view_bounds`."""
+    standing obstacles and shapes (in its data once, in no frame) with the robot along the
+    frames, plus each moving obstacle, drawn in every frame where it is at that frame's
+    time. Frame k (named :func:`contiplan.viz.viewer.frame_name` ``(k)``) shows frame k; its
+    title gives t and the clearance. The box is :func:`view_bounds`."""
     from contiplan.viz.viewer import scene_view
 
     standing, _ = standing_and_moving(scenario.scene)

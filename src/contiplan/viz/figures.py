@@ -45,6 +45,7 @@ from contiplan.viz import (
     scene_bounds,
     sphere,
 )
+from contiplan.viz.shapes import draw_matplotlib
 
 Record = Mapping[str, Any]
 
@@ -144,20 +145,22 @@ def _iteration_steps(record: Record) -> tuple[NDArray[np.float64], NDArray[np.fl
 
 
 def _draw_obstacles(ax: Any, scenario: Scenario) -> list[Any]:
-    """Obstacles as solid spheres of radius D and their ``D + d`` envelopes as faint wire
-    spheres; legend handles."""
+    """Obstacles: spheres solid at radius D with their ``D + d`` envelopes as faint wire
+    spheres, and the other shapes as :func:`contiplan.viz.shapes.draw_matplotlib` draws
+    them; legend handles."""
     scene, d = scenario.scene, scenario.robot.body_radius
     for obstacle in scene.obstacles:
         ax.plot_surface(*sphere(obstacle.center, obstacle.radius, 28), color=OBSTACLE_COLOR,
                         alpha=0.85, linewidth=0, shade=True)  # fmt: skip
         ax.plot_wireframe(*sphere(obstacle.center, obstacle.radius + d, 20),
                           color=OBSTACLE_COLOR, alpha=0.12, linewidth=0.6)  # fmt: skip
-    if not scene.obstacles:
-        return []
-    return [
-        Patch(color=OBSTACLE_COLOR, alpha=0.85, label="obstacle (radius D)"),
-        Line2D([], [], color=OBSTACLE_COLOR, alpha=0.35, lw=1, label="envelope D + d"),
-    ]
+    handles = []
+    if scene.obstacles:
+        handles += [
+            Patch(color=OBSTACLE_COLOR, alpha=0.85, label="obstacle (radius D)"),
+            Line2D([], [], color=OBSTACLE_COLOR, alpha=0.35, lw=1, label="envelope D + d"),
+        ]
+    return handles + draw_matplotlib(ax, scene.shapes, OBSTACLE_COLOR)
 
 
 def _draw_robot(
@@ -197,10 +200,12 @@ def scene_figure(
     """Fig. 6/9: the scene in 3-D with the planners' tip paths and robot poses.
 
     Obstacles are drawn as spheres of radius D with their inflated ``D + d`` envelope as a
-    faint wire sphere. The robot (backbone and spacer disks) is drawn at the start, at the end
-    of the first plan's smoothed trajectory and at ``poses`` evenly spaced times in between;
-    a plan that did not reach the goal also gets its last configuration drawn, where it
-    stopped. Each plan's tip path along its waypoints (edges included) is a line.
+    faint wire sphere, and the other shapes (capsules, boxes, meshes, point clouds) as
+    :mod:`contiplan.viz.shapes` draws them; the axes hold every shape's bounds. The robot
+    (backbone and spacer disks) is drawn at the start, at the end of the first plan's
+    smoothed trajectory and at ``poses`` evenly spaced times in between; a plan that did
+    not reach the goal also gets its last configuration drawn, where it stopped. Each
+    plan's tip path along its waypoints (edges included) is a line.
 
     Args:
         scenario: the scenario (robot, obstacles, goal).
@@ -369,14 +374,21 @@ def clearance_figure(scenario: Scenario, plans: Sequence[Record], samples: int =
     Solid: the clearance (min over the robot's body, or its disks, and the obstacles); for the
     first plan and more than one obstacle, a thin line per obstacle too. The dotted line
     marks where the repulsion starts (``|p - Q| = d_0``), the red one contact.
+
+    The curves are the clearance to the spheres; the other shapes of the scene (SPEC §13)
+    are not included (their exact distance is too slow to sample this densely), and the
+    figure says so: the records' ``min_clearance_mm`` covers them.
     """
     robot, scene = scenario.robot, scenario.scene
+    shapes = f"{len(scene.shapes)} non-sphere shape{'s' if len(scene.shapes) > 1 else ''}"
     with mpl.rc_context(STYLE):
         fig = _figure(SIZE_WIDE)
         ax = fig.add_subplot()
         if not scene.obstacles:
-            ax.text(0.5, 0.5, "no obstacles: clearance is infinite", ha="center",
-                    transform=ax.transAxes)  # fmt: skip
+            text = "no obstacles: clearance is infinite"
+            if scene.shapes:
+                text = f"clearance to the {shapes} not drawn (see min_clearance_mm)"
+            ax.text(0.5, 0.5, text, ha="center", transform=ax.transAxes)
         lowest = np.inf
         for j, record in enumerate(plans if scene.obstacles else ()):
             color = PLANNER_COLORS[j % len(PLANNER_COLORS)]
@@ -402,7 +414,9 @@ def clearance_figure(scenario: Scenario, plans: Sequence[Record], samples: int =
             ax.set_ylim(min(-2.0, lowest - 2.0), None)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("clearance [mm]")
-        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5))
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5),
+                  title=f"spheres only, {shapes} not included" if scene.shapes
+                  else None)  # fmt: skip
         ax.set_title(f"{scenario.name}: clearance along the smoothed trajectories")
     return fig
 
@@ -459,7 +473,9 @@ def tracking_figure(scenario: Scenario, track: Record, poses: int = 4) -> Figure
         equal_axes(ax, low, high, zoom=0.9)
         ax.view_init(elev=15.0, azim=-70.0)
         ax.set_title("tip following the line")
-        fig.legend(handles=handles, loc="outside lower center", ncols=len(handles))
+        # one row when it fits (a scene with shapes has more, and longer, entries)
+        fig.legend(handles=handles, loc="outside lower center",
+                   ncols=len(handles) if len(handles) <= 5 else 3)  # fmt: skip
 
         axe = fig.add_subplot(grid[1])
         for a, (name, color) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"),

@@ -1,7 +1,8 @@
 """The interactive report page: one self-contained HTML file (plotly.js inlined, no CDN).
 
-:func:`scene_view` builds a plotly 3-D figure of a scenario: obstacles and their ``D + d``
-envelopes, the goal, each planner's tip path, and the robot moving along the motion of
+:func:`scene_view` builds a plotly 3-D figure of a scenario: spherical obstacles and their
+``D + d`` envelopes, the other shapes (:func:`contiplan.viz.shapes.plotly_traces`), the
+goal, each planner's tip path, and the robot moving along the motion of
 :func:`contiplan.viz.motion_samples`, one plotly frame per motion sample, with play/pause
 buttons and a time slider. :func:`page` lays out a report page: a results table, then per
 scenario the 3-D view, the figures (PNG embedded as base64, so the page needs no other file
@@ -26,6 +27,7 @@ from plotly.offline import get_plotlyjs
 
 from contiplan.scenario import Scenario
 from contiplan.viz import Motion, backbone, disk_rings, edge_tip_path, planner_label, sphere
+from contiplan.viz.shapes import plotly_traces
 
 #: Trace colours (CSS), matching the matplotlib figures.
 PLANNER_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd")
@@ -84,6 +86,9 @@ def scene_view(scenario: Scenario, plans: Sequence[dict[str, Any]], motion: Moti
         plans: plan records; each planner's tip path along its waypoints is drawn.
         motion: the animated samples; frame k (named :func:`frame_name` ``(k)``) shows
             sample k, and the slider is labelled with its time [s].
+
+    Everything that stands still (obstacles, shapes, goal, tip paths) is in the figure's
+    data once; the frames carry only the three moving robot traces.
     """
     robot, scene = scenario.robot, scenario.scene
     data: list[Any] = []
@@ -92,6 +97,7 @@ def scene_view(scenario: Scenario, plans: Sequence[dict[str, Any]], motion: Moti
                              "obstacle (radius D)", m == 0))  # fmt: skip
         data.append(_surface(*sphere(obstacle.center, obstacle.radius + robot.body_radius, 30),
                              0.15, "envelope D + d", m == 0))  # fmt: skip
+    data += plotly_traces(scene.shapes, OBSTACLE_COLOR)
     goal = np.asarray(scenario.goal.position, dtype=float)
     data.append(go.Scatter3d(x=[goal[0]], y=[goal[1]], z=[goal[2]], mode="markers",
                              marker={"symbol": "diamond", "size": 7, "color": "gold",

@@ -1,0 +1,92 @@
+"""Example obstacle geometry made by code (no download): a tortuous vessel mesh, a shelf of
+boxes, and a noisy point cloud sampled from the vessel (SPEC §13).
+
+:func:`write_examples` writes them beside the built-in scenarios that use them
+(``vessel``, ``shelf``, ``vessel-cloud``); the files are shipped, and a test checks that
+this code makes them again.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from contiplan.shapes import Box, Mesh, PointCloud, surface_samples
+
+
+def vessel_mesh(around: int = 64, along: int = 171, radius: float = 22.0) -> Mesh:
+    """A closed tube of ``radius`` [mm] along a tortuous curve across the robot's workspace
+    (x from -220 to 220 mm at heights 380-480 mm), capped at both ends: ``2 * around *
+    (along - 1) + 2 * around`` triangles (21,888 by default)."""
+    s = np.linspace(0.0, 1.0, along)
+    curve = np.stack([
+        -220.0 + 440.0 * s,
+        120.0 + 60.0 * np.sin(3.0 * np.pi * s),
+        430.0 + 50.0 * np.sin(2.0 * np.pi * s + 0.7),
+    ], axis=1)  # fmt: skip
+    tangent = np.gradient(curve, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    normal = np.cross(tangent[0], [0.0, 0.0, 1.0])
+    normal /= np.linalg.norm(normal)
+    rings = []
+    for t in tangent:  # parallel transport: no twist along the tube
+        normal = normal - t * (normal @ t)
+        normal /= np.linalg.norm(normal)
+        binormal = np.cross(t, normal)
+        angle = np.linspace(0.0, 2.0 * np.pi, around, endpoint=False)
+        rings.append(np.cos(angle)[:, None] * normal + np.sin(angle)[:, None] * binormal)
+    ring = np.asarray(rings)  # (along, around, 3)
+    vertices = (curve[:, None, :] + radius * ring).reshape(-1, 3)
+    faces = []
+    for i in range(along - 1):
+        for j in range(around):
+            a, b = i * around + j, i * around + (j + 1) % around
+            c, d = a + around, b + around
+            faces += [(a, b, d), (a, d, c)]
+    first, last = len(vertices), len(vertices) + 1
+    vertices = np.vstack([vertices, curve[0], curve[-1]])
+    for j in range(around):
+        faces.append((first, (j + 1) % around, j))
+        top = (along - 1) * around
+        faces.append((last, top + j, top + (j + 1) % around))
+    return Mesh(vertices, np.asarray(faces), source="vessel.stl")
+
+
+def shelf_boxes() -> list[Box]:
+    """A shelf: two side walls, three boards and a back panel [mm], beside the robot."""
+    return [
+        Box((-160.0, 200.0, 300.0), (10.0, 80.0, 300.0)),
+        Box((160.0, 200.0, 300.0), (10.0, 80.0, 300.0)),
+        Box((0.0, 200.0, 200.0), (150.0, 80.0, 6.0)),
+        Box((0.0, 200.0, 400.0), (150.0, 80.0, 6.0)),
+        Box((0.0, 200.0, 600.0), (150.0, 80.0, 6.0)),
+        Box((0.0, 285.0, 300.0), (170.0, 5.0, 300.0)),
+        Box((0.0, -150.0, 380.0), (60.0, 8.0, 40.0), (0.9238795, 0.0, 0.0, 0.3826834)),
+    ]
+
+
+def vessel_cloud(count: int = 100_000, noise: float = 0.5, seed: int = 0) -> NDArray:
+    """``count`` points [mm] on the vessel's surface with Gaussian noise of ``noise`` mm."""
+    rng = np.random.default_rng(seed)
+    samples = surface_samples(vessel_mesh().triangles, 2.0)
+    chosen = samples[rng.choice(len(samples), count, replace=len(samples) < count)]
+    return chosen + rng.normal(scale=noise, size=chosen.shape)
+
+
+def cloud_shape(points: NDArray, source: str = "vessel-cloud.npy") -> PointCloud:
+    """The cloud as obstacles: each point a 1.5 mm ball."""
+    return PointCloud(points, 1.5, source=source)
+
+
+def write_examples(folder: str | os.PathLike) -> list[str]:
+    """Write ``vessel.stl`` and ``vessel-cloud.npy`` into ``folder`` (the built-in scenarios'
+    folder holds the shipped copies); the names written."""
+    from contiplan.shape_files import save_mesh
+
+    out = Path(folder)
+    save_mesh(vessel_mesh(), out / "vessel.stl")
+    np.save(out / "vessel-cloud.npy", vessel_cloud().astype(np.float32))
+    return ["vessel.stl", "vessel-cloud.npy"]
