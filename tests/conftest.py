@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
+import tempfile
 
 import numpy as np
 import pytest
@@ -12,6 +14,10 @@ from hypothesis import strategies as st
 
 from contiplan import Obstacle, PotentialField, Robot, Scene, disk_centers, tip
 from contiplan.problem import Problem
+
+# Signed-distance grids of shapes are cached on disk (contiplan.shapes.cached_grids): a
+# session starts with an empty cache of its own, so that every test builds what it checks.
+os.environ["CONTIPLAN_CACHE"] = tempfile.mkdtemp(prefix="contiplan-cache-")
 
 settings.register_profile("ci", deadline=None, max_examples=60)
 settings.load_profile("ci")

@@ -275,7 +275,15 @@ def test_shapes_round_trip_through_a_scenario_file(tmp_path):
     path.write_text(json.dumps(data))
     scenario = load_scenario(str(path))
     assert len(scenario.scene.obstacles) == 1 and len(scenario.scene.shapes) == 4
-    assert scenario_to_dict(scenario)["obstacles"] == data["obstacles"]
+    written = scenario_to_dict(scenario)["obstacles"]
+    for table in data["obstacles"]:  # files are written back as absolute paths
+        if "file" in table:
+            table["file"] = str((tmp_path / table["file"]).resolve())
+    assert written == data["obstacles"]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "s.json").write_text(json.dumps(scenario_to_dict(scenario)))
+    assert len(load_scenario(str(elsewhere / "s.json")).scene.shapes) == 4
     mesh = scenario.scene.shapes[2]
     assert isinstance(mesh, Mesh) and len(mesh.faces) == len(_tube_mesh().faces)
 
@@ -297,3 +305,15 @@ def test_the_shipped_example_files_are_what_the_code_makes(tmp_path):
     cloud = load_scenario("vessel-cloud").scene.shapes[0]
     assert isinstance(cloud, PointCloud) and len(cloud.points) == 100_000
     assert len(load_scenario("shelf").scene.shapes) == 7
+
+
+def test_cached_grids_are_the_built_ones():
+    from contiplan.shapes import cached_grids
+
+    mesh = _tube_mesh()
+    built = mesh.grids()
+    again = cached_grids("mesh", (mesh.vertices, mesh.faces, mesh.sign, mesh.resolution),
+                         lambda: pytest.fail("not cached"))  # fmt: skip
+    for a, b in zip(built, again, strict=True):
+        assert np.array_equal(a.values, b.values) and np.array_equal(a.origin, b.origin)
+        assert (a.spacing, a.error, a.outside) == (b.spacing, b.error, b.outside)

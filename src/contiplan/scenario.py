@@ -54,6 +54,7 @@ from contiplan.potential import PotentialField
 from contiplan.robot import COLLISIONS, MODELS, Robot, tip
 from contiplan.scene import Obstacle, Scene
 from contiplan.shapes import Shape
+from contiplan.validate import vector
 
 #: File suffixes a scenario can have, and so the formats :func:`save_scenario` writes.
 SUFFIXES: tuple[str, ...] = (".toml", ".json")
@@ -82,13 +83,13 @@ class Goal:
     angles: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        position = _finite_vector("position", self.position)
+        position = vector("position", self.position)
         if len(position) != 3:
             raise InputError("position", list(position), "needs 3 values [mm]")
         object.__setattr__(self, "position", position)
         object.__setattr__(self, "tolerance", _positive("tolerance", self.tolerance))
         if self.angles is not None:
-            object.__setattr__(self, "angles", _finite_vector("angles", self.angles))
+            object.__setattr__(self, "angles", vector("angles", self.angles))
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,7 @@ class Tracking:
     step_time: float = 1.0
 
     def __post_init__(self) -> None:
-        direction = _finite_vector("direction", self.direction)
+        direction = vector("direction", self.direction)
         if len(direction) != 3:
             raise InputError("direction", list(direction), "needs 3 values")
         norm = math.hypot(*direction)
@@ -223,7 +224,7 @@ class Scenario:
 
     def _configuration(self, name: str, values: object) -> tuple[float, ...]:
         """``values`` as 2N finite angles inside the robot's limits, or InputError."""
-        q = self.robot.check_configuration(_finite_vector(name, values), name)
+        q = self.robot.check_configuration(vector(name, values), name)
         for j, (v, lo, hi) in enumerate(
             zip(q, self.robot.angle_min, self.robot.angle_max, strict=True)  # type: ignore[arg-type]
         ):
@@ -846,24 +847,6 @@ def _loc_path(loc: tuple[int | str, ...]) -> str:
     for part in loc:
         path = join_path(path, f"[{part}]" if isinstance(part, int) else str(part))
     return path
-
-
-def _finite_vector(name: str, values: object) -> tuple[float, ...]:
-    """``values`` as a tuple of finite floats, or InputError naming ``name``."""
-    if isinstance(values, str | bytes | Mapping):
-        raise InputError(name, values, "must be a list of numbers")
-    try:
-        items: tuple[Any, ...] = tuple(values)  # type: ignore[arg-type]
-    except TypeError:
-        raise InputError(name, values, "must be a list of numbers") from None
-    out = []
-    for i, v in enumerate(items):
-        if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.number):
-            raise InputError(f"{name}[{i}]", v, "must be a number")
-        if not math.isfinite(float(v)):
-            raise InputError(f"{name}[{i}]", float(v), "must be finite")
-        out.append(float(v))
-    return tuple(out)
 
 
 def _positive(name: str, value: object) -> float:

@@ -27,15 +27,17 @@ def build(shape: str, table: dict[str, Any], base: Path | None) -> Shape:
     if shape == "box":
         return Box(tuple(table["center"]), tuple(table["half_extents"]),
                    tuple(table.get("rotation", (1.0, 0.0, 0.0, 0.0))))  # fmt: skip
-    path = _resolve(table["file"], base)
+    # kept as the absolute path: a saved plan's scenario then finds its files wherever the
+    # plan is read
+    path = _resolve(table["file"], base).resolve()
     if shape == "mesh":
         return _mesh(str(path), _stamp(path), table.get("scale", 1.0),
                      tuple(table.get("position", (0.0, 0.0, 0.0))),
                      tuple(table.get("rotation", (1.0, 0.0, 0.0, 0.0))),
                      table.get("sign", "signed"), table.get("resolution", 2.0),
-                     table["file"])  # fmt: skip
+                     str(path))  # fmt: skip
     return _points(str(path), _stamp(path), table["radius"], table.get("resolution", 2.0),
-                   table["file"])  # fmt: skip
+                   str(path))  # fmt: skip
 
 
 def _resolve(name: str, base: Path | None) -> Path:

@@ -253,6 +253,55 @@ def _grid(bounds, spacing, band, distance, inside, value_error):
     return SdfGrid(origin, float(spacing), values, error, margin - value_error)
 
 
+#: Bump when the grids' construction changes: cached grids of older versions are ignored.
+GRID_VERSION = 1
+
+
+def cached_grids(
+    kind: str, key: tuple, build: Callable[[], tuple[SdfGrid, ...]]
+) -> tuple[SdfGrid, ...]:
+    """A shape's grids from the cache folder (``$CONTIPLAN_CACHE``, else
+    ``~/.cache/contiplan``), keyed by a hash of everything they are made from; built and
+    stored (atomically) when absent. A cache that cannot be written is skipped."""
+    import hashlib
+    import os
+    import tempfile
+    from pathlib import Path
+
+    digest = hashlib.sha256(f"{kind}:{GRID_VERSION}".encode())
+    for part in key:
+        digest.update(np.ascontiguousarray(part).tobytes() if isinstance(part, np.ndarray)
+                      else repr(part).encode())  # fmt: skip
+    folder = Path(os.environ.get("CONTIPLAN_CACHE", Path.home() / ".cache" / "contiplan"))
+    path = folder / "grids" / f"{digest.hexdigest()}.npz"
+    if path.exists():
+        try:
+            with np.load(path) as stored:
+                return tuple(
+                    SdfGrid(stored[f"origin{i}"], float(stored[f"spacing{i}"]),
+                            stored[f"values{i}"], float(stored[f"error{i}"]),
+                            float(stored[f"outside{i}"]))
+                    for i in range(int(stored["count"]))
+                )  # fmt: skip
+        except (OSError, KeyError, ValueError):
+            pass  # a damaged entry: build again
+    grids = build()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays: dict[str, Any] = {"count": len(grids)}
+        for i, g in enumerate(grids):
+            arrays.update({f"origin{i}": g.origin, f"spacing{i}": g.spacing,
+                           f"values{i}": g.values, f"error{i}": g.error,
+                           f"outside{i}": g.outside})  # fmt: skip
+        handle, temporary = tempfile.mkstemp(suffix=".npz", dir=path.parent)
+        with os.fdopen(handle, "wb") as out:
+            np.savez(out, **arrays)
+        os.replace(temporary, path)
+    except OSError:
+        pass
+    return grids
+
+
 def lower_bound(grids: tuple[SdfGrid, ...], points: ArrayLike) -> NDArray[np.float64]:
     """The best of the grids' lower bounds [mm] on the signed distance at points (n, 3)."""
     return np.max([g.lookup(points) for g in grids], axis=0)
@@ -310,8 +359,9 @@ class PointCloud(Shape):
                 gap = tree.query(points, distance_upper_bound=bound + self.radius)[0]
                 return np.maximum(gap - self.radius, 0.0)
 
-            self._grid.append(distance_grids(self.bounds(), self.resolution, distance, None,
-                                             0.0))  # fmt: skip
+            key = (self.points, self.radius, self.resolution)
+            self._grid.append(cached_grids("points", key, lambda: distance_grids(
+                self.bounds(), self.resolution, distance, None, 0.0)))  # fmt: skip
         return self._grid[1]
 
     def pack(self) -> tuple[int, NDArray[np.float64], tuple[SdfGrid, ...] | None]:
@@ -488,7 +538,8 @@ class Mesh(Shape):
         if not self._grid or self._grid[0] is None:
             if not self._grid:
                 self._grid.append(None)
-            self._grid[0] = _mesh_grids(self)
+            key = (self.vertices, self.faces, self.sign, self.resolution)
+            self._grid[0] = cached_grids("mesh", key, lambda: _mesh_grids(self))
         return self._grid[0]
 
     def pack(self) -> tuple[int, NDArray[np.float64], tuple[SdfGrid, ...] | None]:

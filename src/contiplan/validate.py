@@ -70,13 +70,15 @@ def count(name: str, value: object, minimum: int = 1) -> int:
     return int(value)
 
 
-def vector(name: str, values: object, size: int) -> tuple[float, ...]:
-    """``values`` as ``size`` finite floats; InputError naming ``name`` (or ``name[i]``)."""
+def vector(name: str, values: object, size: int | None = None) -> tuple[float, ...]:
+    """``values`` as finite floats (``size`` of them, when given); InputError naming ``name``
+    (or ``name[i]``)."""
+    wanted = "a list of numbers" if size is None else f"a list of {size} numbers"
     if isinstance(values, str | bytes | dict) or not hasattr(values, "__iter__"):
-        raise InputError(name, values, f"must be a list of {size} numbers")
+        raise InputError(name, values, f"must be {wanted}")
     items = list(values)
-    if len(items) != size:
-        raise InputError(name, items, f"must be a list of {size} numbers, not {len(items)}")
+    if size is not None and len(items) != size:
+        raise InputError(name, items, f"must be {wanted}, not {len(items)}")
     out = []
     for i, v in enumerate(items):
         if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.number):
