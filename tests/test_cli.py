@@ -170,8 +170,10 @@ def test_scenarios_lists_builtins_with_descriptions():
     result = invoke("scenarios")
     assert result.exit_code == 0
     lines = result.stdout.splitlines()
-    assert [line.split()[0] for line in lines] == ["paper-double", "paper-single"]
-    assert all("Ding et al." in line for line in lines)
+    names = [line.split()[0] for line in lines]
+    assert names == ["paper-double", "paper-single", "shelf", "vessel", "vessel-cloud"]
+    assert all("Ding et al." in line for line in lines[:2])
+    assert all("SPEC §13" in line for line in lines[2:])
 
 
 def test_show_paper_single():

@@ -3,6 +3,10 @@ summary, and the forward kinematics of one configuration (SPEC §10)."""
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import math
+
 import click
 import numpy as np
 
@@ -19,6 +23,8 @@ from contiplan.cli.common import (
 from contiplan.problem import Problem
 from contiplan.robot import Robot, disk_centers, tip
 from contiplan.scenario import Scenario, builtin_names, load_scenario
+from contiplan.scene import Scene
+from contiplan.shapes import Box, Capsule, Mesh, PointCloud, Shape
 
 
 @click.command()
@@ -33,7 +39,8 @@ def scenarios() -> None:
 @click.command()
 @click.argument("scenario", type=SCENARIO)
 def show(scenario: Scenario) -> None:
-    """Summarise SCENARIO: robot, obstacles, goal, start and the straight robot."""
+    """Summarise SCENARIO: robot, obstacles (every shape with its size, and its clearance at
+    the start and goal), goal, start and the straight robot."""
     click.echo("\n".join(summary(scenario)))
 
 
@@ -60,6 +67,7 @@ def summary(scenario: Scenario) -> list[str]:
         f"             body radius d = {num(robot.body_radius)} mm, "
         f"cable radius r = {num(robot.cable_radius)} mm, model {model}",
         f"  collision  {COLLISION_LABELS[robot.collision]}"
+        + ("; non-adjacent segments with each other" if robot.self_collision else "")
         + (f"; safety margin {num(scenario.safety.margin)} mm" if scenario.safety.margin else ""),
     ]
     for i in range(n):
@@ -70,19 +78,31 @@ def summary(scenario: Scenario) -> list[str]:
             f"gamma in [{num(lo[2 * i + 1])}, {num(hi[2 * i + 1])}] rad"
         )
 
-    if not scene.obstacles:
+    # what planners see: the same checks, the same tolerances as `contiplan plan`
+    problem = Problem.from_scenario(scenario)
+    if not scene.obstacles and not scene.shapes:
         lines.append("  obstacles  none")
     for j, o in enumerate(scene.obstacles):
         label = "obstacles " if j == 0 else "          "
         lines.append(f"  {label} {j + 1}: centre {vec(o.center)} mm, radius {num(o.radius)} mm")
+    poses = {"start": np.asarray(scenario.start, dtype=float)}
+    if goal.angles is not None:
+        poses["goal"] = np.asarray(goal.angles, dtype=float)
+    for j, shape in enumerate(scene.shapes, start=len(scene.obstacles)):
+        label = "obstacles " if j == 0 else "          "
+        lines.append(f"  {label} {j + 1}: {shape_text(shape)}")
+        alone = shape_problem(problem, shape)
+        clear = ", ".join(f"{name} {clearance_text(alone.clearance(q))}"
+                          for name, q in poses.items())  # fmt: skip
+        lines.append(f"             {' ' * len(str(j + 1))}  clearance of {clear} "
+                     "(the planners' lower bound)")  # fmt: skip
 
     distance = float(np.linalg.norm(np.asarray(goal.position)))
     lines.append(
         f"  goal       {vec(goal.position)} mm, tolerance {num(goal.tolerance)} mm; "
         f"{num(distance)} mm from the base (reach {num(robot.total_length)} mm)"
     )
-    # what planners find: the same checks, the same tolerances as `contiplan plan`
-    found = Problem.from_scenario(scenario).findings()
+    found = problem.findings()
     if not found:
         lines.append("  verdict    no obstacle to planning found")
     for j, (status, reason) in enumerate(found):
@@ -91,16 +111,16 @@ def summary(scenario: Scenario) -> list[str]:
     if goal.angles is not None:
         lines.append(f"             goal angles (hint) {vec(goal.angles)} rad")
 
-    start_clear = scene.clearance(robot, scenario.start)
+    start_clear = problem.clearance(scenario.start)
     lines.append(
         f"  start      {vec(scenario.start)} rad: "
         + ("free" if start_clear > 0 else "IN COLLISION")
-        + f", clearance {clearance_text(float(start_clear))}"
+        + f", clearance {clearance_text(start_clear)}"
     )
     straight = np.zeros(robot.dof)
     lines.append(
         f"  straight   tip {vec(tip(robot, straight))} mm, "
-        f"clearance {clearance_text(float(scene.clearance(robot, straight)))}"
+        f"clearance {clearance_text(problem.clearance(straight))}"
     )
 
     f = scenario.field
@@ -120,6 +140,49 @@ def summary(scenario: Scenario) -> list[str]:
     return lines
 
 
+def shape_problem(problem: Problem, shape: Shape) -> Problem:
+    """The problem with ``shape`` as its only obstacle and no self-collision: its clearance
+    is the clearance to that shape (SPEC §13) as the planners bound it from below (the body
+    sampled every ``contiplan.kernels.SHAPE_STEP``, a mesh or a cloud by its grid)."""
+    robot = dataclasses.replace(problem.robot, self_collision=False)
+    return dataclasses.replace(problem, robot=robot, scene=Scene((), (shape,)))
+
+
+@functools.singledispatch
+def shape_text(shape: Shape) -> str:
+    """A shape's kind and key dimensions [mm], for ``show``."""
+    return f"{shape.shape}: {shape.to_dict()}"
+
+
+@shape_text.register
+def _capsule_text(shape: Capsule) -> str:
+    length = float(np.linalg.norm(np.subtract(shape.b, shape.a)))
+    return (f"capsule from {vec(shape.a)} to {vec(shape.b)} mm, radius {num(shape.radius)} mm "
+            f"(length {num(length)} mm)")  # fmt: skip
+
+
+@shape_text.register
+def _box_text(shape: Box) -> str:
+    turned = "" if shape.rotation == (1.0, 0.0, 0.0, 0.0) else f", rotation {vec(shape.rotation)}"
+    return (f"box centre {vec(shape.center)} mm, half extents {vec(shape.half_extents)} mm"
+            + turned)  # fmt: skip
+
+
+@shape_text.register
+def _mesh_text(shape: Mesh) -> str:
+    lo, hi = shape.bounds()
+    return (f"mesh {shape.source or '(no file)'}: {len(shape.faces):,} triangles, "
+            f"{len(shape.vertices):,} vertices, {shape.sign}, "
+            f"within {vec(lo)} to {vec(hi)} mm")  # fmt: skip
+
+
+@shape_text.register
+def _points_text(shape: PointCloud) -> str:
+    lo, hi = shape.bounds()
+    return (f"points {shape.source or '(no file)'}: {len(shape.points):,} points, radius "
+            f"{num(shape.radius)} mm, within {vec(lo)} to {vec(hi)} mm")  # fmt: skip
+
+
 @click.command()
 @click.argument("scenario", type=SCENARIO)
 @click.option(
@@ -134,15 +197,20 @@ def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
     """Forward kinematics of one configuration of SCENARIO's robot.
 
     Tip and disk centres [mm], cable-length changes [mm] (segment-major, positive =
-    shortened) and clearance to the obstacles [mm] (SPEC §2-4, §11: of the whole body by
-    default; the disk centres' alone as clearance_disks_mm).
+    shortened) and clearance to the obstacles [mm] (SPEC §2-4, §11, §13: of the whole body
+    by default, to every obstacle shape and, with self-collision, between segments; the disk
+    centres' alone to the obstacles as clearance_disks_mm), as planners see it.
     """
-    robot, scene = scenario.robot, scenario.scene
+    robot = scenario.robot
     q = configuration(robot, angles)
     centers = disk_centers(robot, q)
     changes = cable_length_changes(robot, q)
-    clearance = float(scene.clearance(robot, q)) if scene.obstacles else None
-    disks = float(scene.disk_distances(robot, q).min()) if scene.obstacles else None
+    problem = Problem.from_scenario(scenario)
+    clearance = _finite(problem.clearance(q))
+    disks_only = dataclasses.replace(robot, collision="disks", self_collision=False)
+    if disks_only != robot:
+        problem = dataclasses.replace(problem, robot=disks_only)
+    disks = _finite(problem.clearance(q))
     within = bool(np.all((q >= robot.lower) & (q <= robot.upper)))
     result = {
         "scenario": scenario.name,
@@ -160,6 +228,11 @@ def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
         echo_json(result)
         return
     _print_fk(robot, q, centers, changes, clearance, disks, within)
+
+
+def _finite(value: float) -> float | None:
+    """A clearance [mm], or None when there is nothing to clear (+inf)."""
+    return float(value) if math.isfinite(value) else None
 
 
 def _print_fk(
@@ -204,10 +277,11 @@ def _print_fk(
     console.print(cables)
 
     console.print("tip [mm]: [" + ", ".join(f"{v:.5f}" for v in centers[-1]) + "]")
-    if clearance is None or disk_clearance is None:
+    if clearance is None:
         console.print("clearance: no obstacles")
     else:
+        of_disks = "" if disk_clearance is None else f", disk centres {disk_clearance:.4f}"
         console.print(
             f"clearance [mm]: {clearance:.4f} ({'free' if clearance > 0 else 'in collision'}; "
-            f"{robot.collision}), disk centres {disk_clearance:.4f}"
+            f"{robot.collision}){of_disks}"
         )

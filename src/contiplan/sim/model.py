@@ -6,8 +6,11 @@ link body between them), the spring and damper that stand for the elastic backbo
 disk's mass and inertia, capsules of radius d along the chain's axis (the body tube) and the
 holes of the cables that pass it. The 4N cables are spatial tendons through their holes on
 the base and on every disk up to the last disk of their segment (SPEC §3), each pulled by a
-position servo on its length that can only pull. Obstacles are spheres of their true radius D, so a
-contact means the body tube touches an obstacle.
+position servo on its length that can only pull. Obstacles are geoms of their true surface
+(spheres of radius D, capsules, boxes, meshes and point clouds as
+:mod:`contiplan.sim.obstacles` makes them), so a contact means the body tube touches an
+obstacle. With ``robot.self_collision`` the tubes of non-adjacent segments collide with one
+another too (physically; such contacts are not robot-obstacle contacts).
 
 MuJoCo works in SI units here (m, kg, s): the model is built from millimetres and every
 length read back is converted to millimetres.
@@ -37,10 +40,9 @@ from contiplan.sim.geometry import (
     hinge_angles,
     joints_per_gap,
 )
+from contiplan.sim.obstacles import Geom, M, obstacle_geoms
 from contiplan.sim.options import PhysicsOptions
 
-#: Metres per millimetre.
-M = 1e-3
 #: Rotor inertia of the joints that need one, as a fraction of the disk's (see mjcf).
 ARMATURE = 0.01
 #: The longest physics step [s] the automatic choice tries, and how often it halves it.
@@ -77,7 +79,10 @@ class RobotModel:
             shape (N*k, G), gap by gap (G joints a gap).
         tendons: tendon ids of the 4N cables, segment-major (SPEC §9 order), shape (4N,).
         actuators: actuator ids pulling them, same order, shape (4N,).
-        obstacle_geoms: geom ids of the obstacles, shape (M,).
+        obstacle_geoms: geom ids of the obstacles, shape (G,): the spheres' and every geom
+            of the other shapes (:mod:`contiplan.sim.obstacles`).
+        geom_obstacle: for every geom id, the obstacle it belongs to, -1 for others: its
+            index in :func:`obstacles` (the spheres, then the other shapes).
         geom_disk: for every geom id, the disk (1..N*k) it belongs to, 0 for others.
         straight_lengths: cable lengths [mm] of the straight robot, shape (4N,).
     """
@@ -92,6 +97,7 @@ class RobotModel:
     tendons: NDArray[np.int64]
     actuators: NDArray[np.int64]
     obstacle_geoms: NDArray[np.int64]
+    geom_obstacle: NDArray[np.int64]
     geom_disk: NDArray[np.int64]
     straight_lengths: NDArray[np.float64]
 
@@ -178,24 +184,39 @@ def build_model(
         model = _compile(scenario, options)
         growth = step_growth(model, options.timestep)
         if growth > 1.0 + 1e-9:
-            safe = build_model(scenario, replace(options, timestep=None)).options.timestep
+            safe = _stable_step(model, period, count)
+            hint = (f"use {safe:g} s or leave it out" if safe is not None else
+                    "no shorter step is stable either: lower cable_stiffness or "
+                    "bending_stiffness")  # fmt: skip
             raise InputError(
                 "physics.timestep", options.timestep,
                 f"is unstable for these stiffnesses (a step grows the fastest vibration "
-                f"by {growth:.3g}x); use {safe:g} s or leave it out",
+                f"by {growth:.3g}x); {hint}",
             )  # fmt: skip
         return model
+    trial = _compile(scenario, replace(options, timestep=period / count))
+    step = _stable_step(trial, period, count)
+    if step is None:
+        raise InputError(
+            "physics.timestep",
+            None,
+            f"no stable step down to {period / (count << (AUTO_HALVINGS + 1)):g} s: lower "
+            "cable_stiffness or bending_stiffness, or raise the damping",
+        )
+    if step == trial.options.timestep:
+        return trial
+    return _compile(scenario, replace(options, timestep=step))
+
+
+def _stable_step(model: RobotModel, period: float, count: int) -> float | None:
+    """The longest of ``period / count`` and its AUTO_HALVINGS halvings [s] that is stable
+    for the model, or None. A step's growth does not depend on the step the model was
+    compiled with (:func:`step_growth` takes the step apart), so one model tries them all."""
     for _ in range(AUTO_HALVINGS + 1):
-        trial = _compile(scenario, replace(options, timestep=period / count))
-        if step_growth(trial, period / count) <= 1.0 + 1e-9:
-            return trial
+        if step_growth(model, period / count) <= 1.0 + 1e-9:
+            return period / count
         count *= 2
-    raise InputError(
-        "physics.timestep",
-        None,
-        f"no stable step down to {period / count:g} s: lower cable_stiffness or "
-        "bending_stiffness, or raise the damping",
-    )
+    return None
 
 
 def _compile(scenario: Scenario, options: PhysicsOptions) -> RobotModel:
@@ -217,6 +238,11 @@ def _compile(scenario: Scenario, options: PhysicsOptions) -> RobotModel:
             g = mujoco.mj_name2id(model, obj.mjOBJ_GEOM, f"tube{j}_{part}")
             if g >= 0:
                 geom_disk[g] = j
+    geom_obstacle = np.full(model.ngeom, -1, dtype=np.int64)
+    for g in range(model.ngeom):
+        name = mujoco.mj_id2name(model, obj.mjOBJ_GEOM, g) or ""
+        if name.startswith("obstacle"):  # obstacle{i} or obstacle{i}_{j}: see mjcf
+            geom_obstacle[g] = int(name[len("obstacle") :].partition("_")[0])
     pivot_bodies = ("link", "disk") if joints_per_gap(robot) == 2 else ("disk",)
     pivots = [[f"{b}{j}_h0" for b in pivot_bodies] for j in disks]
     return RobotModel(
@@ -229,7 +255,8 @@ def _compile(scenario: Scenario, options: PhysicsOptions) -> RobotModel:
         pivots=ids(obj.mjOBJ_JOINT, sum(pivots, [])).reshape(len(disks), -1),
         tendons=ids(obj.mjOBJ_TENDON, cables),
         actuators=ids(obj.mjOBJ_ACTUATOR, [f"drive{c[5:]}" for c in cables]),
-        obstacle_geoms=ids(obj.mjOBJ_GEOM, [f"obstacle{m}" for m in range(len(scene.obstacles))]),
+        obstacle_geoms=np.flatnonzero(geom_obstacle >= 0).astype(np.int64),
+        geom_obstacle=geom_obstacle,
         geom_disk=geom_disk,
         straight_lengths=straight_cable_lengths(robot),
     )
@@ -336,9 +363,26 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
             for a, (axis, weight) in enumerate(zip(axes, share, strict=True))
         ]
 
-    def tube(indent: str, name: str, z0: float, z1: float) -> str:
+    collide = _collision_bits(robot)
+
+    def tube(indent: str, name: str, z0: float, z1: float, segment: int) -> str:
+        contype, conaffinity = collide[segment]
         return (f'{indent}<geom name="{name}" type="capsule" fromto="0 0 {_f(z0)} 0 0 {_f(z1)}" '
-                f'size="{_f(d)}" contype="1"/>')  # fmt: skip
+                f'size="{_f(d)}" contype="{contype}" conaffinity="{conaffinity}"/>')  # fmt: skip
+
+    assets, obstacle_lines = [], []
+    for i, obstacle in enumerate(obstacles(scene)):
+        parts = obstacle_geoms(obstacle)
+        for j, geom in enumerate(parts):
+            name = f"obstacle{i}" if len(parts) == 1 else f"obstacle{i}_{j}"
+            if geom.vertices is not None:
+                assets.append(_mesh_asset(name, geom))
+            obstacle_lines.append(
+                f'    <geom name="{name}" {_placement(name, geom)} contype="0" conaffinity="1" '
+                f'solref="{_f(o.contact_timeconst)} 1" rgba="0.8 0.3 0.3 0.5"/>'
+            )
+    many = len(obstacle_lines) > MANY_GEOMS
+    arena = [f'  <size memory="{_arena_mb(len(obstacle_lines))}M"/>'] if many else []
 
     lines = [
         '<mujoco model="contiplan">',
@@ -351,19 +395,15 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
         '    <geom contype="0" conaffinity="0" mass="0" rgba="0.55 0.6 0.7 0.6"/>',
         '    <site size="0.001" rgba="0.9 0.2 0.1 1"/>',
         "  </default>",
+        *arena,
+        *(["  <asset>", *assets, "  </asset>"] if assets else []),
         "  <worldbody>",
         f'    <geom name="base_tube" type="capsule" fromto="0 0 0 0 0 {_f(links[0, 0])}" '
         f'size="{_f(d)}"/>',
     ]
     for name, (x, y) in zip(cables, holes, strict=True):
         lines.append(f'    <site name="{name}@0" pos="{_f(x)} {_f(y)} 0"/>')
-    for m, obstacle in enumerate(scene.obstacles):
-        lines.append(
-            f'    <geom name="obstacle{m}" type="sphere" '
-            f'pos="{_v(np.asarray(obstacle.center) * M)}" size="{_f(obstacle.radius * M)}" '
-            f'contype="0" conaffinity="1" solref="{_f(o.contact_timeconst)} 1" '
-            'rgba="0.8 0.3 0.3 0.5"/>'
-        )
+    lines += obstacle_lines
     depth, closing = "    ", []
     for j in range(1, n_disks + 1):
         a, w = links[j - 1]
@@ -376,7 +416,7 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
                 f'{inner}<inertial pos="0 0 0" mass="{_f(light)}" '
                 f'diaginertia="{_v(inertia * ARMATURE)}"/>',
                 *hinges(inner, f"link{j}", w / 2, gap),
-                tube(inner, f"tube{j}_link", -w / 2, w / 2),
+                tube(inner, f"tube{j}_link", -w / 2, w / 2, segment),
             ]
             closing.append(depth)
             depth, offset = inner, w / 2 + a
@@ -387,11 +427,11 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
             f'{depth}<body name="disk{j}" pos="0 0 {_f(offset)}">',
             f'{inner}<inertial pos="0 0 0" mass="{_f(mass)}" diaginertia="{_v(inertia)}"/>',
             *hinges(inner, f"disk{j}", a, gap),
-            tube(inner, f"tube{j}_lo", -a, 0.0),
+            tube(inner, f"tube{j}_lo", -a, 0.0, segment),
         ]
         closing.append(depth)
         if j < n_disks:
-            lines.append(tube(inner, f"tube{j}_hi", 0.0, links[j, 0]))
+            lines.append(tube(inner, f"tube{j}_hi", 0.0, links[j, 0], j // k))  # up to gap j+1
         for c, (name, (x, y)) in enumerate(zip(cables, holes, strict=True)):
             if c // 4 >= segment:  # cables of segment i pass the disks of segments 1..i
                 lines.append(f'{inner}<site name="{name}@{j}" pos="{_f(x)} {_f(y)} 0"/>')
@@ -432,6 +472,72 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
         )
     lines += ["  </actuator>", "</mujoco>"]
     return "\n".join(lines) + "\n"
+
+
+def obstacles(scene: Scene) -> tuple[Any, ...]:
+    """The scene's obstacles in the physics model's order (contact events' indices): the
+    spheres, then the other shapes."""
+    return (*scene.obstacles, *scene.shapes)
+
+
+#: Above this many obstacle geoms the model sizes MuJoCo's arena itself: a tube pressed into a
+#: point cloud or a mesh's pyramids touches many geoms at once, each contact taking memory for
+#: its constraints (about 5 kB measured; ARENA_PER_GEOM allows a few contacts per geom). The
+#: arena is allocated untouched, so a large one costs address space, not memory.
+MANY_GEOMS = 64
+ARENA_PER_GEOM = 32 * 1024
+ARENA_BASE_MB = 16
+
+
+def _arena_mb(geoms: int) -> int:
+    """MuJoCo's arena [MB] for a model with this many obstacle geoms."""
+    return ARENA_BASE_MB + math.ceil(geoms * ARENA_PER_GEOM / 2**20)
+
+
+#: The most segments whose self-collision the model's contact bitmasks can tell apart.
+MAX_SELF_COLLISION_SEGMENTS = 30
+
+
+def _collision_bits(robot: Robot) -> list[tuple[int, int]]:
+    """(contype, conaffinity) of every segment's tubes. Bit 0 meets the obstacles (their
+    conaffinity is 1). With self-collision, segment s also carries bit s + 1 in its contype
+    and the bits of the segments at least two away in its conaffinity, so that tubes of
+    non-adjacent segments collide, and those of one segment or of neighbours never (they
+    overlap at every joint by construction)."""
+    n = robot.n_segments
+    if not robot.self_collision:
+        return [(1, 0)] * n
+    if n > MAX_SELF_COLLISION_SEGMENTS:
+        raise InputError("robot.self_collision", True, f"the physics model tells at most "
+                         f"{MAX_SELF_COLLISION_SEGMENTS} segments apart ({n} here)")  # fmt: skip
+    return [(1 | 1 << (s + 1), sum(1 << (t + 1) for t in range(n) if abs(t - s) >= 2))
+            for s in range(n)]  # fmt: skip
+
+
+def _placement(name: str, geom: Geom) -> str:
+    """The MJCF attributes placing an obstacle geom (type, size, position, orientation)."""
+    out = f'type="{geom.type}"'
+    if geom.vertices is not None:
+        return out + f' mesh="{name}"'
+    if geom.size:
+        out += f' size="{_v(geom.size)}"'
+    if geom.fromto is not None:
+        out += f' fromto="{_v(geom.fromto)}"'
+    if geom.pos is not None:
+        out += f' pos="{_v(geom.pos)}"'
+    if geom.quat is not None:
+        out += f' quat="{_v(geom.quat)}"'
+    return out
+
+
+def _mesh_asset(name: str, geom: Geom) -> str:
+    """A mesh asset [m] (nine significant digits: a nanometre in a metre)."""
+    assert geom.vertices is not None
+    vertex = " ".join(f"{v:.9g}" for v in np.asarray(geom.vertices, dtype=float).ravel())
+    face = ""
+    if geom.faces is not None:
+        face = ' face="' + " ".join(str(int(i)) for i in np.asarray(geom.faces).ravel()) + '"'
+    return f'    <mesh name="{name}" vertex="{vertex}"{face}/>'
 
 
 def spec_cable_lengths(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:

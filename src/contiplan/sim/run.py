@@ -101,7 +101,9 @@ class ContactEvent:
 
     Attributes:
         disk: the disk (1..N*k) whose tube (below or above it) touched.
-        obstacle: the obstacle's index (0-based, scenario order).
+        obstacle: the obstacle's index (0-based): the scene's spheres in scenario order, then
+            its other shapes (:func:`contiplan.sim.model.obstacles`); a contact with any geom
+            of a shape is a contact with that shape.
         start_s, end_s: when it began and ended [s] (execution time; < 0 while settling).
         max_penetration_mm: deepest overlap of tube and sphere [mm].
         max_force_n: largest normal force [N].
@@ -137,7 +139,9 @@ class SimulationResult:
             sample, shape (n,).
         events: the contact spells, in order of their start.
         robot_length: length of the straight robot [mm].
-        obstacle_centers, obstacle_radii: the obstacles [mm], (M, 3) and (M,).
+        obstacle_centers, obstacle_radii: the spherical obstacles [mm], (M, 3) and (M,):
+            the summary's clearances are to these alone, while its contacts are with every
+            obstacle of the model, other shapes included (:mod:`contiplan.sim.obstacles`).
         body_radius: d [mm].
         steps: physics steps taken; sim_time_s: simulated time [s]; wall_time_s: the wall
             time they took [s].
@@ -324,7 +328,7 @@ def simulate(
     lengths = np.empty((total, robot.n_cables))
     tensions = np.empty((total, robot.n_cables))
     in_contact = np.zeros(total, dtype=bool)
-    obstacle_of = {int(g): i for i, g in enumerate(model.obstacle_geoms)}
+    geom_obstacle = model.geom_obstacle  # every geom of a shape counts as that obstacle
     geom_disk = model.geom_disk
     active: dict[tuple[int, int], list[float]] = {}  # pair -> [start, end, depth, force]
     done: dict[tuple[int, int], list[list[float]]] = {}
@@ -354,9 +358,9 @@ def simulate(
             for c in range(data.ncon):
                 contact = data.contact[c]
                 g1, g2 = int(contact.geom1), int(contact.geom2)
-                obstacle = obstacle_of.get(g1, obstacle_of.get(g2))
+                obstacle = int(max(geom_obstacle[g1], geom_obstacle[g2]))
                 disk = int(max(geom_disk[g1], geom_disk[g2]))
-                if obstacle is None or disk == 0:
+                if obstacle < 0 or disk == 0:  # a tube on a tube (self-collision)
                     continue
                 touching = True
                 mujoco.mj_contactForce(m, data, c, force)
