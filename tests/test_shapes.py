@@ -317,3 +317,24 @@ def test_cached_grids_are_the_built_ones():
     for a, b in zip(built, again, strict=True):
         assert np.array_equal(a.values, b.values) and np.array_equal(a.origin, b.origin)
         assert (a.spacing, a.error, a.outside) == (b.spacing, b.error, b.outside)
+
+
+def test_a_bad_shape_file_is_exit_2_naming_the_field(tmp_path):
+    import json
+
+    from contiplan.shape_files import save_mesh
+    from tests.test_cli import invoke
+
+    mesh = _tube_mesh()
+    save_mesh(Mesh(mesh.vertices, mesh.faces[:-24], sign="unsigned"), tmp_path / "open.stl")
+    data = scenario_to_dict(load_scenario("paper-single"))
+    data["obstacles"] = [{"shape": "mesh", "file": "open.stl"}]
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(data))
+    result = invoke("plan", str(path), "--json")
+    assert result.exit_code == 2
+    assert result.stdout == ""
+    assert "obstacles[0].file" in result.stderr and "not a closed mesh" in result.stderr
+    data["obstacles"][0]["sign"] = "unsigned"
+    path.write_text(json.dumps(data))
+    assert invoke("plan", str(path), "--json").exit_code in (0, 1)
