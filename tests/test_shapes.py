@@ -338,3 +338,53 @@ def test_a_bad_shape_file_is_exit_2_naming_the_field(tmp_path):
     data["obstacles"][0]["sign"] = "unsigned"
     path.write_text(json.dumps(data))
     assert invoke("plan", str(path), "--json").exit_code in (0, 1)
+
+
+def _lumen():
+    from contiplan.shapes import Tube
+
+    t = np.linspace(0.0, 1.0, 25)
+    # up the z axis past the straight robot's tip, then bending towards +x
+    line = np.stack([200.0 * np.clip(t - 0.85, 0, None) ** 2 / 0.0225, 0 * t, -30.0 + 700.0 * t],
+                    1)  # fmt: skip
+    return Tube(line, 55.0)
+
+
+def test_a_tube_is_a_free_lumen_checked_like_any_shape():
+    """SPEC §14's corridor: the distance is exact against a densely sampled centerline, the
+    compiled gap equals the numpy one, a motion staying inside is certified, one leaving the
+    lumen is refused, and the dense audit agrees."""
+    from contiplan.kernels import pack_shapes
+    from contiplan.shape_kernels import shape_gap
+
+    tube = _lumen()
+    rng = np.random.default_rng(4)
+    p = rng.uniform([-80, -80, -20], [200, 80, 540], (300, 3))
+    fine = tube.centerline[:-1, None, :] + np.linspace(0, 1, 2001)[None, :, None] * np.diff(
+        tube.centerline, axis=0)[:, None, :]  # fmt: skip
+    dense = tube.radius - np.linalg.norm(p[:, None, :] - fine.reshape(-1, 3)[None], axis=2).min(1)
+    assert np.allclose(tube.signed_distance(p), dense, atol=1e-2)  # the sampling's spacing
+    robot = Robot((250.0, 250.0), 5, 15.0, 12.0)
+    packed = pack_shapes(Scene(shapes=[tube]), robot)
+    compiled = np.array([shape_gap(packed, *x) for x in p])
+    assert np.allclose(compiled, tube.signed_distance(p) - robot.body_radius, atol=1e-9)
+    problem = Problem(robot, Scene(shapes=[tube]), PotentialField(), np.zeros(4), GOAL)
+    inside, outside = np.array([0.05, 0.0, 0.08, 0.0]), np.array([0.0, 0.0, 1.4, 1.57])
+    assert sampled_clearance(robot, Scene(shapes=[tube]), inside)[0] > 10
+    assert problem.is_free(np.zeros(4)) and problem.is_free(inside)
+    assert problem.motion_is_free(np.zeros(4), inside)
+    assert sampled_clearance(robot, Scene(shapes=[tube]), outside)[0] < 0
+    assert not problem.motion_is_free(np.zeros(4), outside)
+
+
+@pytest.mark.parametrize(
+    ("centerline", "field"),
+    [([[0, 0, 0]], "obstacles[0].centerline"), ([[0, 0, 0], [0, 0, 0]], "obstacles[0].centerline[1]"),
+     ([[0, 0, 0], [0, float("nan"), 1]], "obstacles[0].centerline")],
+)  # fmt: skip
+def test_a_bad_tube_names_its_field(centerline, field):
+    data = scenario_to_dict(load_scenario("paper-single"))
+    data["obstacles"] = [{"shape": "tube", "centerline": centerline, "radius": 20.0}]
+    with pytest.raises(InputError) as caught:
+        scenario_from_dict(data)
+    assert caught.value.field.startswith(field)

@@ -464,14 +464,14 @@ _parallel: Any = numba.njit(cache=True, nogil=True, parallel=True)
 
 @_parallel
 def evaluate_batch(qs, lengths, k, chain, half, centers, limits, target, gains, body, sk, sp, sm,
-                   ss, sv, step, self_limit, shape_limit, out):  # fmt: skip
+                   ss, sv, step, self_limit, shape_limit, poly, out):  # fmt: skip
     """(U, rho, clearance) of every configuration qs (n, 2N) into out (n, 3), in parallel;
     the model's members one by one (the parallel back end passes no tuple of arrays into
     its threads: the tuples are made in each)."""
     n = qs.shape[0]
     chunks = min(n, 256)
     for chunk in numba.prange(chunks):
-        shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit)
+        shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit, poly)
         model = (lengths, k, chain, half, centers, limits, target, gains, body, shapes)
         work = new_work(lengths, k)  # per chunk: allocation is dearer than an evaluation
         for i in range(chunk * n // chunks, (chunk + 1) * n // chunks):
@@ -610,17 +610,17 @@ _WARM = False
 
 @_jit
 def _evaluate_py(q, lengths, k, chain, half, centers, limits, target, gains, body, sk, sp, sm, ss,
-                 sv, step, self_limit, shape_limit, disks, segs, joints):  # fmt: skip
-    shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit)
+                 sv, step, self_limit, shape_limit, poly, disks, segs, joints):  # fmt: skip
+    shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit, poly)
     model = (lengths, k, chain, half, centers, limits, target, gains, body, shapes)
     return evaluate(q, model, target, (disks, segs, joints))
 
 
 @_jit
 def _motion_check_py(qa, qb, resolution, lengths, k, chain, half, centers, limits, target, gains,
-                     body, sk, sp, sm, ss, sv, step, self_limit, shape_limit, disks, segs,
+                     body, sk, sp, sm, ss, sv, step, self_limit, shape_limit, poly, disks, segs,
                      joints, stop_early, extra_margin):  # fmt: skip
-    shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit)
+    shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit, poly)
     model = (lengths, k, chain, half, centers, limits, target, gains, body, shapes)
     return motion_check(qa, qb, resolution, model, (disks, segs, joints), stop_early,
                         extra_margin)  # fmt: skip
@@ -629,8 +629,8 @@ def _motion_check_py(qa, qb, resolution, lengths, k, chain, half, centers, limit
 @_jit
 def _first_failing_chord_py(qs, extras, resolution, lengths, k, chain, half, centers, limits,
                             target, gains, body, sk, sp, sm, ss, sv, step, self_limit,
-                            shape_limit, disks, segs, joints):  # fmt: skip
-    shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit)
+                            shape_limit, poly, disks, segs, joints):  # fmt: skip
+    shapes = (sk, sp, sm, ss, sv, step, self_limit, shape_limit, poly)
     model = (lengths, k, chain, half, centers, limits, target, gains, body, shapes)
     return first_failing_chord(qs, extras, resolution, model, (disks, segs, joints))
 
@@ -643,11 +643,13 @@ SHAPE_STEP = 5.0
 def pack_shapes(scene: Scene, robot: Robot, margin: float = 0.0) -> tuple:
     """The scene's shapes and the robot's self-collision packed for the compiled code:
     ``(kinds (S,), params (S, 16), grid_meta (G, 9), grid_start (G,), grid_values (flat),
-    step, self_limit, shape_limit)`` (see :mod:`contiplan.shape_kernels`)."""
+    step, self_limit, shape_limit, polylines (P, 3))`` (see :mod:`contiplan.shape_kernels`)."""
     from contiplan.shapes import PARAMS
 
     kinds: list[int] = []
     params: list[NDArray] = []
+    polylines: list[NDArray] = []
+    points = 0
     meta: list[list[float]] = []
     starts: list[int] = []
     chunks: list[NDArray] = []
@@ -664,6 +666,11 @@ def pack_shapes(scene: Scene, robot: Robot, margin: float = 0.0) -> tuple:
                 starts.append(offset)
                 chunks.append(g.values.ravel())
                 offset += g.values.size
+        line = getattr(shape, "centerline", None)
+        if line is not None:  # a tube: its centerline among the packed polylines
+            p[0], p[1] = points, len(line)
+            polylines.append(np.asarray(line, dtype=np.float64))
+            points += len(line)
         p[15] = limit
         kinds.append(kind)
         params.append(p)
@@ -672,8 +679,9 @@ def pack_shapes(scene: Scene, robot: Robot, margin: float = 0.0) -> tuple:
     return (np.asarray(kinds, dtype=np.int64),
             np.asarray(params, dtype=np.float64).reshape(-1, PARAMS),
             np.asarray(meta, dtype=np.float64).reshape(-1, 9),
-            np.asarray(starts, dtype=np.int64), values, SHAPE_STEP, self_limit,
-            limit)  # fmt: skip
+            np.asarray(starts, dtype=np.int64), values, SHAPE_STEP, self_limit, limit,
+            np.ascontiguousarray(np.concatenate(polylines) if polylines
+                                 else np.zeros((1, 3))))  # fmt: skip
 
 
 @dataclass(frozen=True)

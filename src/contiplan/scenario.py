@@ -288,6 +288,7 @@ class _ObstacleTable(_Table):
     position: list[Num] | None = None  # mesh
     sign: Str | None = None  # mesh
     resolution: Num | None = None  # mesh, points: grid spacing [mm]
+    centerline: list[list[Num]] | None = None  # tube
 
 
 class _PotentialTable(_Table):
@@ -790,6 +791,7 @@ SHAPE_FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "box": (("center", "half_extents"), ("rotation",)),
     "mesh": (("file",), ("scale", "position", "rotation", "sign", "resolution")),
     "points": (("file", "radius"), ("resolution",)),
+    "tube": (("centerline", "radius"), ()),
 }
 
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import InputError
-from contiplan.shapes import Box, Capsule, Mesh, PointCloud, Shape, quaternion_matrix
+from contiplan.shapes import Box, Capsule, Mesh, PointCloud, Shape, Tube, quaternion_matrix
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply")
 POINT_SUFFIXES = (".ply", ".xyz", ".txt", ".npy")
@@ -24,6 +24,8 @@ def build(shape: str, table: dict[str, Any], base: Path | None) -> Shape:
     """The shape of an ``[[obstacles]]`` table (fields checked by the scenario schema)."""
     if shape == "capsule":
         return Capsule(tuple(table["a"]), tuple(table["b"]), table["radius"])
+    if shape == "tube":
+        return Tube(np.asarray(table["centerline"], dtype=float), table["radius"])
     if shape == "box":
         return Box(tuple(table["center"]), tuple(table["half_extents"]),
                    tuple(table.get("rotation", (1.0, 0.0, 0.0, 0.0))))  # fmt: skip

@@ -10,11 +10,14 @@ closed form (capsule, box) or as grids with a proven error (:class:`contiplan.sh
 subtracted here).
 
 The packed scene is ``shapes = (kinds (S,), params (S, 16), grid_meta (G, 9), grid_start
-(G,), grid_values (flat float32), step, self_limit)``: per shape its kind and parameters
+(G,), grid_values (flat float32), step, self_limit, shape_limit, polylines (P, 3))``: per
+shape its kind and parameters
 (``params[s, 15]`` its limit ``d + margin``, ``params[s, 0:2]`` the first grid and count for
 grids); per grid its origin, spacing, counts, error and outside bound, and where its values
 start; ``step`` [mm] the sampling step; ``self_limit`` [mm] ``2 d + margin`` when
-non-adjacent segments must clear each other (``[robot] self_collision``), else 0.
+non-adjacent segments must clear each other (``[robot] self_collision``), else 0;
+``shape_limit`` [mm] ``d + margin``; ``polylines`` the tubes' centerlines, one after another
+(a tube's ``params[s, 0:2]`` say where its points start and how many).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import numpy as np
 _jit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
 _inline: Any = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
-CAPSULE, BOX, GRID = 1, 2, 3
+CAPSULE, BOX, GRID, TUBE = 1, 2, 3, 4
 
 
 @_inline
@@ -82,6 +85,22 @@ def _grid(meta, start, values, g, x, y, z):
     return c0 + u * (c1 - c0) - meta[g, 7]
 
 
+@_inline
+def _tube(p, poly, x, y, z):
+    """Radius minus the distance from (x, y, z) to the polyline of points
+    ``poly[p[0] : p[0] + p[1]]``: positive inside the lumen."""
+    best = np.inf
+    first, count = int(p[0]), int(p[1])
+    for j in range(first, first + count - 1):
+        ax, ay, az = poly[j, 0], poly[j, 1], poly[j, 2]
+        ex, ey, ez = poly[j + 1, 0] - ax, poly[j + 1, 1] - ay, poly[j + 1, 2] - az
+        fx, fy, fz = x - ax, y - ay, z - az
+        t = min(max((fx * ex + fy * ey + fz * ez) / (ex * ex + ey * ey + ez * ez), 0.0), 1.0)
+        gx, gy, gz = fx - t * ex, fy - t * ey, fz - t * ez
+        best = min(best, gx * gx + gy * gy + gz * gz)
+    return p[2] - math.sqrt(best)
+
+
 @_jit
 def shape_gap(shapes, x, y, z):
     """min over shapes of (lower bound of its signed distance at (x, y, z)) - its limit [mm];
@@ -94,6 +113,8 @@ def shape_gap(shapes, x, y, z):
             d = _capsule(p, x, y, z)
         elif kinds[s] == BOX:
             d = _box(p, x, y, z)
+        elif kinds[s] == TUBE:
+            d = _tube(p, shapes[8], x, y, z)
         else:
             d = -np.inf
             for g in range(int(p[0]), int(p[0]) + int(p[1])):  # the best of its grids

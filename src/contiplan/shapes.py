@@ -23,7 +23,7 @@ from contiplan.errors import InputError
 from contiplan.validate import positive, vector
 
 #: Kind codes of the compiled kernels.
-CAPSULE, BOX, GRID = 1, 2, 3
+CAPSULE, BOX, GRID, TUBE = 1, 2, 3, 4
 #: Floats per shape in the packed parameter table.
 PARAMS = 16
 #: Grid spacing [mm] used when a scene does not say, and the most grid points per shape.
@@ -159,6 +159,54 @@ class Box(Shape):
         return {"shape": "box", "center": list(self.center),
                 "half_extents": list(self.half_extents),
                 "rotation": list(self.rotation)}  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class Tube(Shape):
+    """A free corridor (SPEC §14): the lumen of ``radius`` [mm] around the polyline
+    ``centerline`` (n, 3) [mm]; the robot's body must stay inside it. Everything outside the
+    lumen is obstacle: the "signed distance" is ``radius`` minus the distance to the
+    centerline (positive inside, where the robot may be)."""
+
+    shape: ClassVar[str] = "tube"
+    centerline: NDArray[np.float64]
+    radius: float
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.centerline, dtype=float)
+        if c.ndim != 2 or c.shape[1] != 3 or len(c) < 2:
+            raise InputError("centerline", np.asarray(self.centerline).tolist(),
+                             "must be a list of at least two [x, y, z] points")  # fmt: skip
+        bad = np.argwhere(~np.isfinite(c))
+        if len(bad):
+            i, j = bad[0]
+            raise InputError(f"centerline[{i}][{j}]", float(c[i, j]), "must be finite")
+        steps = np.linalg.norm(np.diff(c, axis=0), axis=1)
+        if np.any(steps == 0):
+            i = int(np.flatnonzero(steps == 0)[0]) + 1
+            raise InputError(f"centerline[{i}]", c[i].tolist(), "repeats the point before it")
+        object.__setattr__(self, "centerline", c)
+        object.__setattr__(self, "radius", positive("radius", self.radius))
+
+    def signed_distance(self, points: ArrayLike) -> NDArray[np.float64]:
+        p = _points(points)
+        a, b = self.centerline[:-1], self.centerline[1:]
+        ab = b - a
+        t = np.clip(np.einsum("nmk,mk->nm", p[:, None, :] - a, ab) / np.sum(ab * ab, axis=1),
+                    0.0, 1.0)  # fmt: skip
+        nearest = a + t[..., None] * ab
+        return self.radius - np.linalg.norm(p[:, None, :] - nearest, axis=2).min(axis=1)
+
+    def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return self.centerline.min(axis=0) - self.radius, self.centerline.max(axis=0) + self.radius
+
+    def pack(self) -> tuple[int, NDArray[np.float64], tuple[SdfGrid, ...] | None]:
+        params = np.zeros(PARAMS)
+        params[2] = self.radius  # [0], [1]: where its points start in the packed polylines
+        return TUBE, params, None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"shape": "tube", "centerline": self.centerline.tolist(), "radius": self.radius}
 
 
 @dataclass(frozen=True, eq=False)

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from contiplan.scene import Obstacle
-from contiplan.shapes import Box, Capsule, Mesh, PointCloud
+from contiplan.shapes import Box, Capsule, Mesh, PointCloud, Tube
 
 #: Metres per millimetre (MuJoCo works in SI units here).
 M = 1e-3
@@ -87,6 +87,15 @@ class Geom:
 def obstacle_geoms(obstacle: Any) -> list[Geom]:
     """The geoms [m] that stand for an obstacle (a sphere or a shape) in the physics model."""
     raise TypeError(f"the physics model has no geoms for a {type(obstacle).__name__}")
+
+
+@obstacle_geoms.register
+def _tube(tube: Tube) -> list[Geom]:
+    """None: a corridor's walls are everything outside it, which no finite set of geoms
+    is; the physics model runs without them (warned)."""
+    warnings.warn("a tube obstacle is not modelled in physics: its walls are not geoms",
+                  stacklevel=2)  # fmt: skip
+    return []
 
 
 @obstacle_geoms.register
