@@ -359,3 +359,17 @@ def test_dynamic_animation_draws_the_shapes_once(dynamic, tmp_path, monkeypatch)
     assert calls == [len(SHAPES)]
     with Image.open(tmp_path / "dynamic.gif") as image:
         assert image.n_frames == len(shown)
+
+
+def test_a_tube_is_drawn_as_its_wall():
+    from contiplan.shapes import Tube
+    from contiplan.viz.shapes import drawing
+
+    t = np.linspace(0.0, 1.0, 20)
+    tube = Tube(np.stack([100.0 * np.sin(2 * t), 40.0 * t, 400.0 * t], axis=1), 25.0)
+    shown = drawing(tube)
+    distance = tube.radius - tube.signed_distance(shown.vertices)
+    assert np.all(distance <= tube.radius + 1e-9)  # on the wall, or inside it at a bend
+    assert np.median(distance) == pytest.approx(tube.radius, rel=1e-3)
+    assert len(shown.faces) == 2 * (len(tube.centerline) - 1) * len(shown.vertices) // len(
+        tube.centerline)  # fmt: skip
