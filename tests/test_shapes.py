@@ -379,7 +379,8 @@ def test_a_tube_is_a_free_lumen_checked_like_any_shape():
 
 @pytest.mark.parametrize(
     ("centerline", "field"),
-    [([[0, 0, 0]], "obstacles[0].centerline"), ([[0, 0, 0], [0, 0, 0]], "obstacles[0].centerline[1]"),
+    [([[0, 0, 0]], "obstacles[0].centerline"),
+     ([[0, 0, 0], [0, 0, 0]], "obstacles[0].centerline[1]"),
      ([[0, 0, 0], [0, float("nan"), 1]], "obstacles[0].centerline")],
 )  # fmt: skip
 def test_a_bad_tube_names_its_field(centerline, field):
