@@ -45,7 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from contiplan.cables import cable_angles, cable_length_changes, straight_cable_lengths
 from contiplan.errors import InputError
-from contiplan.robot import Robot
+from contiplan.robot import DEFAULT_CABLES, Robot
 from contiplan.trajectory import Trajectory
 
 #: Format name and version written into JSON command files.
@@ -97,9 +97,9 @@ class CommandTrajectory:
         source_duration_s: duration of the plan's trajectory T [s]; the commands last s T.
         t: command times [s], shape (n,), ``j / rate_hz``.
         angles: the plan's configurations at those times [rad], shape (n, 2N).
-        changes: cable length changes [mm], shape (n, 4N), SPEC §3 order (segment-major,
+        changes: cable length changes [mm], shape (n, nN), SPEC §3 order (segment-major,
             positive = shortened).
-        lengths: absolute cable lengths [mm], shape (n, 4N): straight length minus change.
+        lengths: absolute cable lengths [mm], shape (n, nN): straight length minus change.
         limits: the limits the commands respect.
         peak_speed: the fastest cable speed of the scaled motion [mm/s] (analytic, dense).
         peak_accel: the largest cable acceleration of the scaled motion [mm/s^2].
@@ -108,6 +108,8 @@ class CommandTrajectory:
             (:func:`contiplan.sim.compensate_export`).
         predicted_max_error_mm: for compensated commands, the max tip error [mm] the
             physics model predicts for them.
+        cable_angles: the robot's ``cable_angles`` [deg] (segment 1's holes, SPEC §14); None
+            means the paper's four.
     """
 
     rate_hz: float
@@ -123,6 +125,7 @@ class CommandTrajectory:
     name: str = ""
     compensated: bool = False
     predicted_max_error_mm: float | None = None
+    cable_angles: tuple[float, ...] | None = None
 
     @property
     def duration(self) -> float:
@@ -131,13 +134,18 @@ class CommandTrajectory:
 
     @property
     def n_cables(self) -> int:
-        """4N, the number of values per command."""
+        """nN, the number of values per command."""
         return int(self.changes.shape[1])
+
+    @property
+    def cables_per_segment(self) -> int:
+        """n, the number of cables of each segment."""
+        return DEFAULT_CABLES if self.cable_angles is None else len(self.cable_angles)
 
     @property
     def n_segments(self) -> int:
         """N, the number of segments."""
-        return self.n_cables // 4
+        return self.n_cables // self.cables_per_segment
 
 
 def check_positive(name: str, value: float | None, allow_none: bool = False) -> None:
@@ -167,7 +175,7 @@ def cable_rates(
     term a central difference of :func:`cable_length_changes` along ``q'`` or ``q''``.
 
     Returns:
-        Two arrays of shape (n, 4N) for tau of shape (n,).
+        Two arrays of shape (n, nN) for tau of shape (n,).
     """
     tau = np.atleast_1d(np.asarray(tau, dtype=float))
     q = trajectory.angles(tau)
@@ -264,6 +272,7 @@ def command_trajectory(
         peak_speed=float(peak_speed),
         peak_accel=float(peak_accel),
         name=name,
+        cable_angles=robot.cable_angles,
     )
 
 
@@ -309,8 +318,8 @@ def _excess(
 
 
 def grid_rates(commands: CommandTrajectory) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """What a controller sees: finite-difference speeds [mm/s], shape (n-1, 4N), and
-    accelerations [mm/s^2], shape (n-2, 4N), of the commanded changes."""
+    """What a controller sees: finite-difference speeds [mm/s], shape (n-1, nN), and
+    accelerations [mm/s^2], shape (n-2, nN), of the commanded changes."""
     dt = 1.0 / commands.rate_hz
     return np.diff(commands.changes, axis=0) / dt, np.diff(commands.changes, 2, axis=0) / dt**2
 
@@ -342,11 +351,14 @@ def commands_from_plan(
     return command_trajectory(scenario.robot, trajectory, rate_hz, limits, scenario.name)
 
 
-def column_names(n_segments: int, with_lengths: bool = True) -> list[str]:
+def column_names(
+    n_segments: int, with_lengths: bool = True, cables_per_segment: int = DEFAULT_CABLES
+) -> list[str]:
     """CSV column names, each ending in its unit (the convention of every contiplan CSV):
-    ``t_s``, ``dl_<segment>_<cable>_mm`` (4N), ``len_<segment>_<cable>_mm`` (4N, when
-    ``with_lengths``), then ``beta_<i>_rad``, ``gamma_<i>_rad`` (2N)."""
-    cables = [f"{i}_{m}" for i in range(1, n_segments + 1) for m in range(1, 5)]
+    ``t_s``, ``dl_<segment>_<cable>_mm`` (nN, cable 1..n), ``len_<segment>_<cable>_mm`` (nN,
+    when ``with_lengths``), then ``beta_<i>_rad``, ``gamma_<i>_rad`` (2N)."""
+    per = cables_per_segment
+    cables = [f"{i}_{m}" for i in range(1, n_segments + 1) for m in range(1, per + 1)]
     names = ["t_s", *(f"dl_{c}_mm" for c in cables)]
     if with_lengths:
         names += [f"len_{c}_mm" for c in cables]
@@ -404,8 +416,8 @@ def to_csv(commands: CommandTrajectory, with_lengths: bool = True) -> str:
         + ("; len_<segment>_<cable>_mm absolute cable length" if with_lengths else "")
         + "; beta_<i>_rad, gamma_<i>_rad attitude angles"
     )
-    lines = [f"# {FORMAT_NAME} {pairs}; {units}", ",".join(column_names(commands.n_segments,
-                                                                        with_lengths))]  # fmt: skip
+    names = column_names(commands.n_segments, with_lengths, commands.cables_per_segment)
+    lines = [f"# {FORMAT_NAME} {pairs}; {units}", ",".join(names)]
     table = rows(commands, with_lengths)
     lines += [",".join(_num(v) for v in row) for row in table]
     return "\n".join(lines) + "\n"
@@ -421,10 +433,10 @@ def _meta(value: object) -> str:
 
 def to_json(commands: CommandTrajectory, with_lengths: bool = True) -> dict[str, Any]:
     """The commands as one JSON object: :func:`header`'s keys, ``units``, ``cables`` and the
-    column arrays ``t`` (n), ``cable_length_changes`` (n x 4N), ``cable_lengths`` (n x 4N,
+    column arrays ``t`` (n), ``cable_length_changes`` (n x nN), ``cable_lengths`` (n x nN,
     when ``with_lengths``) and ``angles`` (n x 2N)."""
-    n = commands.n_segments
-    psi = cable_angles(n)
+    per = commands.cables_per_segment
+    psi = cable_angles(commands.n_segments, commands.cable_angles)
     out: dict[str, Any] = header(commands)
     out["units"] = {
         "t": "s",
@@ -434,7 +446,8 @@ def to_json(commands: CommandTrajectory, with_lengths: bool = True) -> dict[str,
         "rate_hz": "Hz",
     }
     out["cables"] = [
-        {"segment": j // 4 + 1, "cable": j % 4 + 1, "psi_rad": float(psi[j])} for j in range(4 * n)
+        {"segment": j // per + 1, "cable": j % per + 1, "psi_rad": float(psi[j])}
+        for j in range(len(psi))
     ]
     out["t"] = commands.t.tolist()
     out["cable_length_changes"] = commands.changes.tolist()

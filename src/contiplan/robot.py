@@ -29,6 +29,10 @@ COLLISIONS: tuple[str, ...] = ("body", "disks")
 
 #: Below this |bend| [rad] the arc quotients use their series (see module docstring).
 SERIES_BELOW = 1e-8
+#: Cables per segment when ``cable_angles`` is not given (holes at 0, 90, 180, 270 deg).
+DEFAULT_CABLES = 4
+#: Two hole angles closer than this [deg] (modulo 360) are the same hole.
+SAME_HOLE_DEG = 1e-9
 
 
 @dataclass(frozen=True)
@@ -55,6 +59,10 @@ class Robot:
         self_collision: when True, non-adjacent segments' bodies (tubes of radius d) must
             not meet (SPEC §13): part of the clearance, the certified check and the
             potential.
+        cable_angles: angles [deg] of segment 1's cable holes, measured like gamma; their
+            number is the cables per segment n, and segment i's holes are turned by
+            ``(i - 1) 360 / (n N)`` (SPEC §3, §14). Stored in [0, 360), in the given order.
+            None (the default) means the paper's four, ``[0, 90, 180, 270]``.
     """
 
     segment_lengths: tuple[float, ...]
@@ -67,6 +75,7 @@ class Robot:
     angle_max: tuple[float, ...] | None = field(default=None)
     collision: Collision = "body"
     self_collision: bool = False
+    cable_angles: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         lengths = _float_tuple("segment_lengths", self.segment_lengths)
@@ -108,6 +117,8 @@ class Robot:
                         )
         object.__setattr__(self, "angle_min", lo)
         object.__setattr__(self, "angle_max", hi)
+        if self.cable_angles is not None:
+            object.__setattr__(self, "cable_angles", _hole_angles(self.cable_angles))
 
     @property
     def n_segments(self) -> int:
@@ -125,9 +136,14 @@ class Robot:
         return self.n_segments * self.disks_per_segment
 
     @property
+    def cables_per_segment(self) -> int:
+        """n, the number of cables of each segment (4 unless ``cable_angles`` says otherwise)."""
+        return DEFAULT_CABLES if self.cable_angles is None else len(self.cable_angles)
+
+    @property
     def n_cables(self) -> int:
-        """4N, the number of cables."""
-        return 4 * self.n_segments
+        """n N, the number of cables."""
+        return self.cables_per_segment * self.n_segments
 
     @property
     def lower(self) -> NDArray[np.float64]:
@@ -319,6 +335,27 @@ def _float_tuple(name: str, values: object) -> tuple[float, ...]:
         if not math.isfinite(v):
             raise InputError(f"{name}[{i}]", v, "must be finite")
     return items
+
+
+def _hole_angles(values: object) -> tuple[float, ...]:
+    """``cable_angles`` [deg] as finite, distinct angles in [0, 360), or InputError."""
+    if isinstance(values, str | bytes) or not hasattr(values, "__iter__"):
+        raise InputError("cable_angles", values, "must be a list of angles [deg]")
+    items = _float_tuple("cable_angles", values)
+    if not items:
+        raise InputError("cable_angles", [], "needs at least one hole angle [deg]")
+    # -0.0 % 360 is 0.0; a tiny negative angle rounds up to 360.0, which is 0
+    normal = tuple(0.0 if v % 360.0 == 360.0 else v % 360.0 for v in items)
+    for j, a in enumerate(normal):
+        for i in range(j):
+            gap = abs(a - normal[i])
+            if min(gap, 360.0 - gap) < SAME_HOLE_DEG:
+                raise InputError(
+                    f"cable_angles[{j}]",
+                    items[j],
+                    f"is the same hole as cable_angles[{i}] = {items[i]:g} (modulo 360)",
+                )
+    return normal
 
 
 def _check_positive(name: str, value: object, allow_zero: bool = False) -> None:

@@ -262,6 +262,7 @@ class _RobotTable(_Table):
     angle_max: list[Num] | None = None
     collision: Str = "body"
     self_collision: Annotated[bool, Strict()] = False
+    cable_angles: list[Num] | None = None  # [deg], segment 1's holes (SPEC §14)
 
 
 class _StartTable(_Table):
@@ -500,6 +501,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         "model": r.model,
         "collision": r.collision,
         **({"self_collision": True} if r.self_collision else {}),
+        **({} if r.cable_angles is None else {"cable_angles": list(r.cable_angles)}),
     }
     if r.disk_half_spacing is not None:
         robot["disk_half_spacing"] = float(r.disk_half_spacing)
@@ -746,6 +748,7 @@ def _build_robot(table: _RobotTable) -> Robot:
         angle_max=None if table.angle_max is None else tuple(table.angle_max),
         collision=table.collision,  # type: ignore[arg-type]
         self_collision=table.self_collision,
+        cable_angles=None if table.cable_angles is None else tuple(table.cable_angles),
     )
     if chain:
         # The disk-chain kinematics use 2*k*l as the straight length and would silently

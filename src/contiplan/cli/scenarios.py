@@ -266,13 +266,14 @@ def _print_fk(
         disks.add_row(str(index // k + 1), str(index % k + 1), *(f"{v:.5f}" for v in p))
     console.print(disks)
 
-    psi = cable_angles(robot.n_segments)
+    psi = cable_angles(robot)
+    per = robot.cables_per_segment
     cables = Table(title="cable length changes [mm] (+ = shortened)")
     for column in ("segment", "cable", "psi [rad]", "change"):
         cables.add_column(column, justify="right")
     for index, change in enumerate(changes):
         cables.add_row(
-            str(index // 4 + 1), str(index % 4 + 1), f"{psi[index]:.4f}", f"{change:.5f}"
+            str(index // per + 1), str(index % per + 1), f"{psi[index]:.4f}", f"{change:.5f}"
         )
     console.print(cables)
 

@@ -3,7 +3,7 @@
 The paper's experiment (Ding et al. 2024, §4.2): a planned path is executed "by sending the
 cable length to the controller" and the tip's drift from the plan is measured (its
 Figs. 16-17). Here the robot is a MuJoCo chain of spacer disks with the backbone's
-stiffness, pulled by 4N position-controlled cables routed through the disks' holes, among
+stiffness, pulled by nN position-controlled cables routed through the disks' holes, among
 the scenario's obstacles:
 
 * :mod:`contiplan.sim.geometry` — the chain's links, joints and joint angles (numpy);

@@ -84,11 +84,12 @@ def tensions_figure(result: SimulationResult) -> Any:
     """Cable tensions [N] against time, one line per cable (SPEC §9 order)."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 3.8), constrained_layout=True)
-    n_cables = result.tensions.shape[1]
+    n_cables, per = result.tensions.shape[1], result.cables_per_segment
     for c in range(n_cables):
-        style = "-" if (c // 4) % 2 == 0 else "--"
-        ax.plot(result.t, result.tensions[:, c], style, color=f"C{c % 4}",
-                label=f"cable {c // 4 + 1}.{c % 4 + 1}")  # fmt: skip
+        segment, cable = divmod(c, per)
+        style = "-" if segment % 2 == 0 else "--"
+        ax.plot(result.t, result.tensions[:, c], style, color=f"C{cable % 10}",
+                label=f"cable {segment + 1}.{cable + 1}")  # fmt: skip
     ax.set_xlabel("time [s]")
     ax.set_ylabel("tension [N]")
     ax.legend(loc="best", fontsize="x-small", ncol=4)

@@ -4,9 +4,10 @@ One body per spacer disk, chained from the base; each carries the universal join
 (see :mod:`contiplan.sim.geometry`; a fixed-arc robot's gaps have two joints, with a light
 link body between them), the spring and damper that stand for the elastic backbone, the
 disk's mass and inertia, capsules of radius d along the chain's axis (the body tube) and the
-holes of the cables that pass it. The 4N cables are spatial tendons through their holes on
-the base and on every disk up to the last disk of their segment (SPEC §3), each pulled by a
-position servo on its length that can only pull. Obstacles are geoms of their true surface
+holes of the cables that pass it. The nN cables (n per segment, the robot's ``cable_angles``,
+SPEC §14) are spatial tendons through their holes on the base and on every disk up to the last
+disk of their segment (SPEC §3), each pulled by a position servo on its length that can only
+pull. Obstacles are geoms of their true surface
 (spheres of radius D, capsules, boxes, meshes and point clouds as
 :mod:`contiplan.sim.obstacles` makes them), so a contact means the body tube touches an
 obstacle. With ``robot.self_collision`` the tubes of non-adjacent segments collide with one
@@ -77,14 +78,14 @@ class RobotModel:
         disk_bodies: MuJoCo body ids of disks 1..N*k, shape (N*k,).
         pivots: ids of the first hinge of every joint, whose anchor is the joint's centre,
             shape (N*k, G), gap by gap (G joints a gap).
-        tendons: tendon ids of the 4N cables, segment-major (SPEC §9 order), shape (4N,).
-        actuators: actuator ids pulling them, same order, shape (4N,).
+        tendons: tendon ids of the nN cables, segment-major (SPEC §9 order), shape (nN,).
+        actuators: actuator ids pulling them, same order, shape (nN,).
         obstacle_geoms: geom ids of the obstacles, shape (G,): the spheres' and every geom
             of the other shapes (:mod:`contiplan.sim.obstacles`).
         geom_obstacle: for every geom id, the obstacle it belongs to, -1 for others: its
             index in :func:`obstacles` (the spheres, then the other shapes).
         geom_disk: for every geom id, the disk (1..N*k) it belongs to, 0 for others.
-        straight_lengths: cable lengths [mm] of the straight robot, shape (4N,).
+        straight_lengths: cable lengths [mm] of the straight robot, shape (nN,).
     """
 
     robot: Robot
@@ -121,11 +122,11 @@ class RobotModel:
         return data
 
     def cable_lengths(self, data: Any) -> NDArray[np.float64]:
-        """Current cable (tendon) lengths [mm], shape (4N,)."""
+        """Current cable (tendon) lengths [mm], shape (nN,)."""
         return np.asarray(data.ten_length)[self.tendons] / M
 
     def commanded_lengths(self, changes: ArrayLike) -> NDArray[np.float64]:
-        """Servo targets [mm], shape (..., 4N), for cable-length changes (..., 4N) [mm].
+        """Servo targets [mm], shape (..., nN), for cable-length changes (..., nN) [mm].
 
         ``straight length - change``, shortened by the pretension's stretch and lengthened by
         the configured slack (SPEC §3: a positive change shortens the cable).
@@ -135,7 +136,7 @@ class RobotModel:
         return self.straight_lengths - np.asarray(changes, dtype=float) - pre + o.cable_slack
 
     def tensions(self, data: Any) -> NDArray[np.float64]:
-        """Cable tensions [N], shape (4N,), >= 0 (the servos' pulling force)."""
+        """Cable tensions [N], shape (nN,), >= 0 (the servos' pulling force)."""
         return -np.asarray(data.actuator_force)[self.actuators]
 
     def disk_frames(self, data: Any) -> NDArray[np.float64]:
@@ -299,7 +300,7 @@ def step_growth(model: RobotModel, timestep: float, q: ArrayLike | None = None) 
 
 
 def tendon_jacobian(model: RobotModel, data: Any) -> NDArray[np.float64]:
-    """d(cable length)/d(joint velocity) at data's pose, shape (4N, nv) [m/rad], SPEC §9
+    """d(cable length)/d(joint velocity) at data's pose, shape (nN, nv) [m/rad], SPEC §9
     order: MuJoCo's sparse tendon Jacobian (recomputed for the pose), made dense."""
     mujoco = require_mujoco()
     m = model.model
@@ -335,7 +336,8 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
     d, r = robot.body_radius * M, robot.cable_radius * M
     links = gap_links(robot, o.reference_angles)[gap_segments(robot)] * M  # (N*k, 2): a, w
     per_gap = joints_per_gap(robot)
-    psi = cable_angles(robot.n_segments)
+    psi = cable_angles(robot)
+    per = robot.cables_per_segment
     cables = _cable_names(robot)
     holes = [(r * np.cos(p), r * np.sin(p)) for p in psi]
     axes = HINGE_AXES[o.joint]
@@ -433,7 +435,7 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
         if j < n_disks:
             lines.append(tube(inner, f"tube{j}_hi", 0.0, links[j, 0], j // k))  # up to gap j+1
         for c, (name, (x, y)) in enumerate(zip(cables, holes, strict=True)):
-            if c // 4 >= segment:  # cables of segment i pass the disks of segments 1..i
+            if c // per >= segment:  # cables of segment i pass the disks of segments 1..i
                 lines.append(f'{inner}<site name="{name}@{j}" pos="{_f(x)} {_f(y)} 0"/>')
         depth = inner
     lines += [f"{indent}</body>" for indent in reversed(closing)]
@@ -454,7 +456,7 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
 
     lines.append("  <tendon>")
     for c, name in enumerate(cables):
-        last = (c // 4 + 1) * k
+        last = (c // per + 1) * k
         lines.append(f'    <spatial name="{name}" width="0.0005">')
         lines += [f'      <site site="{name}@{j}"/>' for j in range(last + 1)]
         lines.append("    </spatial>")
@@ -541,12 +543,13 @@ def _mesh_asset(name: str, geom: Geom) -> str:
 
 
 def spec_cable_lengths(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
-    """Cable lengths [mm] of SPEC §3 at configuration q (..., 2N): straight - change, (..., 4N)."""
+    """Cable lengths [mm] of SPEC §3 at configuration q (..., 2N): straight - change, (..., nN)."""
     return straight_cable_lengths(robot) - cable_length_changes(robot, q)
 
 
 def _cable_names(robot: Robot) -> list[str]:
-    return [f"cable{i + 1}_{m + 1}" for i in range(robot.n_segments) for m in range(4)]
+    per = robot.cables_per_segment
+    return [f"cable{i + 1}_{m + 1}" for i in range(robot.n_segments) for m in range(per)]
 
 
 def _f(x: float) -> str:

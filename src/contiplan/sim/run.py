@@ -45,7 +45,7 @@ class CableCommands:
 
     Attributes:
         t: command times [s], shape (n,), from 0, evenly spaced at the control rate.
-        changes: cable-length changes [mm], shape (n, 4N) (SPEC §3 order; + = shortened).
+        changes: cable-length changes [mm], shape (n, nN) (SPEC §3 order; + = shortened).
         angles: the planned configuration [rad] at each command time, shape (n, 2N): what
             the executed robot is compared with.
         source: where the commands come from (``"export"``: :mod:`contiplan.export`).
@@ -132,9 +132,9 @@ class SimulationResult:
         planned_disk_centers, disk_centers: disk centres [mm], shape (n, N*k, 3).
         planned_body, body: the body's axis through joints and disks [mm], shape
             (n, (G + 1) N*k + 1, 3) (:func:`contiplan.sim.geometry.body_polyline`).
-        commanded_changes: commanded cable-length changes [mm], shape (n, 4N).
-        cable_changes: executed cable-length changes [mm], shape (n, 4N) (+ = shortened).
-        tensions: cable tensions [N], shape (n, 4N).
+        commanded_changes: commanded cable-length changes [mm], shape (n, nN).
+        cable_changes: executed cable-length changes [mm], shape (n, nN) (+ = shortened).
+        tensions: cable tensions [N], shape (n, nN).
         in_contact: whether any robot-obstacle contact happened in the step before each
             sample, shape (n,).
         events: the contact spells, in order of their start.
@@ -150,6 +150,7 @@ class SimulationResult:
         compensation_errors: for gravity-compensated commands
             (:mod:`contiplan.sim.compensation`), the max tip error [mm] of each round of
             the compensation; empty otherwise.
+        cables_per_segment: n, the cables of each segment (the robot's ``cable_angles``).
     """
 
     status: str
@@ -177,6 +178,7 @@ class SimulationResult:
     command_source: str
     time_scale: float
     compensation_errors: tuple[float, ...] = ()
+    cables_per_segment: int = 4
 
     @property
     def compensated(self) -> bool:
@@ -421,6 +423,7 @@ def simulate(
         options=o,
         command_source=commands.source,
         time_scale=commands.time_scale,
+        cables_per_segment=robot.cables_per_segment,
     )
 
 

@@ -37,10 +37,10 @@ HOLDING_RATE = 20.0
 
 
 def holding_tensions(model: RobotModel, q: ArrayLike, gravity: bool) -> NDArray[np.float64]:
-    """Cable tensions [N], shape (4N,), that hold the model at rest in configuration q
+    """Cable tensions [N], shape (nN,), that hold the model at rest in configuration q
     [rad] (2N,), under the model's gravity or without it (see the module docstring)."""
     data = model.data_at(q)
-    jac = tendon_jacobian(model, data)  # (4N, nv) [m/rad]
+    jac = tendon_jacobian(model, data)  # (nN, nv) [m/rad]
     basis = free_basis(model)
     load = np.asarray(data.qfrc_passive, dtype=float).copy()  # the joints' springs
     if gravity:
@@ -55,7 +55,7 @@ def holding_tensions(model: RobotModel, q: ArrayLike, gravity: bool) -> NDArray[
 
 def holding_series(model: RobotModel, angles: ArrayLike, rate: float,
                    gravity: bool) -> NDArray[np.float64]:  # fmt: skip
-    """Holding tensions [N], shape (n, 4N), along commands at ``rate`` [Hz] with planned
+    """Holding tensions [N], shape (n, nN), along commands at ``rate`` [Hz] with planned
     configurations ``angles`` (n, 2N): solved every ``rate / HOLDING_RATE`` commands and
     at the last, linearly interpolated in between (they change smoothly with q)."""
     angles = np.atleast_2d(np.asarray(angles, dtype=float))
@@ -68,7 +68,7 @@ def holding_series(model: RobotModel, angles: ArrayLike, rate: float,
 
 
 def drive_targets(model: RobotModel, changes: ArrayLike, angles: ArrayLike) -> NDArray[np.float64]:
-    """Servo targets [mm], shape (n, 4N), for cable-length changes (n, 4N) [mm] commanded
+    """Servo targets [mm], shape (n, nN), for cable-length changes (n, nN) [mm] commanded
     with planned configurations ``angles`` (n, 2N) [rad]: ``commanded_lengths`` less the
     stretch, beyond the pretension's, at the tension holding each configuration without
     gravity."""
@@ -92,14 +92,14 @@ def command_response(
 ) -> tuple[NDArray, NDArray]:
     """How the static shape around configuration q answers the cable commands, linearised.
 
-    With the servo targets that give ``tensions`` [N] (4N,) at q, the joints feel the
+    With the servo targets that give ``tensions`` [N] (nN,) at q, the joints feel the
     unbalanced force ``F`` (springs, gravity and cables together, on the joint motions the
     ties allow) and settle where it vanishes: ``dtheta = K^-1 F`` with ``K = -dF/dtheta``.
     ``K`` is taken by central differences of MuJoCo's own forces, so it holds every
     stiffness there is: the joints' springs, the cables' servos, and the softening of the
     pretension squeezing the chain and of gravity. Returns ``(sag, gain)``: the disks'
     displacement [mm], shape (3 N k,), of that settling, and ``d disks / d target``
-    [mm/mm], shape (3 N k, 4N), per millimetre of lengthened servo target.
+    [mm/mm], shape (3 N k, nN), per millimetre of lengthened servo target.
     """
     mujoco = require_mujoco()
     m = model.model
@@ -145,8 +145,8 @@ def command_response(
 
 
 def correction(sag: ArrayLike, gain: ArrayLike) -> NDArray[np.float64]:
-    """Servo-target change [mm], shape (4N,), that best undoes a displacement of the disks
-    ``sag`` [mm] (3 N k,) given ``gain`` (3 N k, 4N): weighted least squares, the tip
+    """Servo-target change [mm], shape (nN,), that best undoes a displacement of the disks
+    ``sag`` [mm] (3 N k,) given ``gain`` (3 N k, nN): weighted least squares, the tip
     weighing TIP_WEIGHT times a disk."""
     sag = np.asarray(sag, dtype=float)
     gain = np.asarray(gain, dtype=float)

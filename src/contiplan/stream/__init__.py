@@ -3,9 +3,9 @@ with its safe stop, and a simulated controller.
 
 The protocol is ASCII lines ending in ``\\n`` (a ``\\r`` before it is ignored), stop-and-wait:
 
-* host ``HELLO contiplan 1 CABLES <4N> RATE <Hz> COUNT <n> VALUES <changes|lengths>``,
+* host ``HELLO contiplan 1 CABLES <nN> RATE <Hz> COUNT <n> VALUES <changes|lengths>``,
   controller ``READY ...`` (or ``ERR <text>``);
-* per control tick, host ``CMD <seq> <t> <v_1> ... <v_4N>`` (seq = 0, 1, ...; t [s]; values
+* per control tick, host ``CMD <seq> <t> <v_1> ... <v_nN>`` (seq = 0, 1, ...; t [s]; values
   [mm], SPEC §3 order; the layout is a configurable template), controller ``ACK <seq>``;
   the host sends the next command only once this one is acknowledged;
 * host ``END <n>``, controller ``DONE <n>``.

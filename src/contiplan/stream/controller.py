@@ -41,7 +41,7 @@ class ActuatorModel:
             raise InputError("max_speed_mm_s", v, "must be a finite number > 0 [mm/s]")
 
     def advance(self, x: NDArray, u: NDArray, dt: float) -> NDArray[np.float64]:
-        """Cable lengths [mm] after holding command u [mm] for dt [s] from x [mm], (4N,)."""
+        """Cable lengths [mm] after holding command u [mm] for dt [s] from x [mm], (nN,)."""
         if dt <= 0:
             return x
         tau = self.time_constant_s
@@ -89,7 +89,7 @@ class ControllerReport:
         after_fault: commands received after a simulated fault (a safe host sends none).
         sequence: sequence numbers of the commands received, in order of arrival.
         max_error_mm, rms_error_mm: per cable, max and RMS over the command times of
-            |executed - commanded| [mm], shape (4N,); executed = the drive's length when
+            |executed - commanded| [mm], shape (nN,); executed = the drive's length when
             the command arrives.
         final_error_mm: per cable, the error at the last command [mm].
         actuator: the drive model.

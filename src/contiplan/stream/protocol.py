@@ -13,7 +13,7 @@ from contiplan.errors import InputError
 
 #: Version number in the greeting; a controller refuses versions it does not speak.
 PROTOCOL_VERSION = 1
-#: The default command line: sequence number, time [s], the 4N values [mm].
+#: The default command line: sequence number, time [s], the nN values [mm].
 DEFAULT_TEMPLATE = "CMD {seq} {t:.6f} {values}"
 #: Decimals of the values in ``{values}`` and ``{values_csv}`` (1 nm).
 VALUE_DECIMALS = 6
@@ -65,7 +65,7 @@ def command_line(template: str, seq: int, t: float, values: ArrayLike) -> str:
 def command_lines(
     times: ArrayLike, values: ArrayLike, template: str = DEFAULT_TEMPLATE
 ) -> list[str]:
-    """The command lines of a command trajectory: times (n,) [s], values (n, 4N) [mm]."""
+    """The command lines of a command trajectory: times (n,) [s], values (n, nN) [mm]."""
     values = np.atleast_2d(np.asarray(values, dtype=float))
     check_template(template, values.shape[1])
     pairs = enumerate(zip(np.asarray(times, dtype=float).tolist(), values, strict=True))

@@ -116,16 +116,19 @@ def _angle_labels(n_segments: int) -> list[str]:
     return labels
 
 
-def _cable_labels(n_segments: int) -> list[str]:
-    return [f"segment {i}, cable {m}" for i in range(1, n_segments + 1) for m in range(1, 5)]
+def _cable_labels(robot: Robot) -> list[str]:
+    per = robot.cables_per_segment
+    return [f"segment {i}, cable {m}" for i in range(1, robot.n_segments + 1)
+            for m in range(1, per + 1)]  # fmt: skip
 
 
-def _cable_style(index: int) -> dict[str, Any]:
-    """Cable ``index`` (segment-major): colour by cable, line style by segment."""
-    segment, cable = divmod(index, 4)
+def _cable_style(index: int, per: int) -> dict[str, Any]:
+    """Cable ``index`` (segment-major, ``per`` a segment): colour by cable, style by segment."""
+    segment, cable = divmod(index, per)
     styles = ("-", "--", ":", "-.")
-    colors = ("tab:blue", "tab:orange", "tab:green", "tab:red")
-    return {"color": colors[cable], "linestyle": styles[segment % len(styles)]}
+    colors = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+              "tab:pink", "tab:gray", "tab:olive", "tab:cyan")  # fmt: skip
+    return {"color": colors[cable % len(colors)], "linestyle": styles[segment % len(styles)]}
 
 
 def _iteration_steps(record: Record) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -304,7 +307,8 @@ def cable_figure(scenario: Scenario, plans: Sequence[Record]) -> Figure:
     :func:`attitude_figure`.
     """
     robot = scenario.robot
-    labels = _cable_labels(robot.n_segments)
+    labels = _cable_labels(robot)
+    per = robot.cables_per_segment
     with mpl.rc_context(STYLE):
         fig = _figure(SIZE_TALL if len(plans) > 1 else SIZE_WIDE)
         axes = _per_plan_axes(fig, len(plans))
@@ -312,7 +316,7 @@ def cable_figure(scenario: Scenario, plans: Sequence[Record]) -> Figure:
             stamps, q = _iteration_steps(record)
             changes = cable_length_changes(robot, q)
             for c, label in enumerate(labels):
-                ax.step(stamps, changes[:, c], where="post", label=label, **_cable_style(c))
+                ax.step(stamps, changes[:, c], where="post", label=label, **_cable_style(c, per))
             ax.set_title(f"{planner_label(record['planner'])} ({_status_text(record)})")
             ax.set_ylabel("cable length change [mm]")
             ax.set_xlim(0, max(stamps[-1], 1.0))
@@ -355,8 +359,9 @@ def smoothed_figure(
         top.plot([], [], "o", color="gray", ms=4, label="knots")
         top.set_ylabel("attitude angle [rad]")
         top.legend(loc="center left", bbox_to_anchor=(1.01, 0.5))
-        for c, label in enumerate(_cable_labels(robot.n_segments)):
-            bottom.plot(t, changes[:, c], label=label, **_cable_style(c))
+        per = robot.cables_per_segment
+        for c, label in enumerate(_cable_labels(robot)):
+            bottom.plot(t, changes[:, c], label=label, **_cable_style(c, per))
         bottom.set_ylabel("cable length change [mm]")
         bottom.set_xlabel("time [s]")
         bottom.set_xlim(0, trajectory.duration)
