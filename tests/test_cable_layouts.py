@@ -169,3 +169,10 @@ def test_mujoco_model_of_a_three_cable_robot_has_3n_tendons():
     assert model.model.ntendon == 6 and len(model.tendons) == 6
     lengths = model.cable_lengths(model.data_at(np.array(q)))
     np.testing.assert_allclose(lengths, spec_cable_lengths(scenario.robot, q), atol=1e-6)
+
+
+def test_the_greeting_says_the_cables_per_segment_only_when_not_four():
+    from contiplan.stream.protocol import greeting
+
+    assert "PER_SEGMENT" not in greeting(8, 100.0, 10)
+    assert greeting(6, 100.0, 10, per_segment=3).endswith(" PER_SEGMENT 3")

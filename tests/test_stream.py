@@ -413,3 +413,32 @@ def test_bad_controller_sim_arguments_exit_2(args, message):
     result = invoke("controller-sim", *args)
     assert result.exit_code == 2, result.output
     assert message in result.stderr and "Traceback" not in result.output
+
+
+def test_the_controller_takes_the_cables_per_segment_from_the_greeting():
+    """A 3-cable robot's stream says PER_SEGMENT 3: the report numbers its cables by segment;
+    a count that does not divide CABLES is a protocol error."""
+    with pty_pair() as (controller_end, device):
+        sim = SimThread(controller_end)
+        host = LineChannel(serial.Serial(device, timeout=0, write_timeout=1.0))
+        host.send("HELLO contiplan 1 CABLES 6 RATE 10 PER_SEGMENT 3")
+        assert host.receive(5.0) == "READY CABLES 6"
+        host.send("CMD 0 0.0 1 2 3 4 5 6")
+        assert host.receive(5.0) == "ACK 0"
+        host.send("END")
+        report = sim.join()
+        host.close()
+    assert report.cables_per_segment == 3
+    from contiplan.cli.control import _report_text
+
+    rows = [line.split()[0] for line in _report_text(report, "pty").splitlines()[3:9]]
+    assert rows == ["1.1", "1.2", "1.3", "2.1", "2.2", "2.3"]
+    with pty_pair() as (controller_end, device):
+        sim = SimThread(controller_end)
+        host = LineChannel(serial.Serial(device, timeout=0, write_timeout=1.0))
+        host.send("HELLO contiplan 1 CABLES 6 RATE 10 PER_SEGMENT 4")
+        reply = host.receive(5.0)
+        report = sim.join()
+        host.close()
+    assert reply is not None and "PER_SEGMENT" in reply
+    assert report.status == "protocol error"

@@ -238,7 +238,8 @@ def stream(
     check_template(template, commands.n_cables, "--format")
     values = commands.changes if kind == "changes" else commands.lengths
     lines = command_lines(commands.t, values, template)
-    hello = greeting(commands.n_cables, commands.rate_hz, len(lines), kind)
+    hello = greeting(commands.n_cables, commands.rate_hz, len(lines), kind,
+                     commands.cables_per_segment)  # fmt: skip
     if dry_run:
         click.echo("\n".join([hello, *lines, f"END {len(lines)}"]))
         return
@@ -395,7 +396,8 @@ def _report_text(report: ControllerReport, name: str) -> str:
         for j, (peak, rms, last) in enumerate(
             zip(report.max_error_mm, report.rms_error_mm, report.final_error_mm, strict=True)
         ):
-            cable = f"{j // 4 + 1}.{j % 4 + 1}"
+            per = report.cables_per_segment
+            cable = f"{j // per + 1}.{j % per + 1}"
             lines.append(f"  {cable:<5}   {peak:14.6f}   {rms:14.6f}   {last:16.6f}")
         summary = report.to_dict()
         lines.append(

@@ -93,6 +93,7 @@ class ControllerReport:
             the command arrives.
         final_error_mm: per cable, the error at the last command [mm].
         actuator: the drive model.
+        cables_per_segment: cables of each segment (the greeting's ``PER_SEGMENT``, else 4).
     """
 
     status: str
@@ -106,6 +107,7 @@ class ControllerReport:
     rms_error_mm: list[float]
     final_error_mm: list[float]
     actuator: ActuatorModel
+    cables_per_segment: int = 4
 
     @property
     def completed(self) -> bool:
@@ -177,6 +179,7 @@ class SimulatedController:
         #: Every line received, in order (for tests and logs).
         self.received: list[str] = []
         self._cables = 0
+        self._per_segment = 4
         self._sequence: list[int] = []
         self._acknowledged = 0
         self._after_fault = 0
@@ -238,7 +241,13 @@ class SimulatedController:
         cables = integer(pairs.get("CABLES", ""))
         if cables is None or cables < 1:
             return "the greeting needs CABLES n with n >= 1"
-        self._cables = cables
+        if "PER_SEGMENT" in pairs:
+            per_segment = integer(pairs["PER_SEGMENT"])
+            if per_segment is None or per_segment < 1 or cables % per_segment:
+                return "PER_SEGMENT must be a whole number >= 1 that divides CABLES"
+        else:  # the paper's four, or a count that is not in segments of four: one group
+            per_segment = 4 if cables % 4 == 0 else cables
+        self._cables, self._per_segment = cables, per_segment
         return ""
 
     def _command(self, line: str) -> ControllerReport | None:
@@ -317,6 +326,7 @@ class SimulatedController:
             status=status,
             reason=reason,
             cables=self._cables,
+            cables_per_segment=self._per_segment,
             commands=len(self._sequence) - self._after_fault,
             acknowledged=self._acknowledged,
             after_fault=self._after_fault,

@@ -72,13 +72,17 @@ def command_lines(
     return [command_line(template, j, t, v) for j, (t, v) in pairs]
 
 
-def greeting(n_values: int, rate_hz: float, count: int, kind: str = "changes") -> str:
+def greeting(
+    n_values: int, rate_hz: float, count: int, kind: str = "changes", per_segment: int = 4
+) -> str:
     """The host's first line: protocol version, number of cables, rate [Hz], command count,
-    and which values the commands carry."""
-    return (
+    which values the commands carry, and (only when it is not 4, so that the paper's
+    robots' greeting is unchanged) the cables per segment."""
+    line = (
         f"HELLO contiplan {PROTOCOL_VERSION} CABLES {n_values} RATE {rate_hz:.10g} "
         f"COUNT {count} VALUES {kind}"
     )
+    return line if per_segment == 4 else f"{line} PER_SEGMENT {per_segment}"
 
 
 def integer(text: str) -> int | None:
