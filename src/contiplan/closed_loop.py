@@ -157,7 +157,7 @@ def run_dynamic(
     tracker = Tracker(max(1, len(scenario.scene.obstacles)), stale_after)
     truth = TruthFeed(scenario.scene, moving) if feed is None else None
     log: list[Observation] = []
-    clock = _Clock(feed, wait)
+    clock = _Clock(wait)
     t = clock.start(feed, tracker, moving, log) if feed is not None else 0.0
     t0, dt = t, options.period
     q = np.asarray(scenario.start, dtype=float)
@@ -260,7 +260,7 @@ class _Clock:
     """The run's clock with a feed: a recording's own times, or the wall clock for live
     feeds (origin: the first observation's time, at its arrival)."""
 
-    def __init__(self, feed: Any, wait: float) -> None:
+    def __init__(self, wait: float) -> None:
         self.wait = wait
         self.origin_wall = 0.0
         self.origin_t = 0.0

@@ -169,8 +169,8 @@ def _add_moving(
     return scenario_from_dict(data, source=base.source)
 
 
-def _keeps_clear(obstacle: Obstacle, points: np.ndarray, robot: Robot, spec: DynamicSuiteSpec,
-                 exempt_goal: bool = False) -> bool:  # fmt: skip
+def _keeps_clear(obstacle: Obstacle, points: np.ndarray, robot: Robot,
+                 spec: DynamicSuiteSpec) -> bool:  # fmt: skip
     """True when the obstacle, over [0, horizon], stays clear of the given body points."""
     assert obstacle.motion is not None
     speed = max(obstacle.motion.max_speed, 1.0)

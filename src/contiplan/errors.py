@@ -7,6 +7,11 @@ with the message alone.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TypeVar
+
+T = TypeVar("T")
+
 
 class ContiplanError(Exception):
     """Base class of every error contiplan raises on purpose."""
@@ -108,3 +113,12 @@ def join_path(prefix: str, field: str) -> str:
     if not field:
         return prefix
     return prefix + field if field.startswith("[") else f"{prefix}.{field}"
+
+
+def within(prefix: str, build: Callable[[], T]) -> T:
+    """Run ``build`` and re-raise its InputError with field paths under ``prefix`` (a
+    table builds its members with their own names; the file nests them)."""
+    try:
+        return build()
+    except InputError as exc:
+        raise exc.within(prefix) from None

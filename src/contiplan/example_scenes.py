@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.shapes import Box, Mesh, PointCloud, surface_samples
+from contiplan.shapes import Box, Mesh, PointCloud, surface_samples, tube_surface
 
 
 def vessel_mesh(around: int = 64, along: int = 171, radius: float = 22.0) -> Mesh:
@@ -27,25 +27,10 @@ def vessel_mesh(around: int = 64, along: int = 171, radius: float = 22.0) -> Mes
         120.0 + 60.0 * np.sin(3.0 * np.pi * s),
         430.0 + 50.0 * np.sin(2.0 * np.pi * s + 0.7),
     ], axis=1)  # fmt: skip
-    tangent = np.gradient(curve, axis=0)
-    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-    normal = np.cross(tangent[0], [0.0, 0.0, 1.0])
-    normal /= np.linalg.norm(normal)
-    rings = []
-    for t in tangent:  # parallel transport: no twist along the tube
-        normal = normal - t * (normal @ t)
-        normal /= np.linalg.norm(normal)
-        binormal = np.cross(t, normal)
-        angle = np.linspace(0.0, 2.0 * np.pi, around, endpoint=False)
-        rings.append(np.cos(angle)[:, None] * normal + np.sin(angle)[:, None] * binormal)
-    ring = np.asarray(rings)  # (along, around, 3)
-    vertices = (curve[:, None, :] + radius * ring).reshape(-1, 3)
-    faces = []
-    for i in range(along - 1):
-        for j in range(around):
-            a, b = i * around + j, i * around + (j + 1) % around
-            c, d = a + around, b + around
-            faces += [(a, b, d), (a, d, c)]
+    tangent = curve[1] - curve[0]
+    normal = np.cross(tangent / np.linalg.norm(tangent), [0.0, 0.0, 1.0])
+    vertices, tube = tube_surface(curve, radius, around, normal / np.linalg.norm(normal))
+    faces = tube.tolist()
     first, last = len(vertices), len(vertices) + 1
     vertices = np.vstack([vertices, curve[0], curve[-1]])
     for j in range(around):

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contiplan.errors import InputError
+from contiplan.errors import InputError, within
 from contiplan.validate import vector
 
 #: A waypoint track whose position at t = 0 is farther than this [mm] from the obstacle's
@@ -121,9 +121,9 @@ def motion_from_dict(table: object) -> Motion:
                          "{ waypoints = [[t, x, y, z], ...] }")  # fmt: skip
     keys = sorted(table)
     if keys == ["velocity"]:
-        return _within("motion", lambda: ConstantVelocity(table["velocity"]))
+        return within("motion", lambda: ConstantVelocity(table["velocity"]))
     if keys == ["waypoints"]:
-        return _within("motion", lambda: Waypoints(table["waypoints"]))
+        return within("motion", lambda: Waypoints(table["waypoints"]))
     unknown = [k for k in keys if k not in ("velocity", "waypoints")]
     if unknown:
         raise InputError(f"motion.{unknown[0]}", table[unknown[0]],
@@ -144,10 +144,3 @@ def track_position(
     out[early] += (flat[early] - times[0])[:, None] * before
     out[late] += (flat[late] - times[-1])[:, None] * after
     return out.reshape(t.shape + (3,))
-
-
-def _within(prefix: str, build):
-    try:
-        return build()
-    except InputError as exc:
-        raise exc.within(prefix) from None

@@ -33,11 +33,11 @@ import math
 import os
 import re
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import AllowInfNan, BaseModel, ConfigDict, Strict, ValidationError
@@ -48,6 +48,7 @@ from contiplan.errors import (
     MissingField,
     ScenarioNotFound,
     join_path,
+    within,
 )
 from contiplan.motion import motion_from_dict
 from contiplan.potential import PotentialField
@@ -58,8 +59,6 @@ from contiplan.validate import vector
 
 #: File suffixes a scenario can have, and so the formats :func:`save_scenario` writes.
 SUFFIXES: tuple[str, ...] = (".toml", ".json")
-
-T = TypeVar("T")
 
 
 # --------------------------------------------------------------------------------------------
@@ -426,13 +425,13 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
     except ValidationError as exc:
         raise _from_pydantic(exc) from None
 
-    robot = _within("robot", lambda: _build_robot(doc.robot))
+    robot = within("robot", lambda: _build_robot(doc.robot))
     goal_angles, goal_angles_key = doc.goal.angles, "goal.angles"
     if doc.goal_angles is not None:
         if goal_angles is not None and list(goal_angles) != list(doc.goal_angles):
             raise InputError("goal_angles", doc.goal_angles, "disagrees with goal.angles")
         goal_angles, goal_angles_key = doc.goal_angles, "goal_angles"
-    goal = _within(
+    goal = within(
         "goal",
         lambda: Goal(
             position=tuple(doc.goal.position),  # type: ignore[arg-type]
@@ -442,18 +441,18 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
     )
     base = _base_dir(source)
     built = [
-        _within(f"obstacles[{i}]", lambda o=o: _build_obstacle(o, base))  # type: ignore[misc]
+        within(f"obstacles[{i}]", lambda o=o: _build_obstacle(o, base))  # type: ignore[misc]
         for i, o in enumerate(doc.obstacles)
     ]
     obstacles = [o for o in built if isinstance(o, Obstacle)]
     shapes = [o for o in built if not isinstance(o, Obstacle)]
     potential = doc.potential.model_dump(exclude_none=True) if doc.potential else {}
-    field_ = _within("potential", lambda: PotentialField(**potential))
+    field_ = within("potential", lambda: PotentialField(**potential))
     tracking = None
     if doc.tracking is not None:
         t = doc.tracking
         options = t.model_dump(exclude_none=True, exclude={"direction"})
-        tracking = _within("tracking", lambda: Tracking(tuple(t.direction), **options))  # type: ignore[arg-type]
+        tracking = within("tracking", lambda: Tracking(tuple(t.direction), **options))  # type: ignore[arg-type]
     planner: dict[str, Any] = {}
     if doc.planner is not None:
         if doc.planner.seed is not None and doc.planner.seed < 0:
@@ -462,7 +461,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
     physics = copy.deepcopy(dict(doc.physics)) if doc.physics else {}
     safety = Safety()
     if doc.safety is not None:
-        safety = _within("safety", lambda: Safety(doc.safety.margin))  # type: ignore[union-attr]
+        safety = within("safety", lambda: Safety(doc.safety.margin))  # type: ignore[union-attr]
     try:
         return Scenario(
             name=doc.name,
@@ -813,14 +812,6 @@ def obstacle_to_dict(obstacle: Obstacle) -> dict[str, Any]:
     if obstacle.motion is not None:
         out["motion"] = obstacle.motion.to_dict()
     return out
-
-
-def _within(prefix: str, build: Callable[[], T]) -> T:
-    """Run ``build`` and re-raise its InputError with field paths under ``prefix``."""
-    try:
-        return build()
-    except InputError as exc:
-        raise exc.within(prefix) from None
 
 
 def _from_pydantic(exc: ValidationError) -> InputError:

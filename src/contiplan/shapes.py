@@ -57,6 +57,14 @@ class Shape:
 
     shape: ClassVar[str]
 
+    def _once(self, name: str, build: Callable[[], Any]) -> Any:
+        """``build()`` the first time, then the same object (for what is dear to make: trees,
+        grids); shapes with a ``_cache`` dict field keep them there."""
+        cache = self._cache  # type: ignore[attr-defined]
+        if name not in cache:
+            cache[name] = build()
+        return cache[name]
+
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64]:
         """Signed distance [mm] from points (n, 3) to the shape, shape (n,); < 0 inside."""
         raise NotImplementedError
@@ -364,7 +372,7 @@ class PointCloud(Shape):
     radius: float
     source: str = ""
     resolution: float = DEFAULT_SPACING
-    _grid: list = field(default_factory=list, repr=False)
+    _cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         p = np.asarray(self.points, dtype=float)
@@ -389,10 +397,9 @@ class PointCloud(Shape):
     def _tree(self) -> Any:
         from scipy.spatial import cKDTree
 
-        if not self._grid:
-            # sliding-midpoint splits: a balanced tree is many times slower on surfaces
-            self._grid.append(cKDTree(self.points, balanced_tree=False, compact_nodes=False))
-        return self._grid[0]
+        # sliding-midpoint splits: a balanced tree is many times slower on surfaces
+        return self._once("tree", lambda: cKDTree(self.points, balanced_tree=False,
+                                                  compact_nodes=False))  # fmt: skip
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         return self.points.min(axis=0) - self.radius, self.points.max(axis=0) + self.radius
@@ -400,17 +407,16 @@ class PointCloud(Shape):
     def grids(self) -> tuple[SdfGrid, SdfGrid]:
         """The packed grids, built once (KD-tree distances: exact, so no value error)."""
         tree = self._tree()
-        if len(self._grid) == 1:
-            # inside a ball the grids hold 0, not the depth: max(signed distance, 0) is
-            # 1-Lipschitz too, and a lookup minus its error is then <= 0 there (a collision)
-            def distance(points: NDArray[np.float64], bound: float) -> NDArray[np.float64]:
-                gap = tree.query(points, distance_upper_bound=bound + self.radius)[0]
-                return np.maximum(gap - self.radius, 0.0)
 
-            key = (self.points, self.radius, self.resolution)
-            self._grid.append(cached_grids("points", key, lambda: distance_grids(
-                self.bounds(), self.resolution, distance, None, 0.0)))  # fmt: skip
-        return self._grid[1]
+        # inside a ball the grids hold 0, not the depth: max(signed distance, 0) is
+        # 1-Lipschitz too, and a lookup minus its error is then <= 0 there (a collision)
+        def distance(points: NDArray[np.float64], bound: float) -> NDArray[np.float64]:
+            gap = tree.query(points, distance_upper_bound=bound + self.radius)[0]
+            return np.maximum(gap - self.radius, 0.0)
+
+        key = (self.points, self.radius, self.resolution)
+        return self._once("grids", lambda: cached_grids("points", key, lambda: distance_grids(
+            self.bounds(), self.resolution, distance, None, 0.0)))  # fmt: skip
 
     def pack(self) -> tuple[int, NDArray[np.float64], tuple[SdfGrid, ...] | None]:
         return GRID, np.zeros(PARAMS), self.grids()
@@ -418,6 +424,30 @@ class PointCloud(Shape):
     def to_dict(self) -> dict[str, Any]:
         return {"shape": "points", "file": self.source, "radius": self.radius,
                 "resolution": self.resolution}  # fmt: skip
+
+
+def tube_surface(
+    line: NDArray[np.float64], radius: float, around: int, normal: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The wall of a tube of ``radius`` [mm] around the polyline ``line`` (n, 3): a ring of
+    ``around`` points square to the line at each of its points, carried along by parallel
+    transport from ``normal`` (so the rings do not twist), and two triangles per quad,
+    ``(vertices (n * around, 3), faces (2 * (n - 1) * around, 3))``; no caps."""
+    tangent = np.gradient(line, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    angle = np.linspace(0.0, 2.0 * np.pi, around, endpoint=False)
+    rings = []
+    for t in tangent:
+        normal = normal - t * (normal @ t)
+        normal = normal / np.linalg.norm(normal)
+        binormal = np.cross(t, normal)
+        rings.append(np.cos(angle)[:, None] * normal + np.sin(angle)[:, None] * binormal)
+    vertices = (line[:, None, :] + radius * np.asarray(rings)).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(len(line) - 1), np.arange(around), indexing="ij")
+    a, b = (i * around + j).ravel(), (i * around + (j + 1) % around).ravel()
+    quads = np.stack([np.stack([a, b, b + around], 1), np.stack([a, b + around, a + around], 1)],
+                     axis=1)  # fmt: skip
+    return vertices, quads.reshape(-1, 3)
 
 
 def _points(points: ArrayLike) -> NDArray[np.float64]:
@@ -485,7 +515,7 @@ class Mesh(Shape):
     source: str = ""
     transform: dict = field(default_factory=dict)
     resolution: float = DEFAULT_SPACING
-    _grid: list = field(default_factory=list, repr=False)
+    _cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         v = np.asarray(self.vertices, dtype=float)
@@ -533,16 +563,15 @@ class Mesh(Shape):
 
     def _index(self) -> tuple:
         """(KD-tree of the surface samples, their cover [mm], xy buckets of the faces)."""
-        if len(self._grid) < 2:
-            from scipy.spatial import cKDTree
+        from scipy.spatial import cKDTree
 
-            while len(self._grid) < 1:
-                self._grid.append(None)
+        def build() -> tuple:
             cover = self.resolution / 8.0
             samples = surface_samples(self.triangles, cover)
             tree = cKDTree(samples, balanced_tree=False, compact_nodes=False)
-            self._grid.append((tree, cover, _xy_buckets(self.triangles)))
-        return self._grid[1]
+            return tree, cover, _xy_buckets(self.triangles)
+
+        return self._once("index", build)
 
     def contains(self, points: ArrayLike) -> NDArray[np.bool_]:
         """True for points (n, 3) inside the closed mesh: the parity of the triangles that
@@ -583,12 +612,8 @@ class Mesh(Shape):
         """The packed grids, built once: distances from a KD-tree over the surface sampled
         so densely that every surface point is within ``resolution / 4`` of a sample (the
         values' error bound), signs by ray parity per grid column."""
-        if not self._grid or self._grid[0] is None:
-            if not self._grid:
-                self._grid.append(None)
-            key = (self.vertices, self.faces, self.sign, self.resolution)
-            self._grid[0] = cached_grids("mesh", key, lambda: _mesh_grids(self))
-        return self._grid[0]
+        key = (self.vertices, self.faces, self.sign, self.resolution)
+        return self._once("grids", lambda: cached_grids("mesh", key, lambda: _mesh_grids(self)))
 
     def pack(self) -> tuple[int, NDArray[np.float64], tuple[SdfGrid, ...] | None]:
         return GRID, np.zeros(PARAMS), self.grids()

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.shapes import Box, Capsule, Mesh, PointCloud, Shape, Tube
+from contiplan.shapes import Box, Capsule, Mesh, PointCloud, Shape, Tube, tube_surface
 
 #: Most points of a point cloud drawn; larger clouds are subsampled (evenly through their
 #: stored order) and their label says so.
@@ -137,23 +137,9 @@ def capsule_drawing(shape: Capsule) -> Drawing:
 def tube_drawing(shape: Tube) -> Drawing:
     """A corridor: the lumen's wall, rings of ``radius`` around the centerline's points (each
     ring square to the centerline there), joined into triangles."""
-    line = shape.centerline
-    tangent = np.gradient(line, axis=0)
-    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-    _, normal, _ = _basis(tangent[0])
-    phi = np.linspace(0.0, 2.0 * np.pi, CAPSULE_AROUND, endpoint=False)
-    rings = []
-    for t in tangent:  # parallel transport: the rings do not twist along the tube
-        normal = normal - t * (normal @ t)
-        normal /= np.linalg.norm(normal)
-        binormal = np.cross(t, normal)
-        rings.append(np.cos(phi)[:, None] * normal + np.sin(phi)[:, None] * binormal)
-    vertices = (line[:, None, :] + shape.radius * np.asarray(rings)).reshape(-1, 3)
-    n = CAPSULE_AROUND
-    i, j = np.meshgrid(np.arange(len(line) - 1), np.arange(n), indexing="ij")
-    p00, p01 = (i * n + j).ravel(), (i * n + (j + 1) % n).ravel()
-    faces = np.concatenate([np.stack([p00, p01, p01 + n], axis=1),
-                            np.stack([p00, p01 + n, p00 + n], axis=1)])  # fmt: skip
+    first = shape.centerline[1] - shape.centerline[0]
+    _, normal, _ = _basis(first)
+    vertices, faces = tube_surface(shape.centerline, shape.radius, CAPSULE_AROUND, normal)
     return Drawing("tube (free corridor)", vertices, faces)
 
 
