@@ -140,24 +140,30 @@ def test_disk_chain_robots_are_solved():
     assert_solution(problem, result.q, 0.05)
 
 
+@pytest.mark.parametrize("stage", [False, True])
 @pytest.mark.parametrize("chain", [False, True])
-def test_compiled_tip_and_jacobian_match_numpy_fk(chain):
+def test_compiled_tip_and_jacobian_match_numpy_fk(chain, stage):
+    insertion = (-50.0, 100.0) if stage else None
     if chain:
-        robot = Robot((200.0,) * 3, 4, 20.0, 15.0, model="disk-chain", disk_half_spacing=25.0)
+        robot = Robot((200.0,) * 3, 4, 20.0, 15.0, model="disk-chain", disk_half_spacing=25.0,
+                      insertion=insertion)  # fmt: skip
     else:
-        robot = Robot((250.0, 180.0, 120.0), 6, 20.0, 15.0)
-    problem = Problem(robot, Scene(), PotentialField(), np.zeros(6), [0, 0, 300.0], 0.5)
+        robot = Robot((250.0, 180.0, 120.0), 6, 20.0, 15.0, insertion=insertion)
+    dof = robot.dof
+    problem = Problem(robot, Scene(), PotentialField(), np.zeros(dof), [0, 0, 300.0], 0.5)
     k = robot.disks_per_segment if chain else 1  # the tip-only shortcut of solve_ik
     scratch = np.empty((robot.n_segments * k, 3))
     rng = np.random.default_rng(0)
     h = 1e-5
-    for q in [*rng.uniform(robot.lower, robot.upper, (5, 6)), np.zeros(6)]:
+    units = np.linspace(1.0, 2.0, dof)  # the descent's units: q * units is the configuration
+    for q in [*rng.uniform(robot.lower, robot.upper, (5, dof)), np.zeros(dof)]:
+        u = q / units
         np.testing.assert_allclose(
-            _tip(q, problem.kernel.lengths, k, chain, scratch), tip(robot, q), atol=1e-9
+            _tip(u, units, problem.kernel.lengths, k, chain, scratch), tip(robot, q), atol=1e-9
         )
-        jac = _jacobian(q, problem.kernel.lengths, k, chain, scratch)
-        steps = np.eye(6) * h
-        numeric = (tip(robot, q + steps) - tip(robot, q - steps)).T / (2 * h)
+        jac = _jacobian(u, units, problem.kernel.lengths, k, chain, scratch)
+        steps = np.eye(dof) * h
+        numeric = (tip(robot, q + steps) - tip(robot, q - steps)).T / (2 * h) * units
         np.testing.assert_allclose(jac, numeric, atol=1e-4)
 
 

@@ -38,10 +38,11 @@ STRAIGHT_BELOW = 1e-15
 
 
 def segment_bases(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
-    """Base frame of every segment, shape (..., N, 4, 4): the identity, then ``0T_{i-1}``."""
+    """Base frame of every segment, shape (..., N, 4, 4): the stage's frame (the identity
+    without a stage), then ``0T_{i-1}``."""
     q = robot.check_configuration(q)
     ends = segment_end_frames(robot, q)
-    first = np.broadcast_to(np.eye(4), q.shape[:-1] + (1, 4, 4))
+    first = robot.root_frames(q)[..., None, :, :]
     return np.concatenate([first, ends[..., :-1, :, :]], axis=-3)
 
 
@@ -50,7 +51,7 @@ def piece_distances(robot: Robot, q: ArrayLike, points: ArrayLike) -> NDArray[np
 
     Args:
         robot: the robot (its model says whether the backbone is arcs or links).
-        q: configurations [rad], shape (..., 2N).
+        q: configurations, shape (..., dof).
         points: the points [mm], shape (M, 3).
     """
     q = robot.check_configuration(q)
@@ -72,8 +73,9 @@ def piece_distances(robot: Robot, q: ArrayLike, points: ArrayLike) -> NDArray[np
         assert robot.disk_half_spacing is not None
         joint = ends_lo + robot.disk_half_spacing * lower[..., :3, 2][..., :, None, :]
         return np.minimum(_to_segment(c, ends_lo, joint), _to_segment(c, joint, ends_hi))
-    beta = np.repeat(q[..., 0::2], k, axis=-1)  # (..., N*k)
-    gamma = np.repeat(q[..., 1::2], k, axis=-1)
+    angles = robot.angles(q)
+    beta = np.repeat(angles[..., 0::2], k, axis=-1)  # (..., N*k)
+    gamma = np.repeat(angles[..., 1::2], k, axis=-1)
     arc = np.repeat(robot.arc_lengths(q), k, axis=-1)
     j = np.broadcast_to(np.tile(np.arange(k), robot.n_segments), lead + (robot.n_disks,))
     s_lo, s_hi = (j * arc / k)[..., None], ((j + 1) * arc / k)[..., None]
@@ -104,7 +106,8 @@ def _to_segment(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
 
 
 def backbone_samples(robot: Robot, q: ArrayLike, per_piece: int = 30) -> NDArray[np.float64]:
-    """Points [mm] along the whole backbone, shape (..., N*k*per_piece + 1, 3), base first.
+    """Points [mm] along the segments' backbone, shape (..., N*k*per_piece + 1, 3), the
+    segments' base first (the insertion stage's shaft below it is not sampled).
 
     Computed from the forward kinematics alone (no closed form): arc points are the ends of
     shorter arcs ``T(t beta, gamma, t L)`` from each segment's base; links are sampled
@@ -113,12 +116,11 @@ def backbone_samples(robot: Robot, q: ArrayLike, per_piece: int = 30) -> NDArray
     q = robot.check_configuration(q)
     k = robot.disks_per_segment
     fractions = np.arange(1, k * per_piece + 1) / (k * per_piece)  # (P,)
+    root = robot.root_frames(q)[..., None, :, :]
     if robot.model == "disk-chain":
         assert robot.disk_half_spacing is not None
         frames = disk_frames(robot, q)
-        lower = np.concatenate(
-            [np.broadcast_to(np.eye(4), q.shape[:-1] + (1, 4, 4)), frames[..., :-1, :, :]], -3
-        )
+        lower = np.concatenate([root, frames[..., :-1, :, :]], -3)
         a, b = lower[..., :3, 3], frames[..., :3, 3]
         joint = a + robot.disk_half_spacing * lower[..., :3, 2]
         t = (np.arange(1, per_piece + 1) / per_piece)[:, None]  # (per_piece, 1)
@@ -126,11 +128,12 @@ def backbone_samples(robot: Robot, q: ArrayLike, per_piece: int = 30) -> NDArray
         first = a[..., :, None, :] + np.minimum(two, 1.0) * (joint - a)[..., :, None, :]
         rest = np.maximum(two - 1.0, 0.0) * (b - joint)[..., :, None, :]
         pts = (first + rest).reshape(q.shape[:-1] + (-1, 3))
-        return np.concatenate([np.zeros(q.shape[:-1] + (1, 3)), pts], axis=-2)
+        return np.concatenate([root[..., :3, 3], pts], axis=-2)
     bases = segment_bases(robot, q)  # (..., N, 4, 4)
-    beta, gamma = q[..., 0::2, None], q[..., 1::2, None]
+    angles = robot.angles(q)
+    beta, gamma = angles[..., 0::2, None], angles[..., 1::2, None]
     arc = robot.arc_lengths(q)[..., None]
     local = segment_transform(beta * fractions, gamma, arc * fractions)  # (..., N, P, 4, 4)
     pts = (bases[..., :, None, :, :] @ local)[..., :3, 3]
     pts = pts.reshape(q.shape[:-1] + (-1, 3))
-    return np.concatenate([np.zeros(q.shape[:-1] + (1, 3)), pts], axis=-2)
+    return np.concatenate([root[..., :3, 3], pts], axis=-2)

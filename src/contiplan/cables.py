@@ -52,14 +52,15 @@ def cable_length_changes(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
     """Length change of every cable from the straight robot [mm], shape (..., nN).
 
     Positive when the cable is shortened (pulled): a cable on the inside of a bend shortens.
-    For configurations q [rad] of shape (..., 2N). SPEC §3:
+    For configurations q of shape (..., dof) (the insertion stage moves no cable). SPEC §3:
     ``dl_im = sum_{n<=i} [L_n - k 2 sin(b_n/2k) (L_n(b_n)/b_n - r cos(g_n - psi_im))]``.
     Valid while every bend radius ``L_n / |b_n|`` exceeds r (a tighter bend would take the
     inner cable across the bending axis).
     """
     q = robot.check_configuration(q)
     n, k, r = robot.n_segments, robot.disks_per_segment, robot.cable_radius
-    beta, gamma = q[..., 0::2], q[..., 1::2]  # (..., N)
+    angles = robot.angles(q)
+    beta, gamma = angles[..., 0::2], angles[..., 1::2]  # (..., N)
     x = beta / (2 * k)
     sin_x = np.sin(x)
     small = np.abs(x) < SERIES_BELOW

@@ -158,6 +158,7 @@ def solve_ik(
     first = np.atleast_2d(first)
     lower, upper = problem.lower, problem.upper
     wrap = (upper - lower) >= FULL_TURN
+    wrap[: robot.stage] = False  # the stage's s [mm] is no angle
     # The tip depends only on the segment ends; with the fixed-arc model FK of one disk per
     # segment gives it k times faster (the disk-chain arc length depends on k: keep it).
     chain = problem.kernel.chain
@@ -168,11 +169,22 @@ def solve_ik(
     margin = problem.margin + 0.5 * problem.resolution
 
     reach = robot.total_length
-    distance = float(np.linalg.norm(target))
+    base = np.zeros(3)
+    if robot.stage:  # the nearest base the stage can offer
+        base[2] = min(max(target[2], lower[0]), upper[0])
+    distance = float(np.linalg.norm(target - base))
     if distance > reach + tolerance:
+        where = "the base" if not robot.stage else f"the nearest base (0, 0, {base[2]:g})"
         return _result(problem, target, np.array(problem.start), False, 0, 0, started,
-                       f"goal is {distance:.3f} mm from the base, beyond the robot's reach "
+                       f"goal is {distance:.3f} mm from {where}, beyond the robot's reach "
                        f"of {reach:.3f} mm")  # fmt: skip
+    # The descent works in units where every coordinate moves the tip alike: the stage's s
+    # [mm] divided by the robot's length, so that its trust region and damping match the
+    # angles' (a rad of bend moves the tip by up to that length).
+    scale = np.ones(robot.dof)
+    if robot.stage:
+        scale[0] = reach
+    lower, upper = lower / scale, upper / scale
 
     found: list[tuple[float, NDArray[np.float64]]] = []  # free solutions: (clearance, q)
     best_any: tuple[float, NDArray[np.float64]] | None = None  # (tip error, q)
@@ -182,13 +194,14 @@ def solve_ik(
     reason = ""
     for restarts in range(1, options.restarts + 1):
         if restarts <= len(first):
-            q0 = np.clip(first[restarts - 1], lower, upper)
+            q0 = np.clip(first[restarts - 1] / scale, lower, upper)
         else:
             q0 = rng.uniform(lower, upper)
         q = np.ascontiguousarray(q0, dtype=np.float64).copy()
-        error, used = _descend(q, target, lower, upper, wrap, lengths, k, chain, tolerance,
-                               options.max_iterations, options.damping, options.max_step,
-                               scratch)  # fmt: skip
+        error, used = _descend(q, scale, target, lower, upper, wrap, lengths, k, chain,
+                               tolerance, options.max_iterations, options.damping,
+                               options.max_step, scratch)  # fmt: skip
+        q *= scale
         iterations += used
         if best_any is None or error < best_any[0]:
             best_any = (error, q.copy())
@@ -236,13 +249,15 @@ def twins(problem: Problem, q: ArrayLike) -> NDArray[np.float64]:
     q = problem.robot.check_configuration(q).reshape(-1)
     lower, upper = problem.lower, problem.upper
     out = [q.copy()]
+    stage = problem.robot.stage
     for i in range(problem.robot.n_segments):
+        b, g = stage + 2 * i, stage + 2 * i + 1
         flipped = []
         for p in out:
             twin = p.copy()
-            twin[2 * i] = -p[2 * i]
+            twin[b] = -p[b]
             for turn in (math.pi, -math.pi):
-                twin[2 * i + 1] = p[2 * i + 1] + turn
+                twin[g] = p[g] + turn
                 if np.all(twin >= lower) and np.all(twin <= upper):
                     flipped.append(twin.copy())
                     break
@@ -292,8 +307,10 @@ def _positive(value: object) -> bool:
 
 
 @_jit
-def _tip(q: NDArray, lengths: NDArray, k: int, chain: bool, scratch: NDArray) -> NDArray:
-    disk_centers_into(q, lengths, k, chain, scratch)
+def _tip(q: NDArray, units: NDArray, lengths: NDArray, k: int, chain: bool, scratch: NDArray
+         ) -> NDArray:  # fmt: skip
+    """Tip [mm] of the configuration ``q * units`` (q in the descent's units)."""
+    disk_centers_into(q * units, lengths, k, chain, scratch)
     return scratch[scratch.shape[0] - 1].copy()
 
 
@@ -311,16 +328,17 @@ def _limit(q: NDArray, lower: NDArray, upper: NDArray, wrap: NDArray) -> None:
 
 
 @_jit
-def _jacobian(q: NDArray, lengths: NDArray, k: int, chain: bool, scratch: NDArray) -> NDArray:
-    """d tip / d q [mm/rad], shape (3, 2N), by central differences."""
+def _jacobian(q: NDArray, units: NDArray, lengths: NDArray, k: int, chain: bool,
+              scratch: NDArray) -> NDArray:  # fmt: skip
+    """d tip / d q [mm per unit], shape (3, dof), by central differences."""
     n = q.shape[0]
     jac = np.empty((3, n))
     probe = q.copy()
     for j in range(n):
         probe[j] = q[j] + FD_STEP
-        plus = _tip(probe, lengths, k, chain, scratch)
+        plus = _tip(probe, units, lengths, k, chain, scratch)
         probe[j] = q[j] - FD_STEP
-        minus = _tip(probe, lengths, k, chain, scratch)
+        minus = _tip(probe, units, lengths, k, chain, scratch)
         probe[j] = q[j]
         for a in range(3):
             jac[a, j] = (plus[a] - minus[a]) / (2.0 * FD_STEP)
@@ -364,6 +382,7 @@ def _step(
 @_jit
 def _descend(
     q: NDArray,
+    units: NDArray,
     target: NDArray,
     lower: NDArray,
     upper: NDArray,
@@ -377,20 +396,21 @@ def _descend(
     max_step: float,
     scratch: NDArray,
 ) -> tuple[float, int]:
-    """Levenberg–Marquardt from q (changed in place) towards the target [mm].
+    """Levenberg–Marquardt from q (changed in place; in units of ``scale``, the configuration
+    being ``q * units``) towards the target [mm].
 
     Returns (tip error [mm], iterations). Ends within ``tolerance``, at the iteration limit,
     or when the damping has grown so large that no step lowers the error (a stall).
     """
     _limit(q, lower, upper, wrap)
-    e = target - _tip(q, lengths, k, chain, scratch)
+    e = target - _tip(q, units, lengths, k, chain, scratch)
     error = math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2)
     mu = -1.0
     candidate = np.empty_like(q)
     for iteration in range(max_iterations):
         if error <= tolerance:
             return error, iteration
-        jac = _jacobian(q, lengths, k, chain, scratch)
+        jac = _jacobian(q, units, lengths, k, chain, scratch)
         normal = jac @ jac.T
         scale = (normal[0, 0] + normal[1, 1] + normal[2, 2]) / 3.0 + 1e-12
         if mu < 0.0:
@@ -404,7 +424,7 @@ def _descend(
             for j in range(q.shape[0]):
                 candidate[j] = q[j] + step[j]
             _limit(candidate, lower, upper, wrap)
-            e_new = target - _tip(candidate, lengths, k, chain, scratch)
+            e_new = target - _tip(candidate, units, lengths, k, chain, scratch)
             new_error = math.sqrt(e_new[0] ** 2 + e_new[1] ** 2 + e_new[2] ** 2)
             if new_error < error:
                 q[:] = candidate

@@ -69,26 +69,29 @@ def _arc_length(length: float, beta: float, k: int, chain: bool) -> float:
 
 
 #: Floats per segment in the ``segs`` work array: the base frame's rotation (9, row by
-#: row), cos and sin of gamma, the curvature [1/mm] and the arc length [mm].
-SEG_FIELDS = 13
+#: row), cos and sin of gamma, the curvature [1/mm], the arc length [mm] and the base
+#: point [mm] (3).
+SEG_FIELDS = 16
 
 
 @_jit
 def _forward(q, lengths, k, chain, half, disks, segs, joints, store):
-    """Disk centres of q (2N,) into disks (N*k, 3); with ``store`` also each segment's
+    """Disk centres of q (dof,) into disks (N*k, 3); with ``store`` also each segment's
     record into segs (N, SEG_FIELDS) and, for the disk chain, the joint below every disk
     into joints (N*k, 3).
 
     Constant curvature makes every disk the previous one moved by the same relative
     transform ``T(beta/k, gamma, L/k)``, so each segment costs one set of trigonometric
-    calls and k small matrix products.
+    calls and k small matrix products. A configuration one longer than 2N starts with the
+    insertion stage's s, which lifts the segments' base to ``(0, 0, s)``.
     """
+    stage = q.shape[0] - 2 * lengths.shape[0]
     # the frame's rotation, row by row, and origin
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
-    px, py, pz = 0.0, 0.0, 0.0
+    px, py, pz = 0.0, 0.0, q[0] if stage else 0.0
     row = 0
     for i in range(lengths.shape[0]):
-        beta, gamma = q[2 * i], q[2 * i + 1]
+        beta, gamma = q[stage + 2 * i], q[stage + 2 * i + 1]
         arc = _arc_length(lengths[i], beta, k, chain)
         step = arc / k
         x = beta / k
@@ -98,6 +101,7 @@ def _forward(q, lengths, k, chain, half, disks, segs, joints, store):
             segs[i, 3], segs[i, 4], segs[i, 5] = r10, r11, r12
             segs[i, 6], segs[i, 7], segs[i, 8] = r20, r21, r22
             segs[i, 9], segs[i, 10], segs[i, 11], segs[i, 12] = cg, sg, beta / arc, arc
+            segs[i, 13], segs[i, 14], segs[i, 15] = px, py, pz
         f, h = _quotients(x)
         lx, ly, lz = step * cg * f, step * sg * f, step * h
         sx = math.sin(0.5 * x)
@@ -126,31 +130,30 @@ def _forward(q, lengths, k, chain, half, disks, segs, joints, store):
 
 @_jit
 def disk_centers_into(q: NDArray, lengths: NDArray, k: int, chain: bool, out: NDArray) -> None:
-    """Write the disk centres [mm] of configuration q (2N,) into out (N*k, 3)."""
+    """Write the disk centres [mm] of configuration q (dof,) into out (N*k, 3)."""
     _forward(q, lengths, k, chain, 0.0, out, out, out, False)
 
 
 @_inline
 def frames_into(q, lengths, k, chain, half, work):
-    """FK of q (2N,) into ``work = (disks, segs, joints)`` (see :func:`_forward`)."""
+    """FK of q (dof,) into ``work = (disks, segs, joints)`` (see :func:`_forward`)."""
     disks, segs, joints = work
     _forward(q, lengths, k, chain, half, disks, segs, joints, True)
 
 
 @_jit
-def _segment_base(disks: NDArray, i: int, k: int) -> tuple[float, float, float]:
-    """Base point of segment i: the origin, or the last disk of segment i - 1."""
-    if i == 0:
-        return 0.0, 0.0, 0.0
-    return disks[i * k - 1, 0], disks[i * k - 1, 1], disks[i * k - 1, 2]
+def _segment_base(segs: NDArray, i: int) -> tuple[float, float, float]:
+    """Base point of segment i: the stage's top (the origin without one), or the last disk
+    of segment i - 1."""
+    return segs[i, 13], segs[i, 14], segs[i, 15]
 
 
 @_jit
-def _lower_gap(disks: NDArray, i: int, k: int, reach: NDArray, q: NDArray) -> float:
+def _lower_gap(segs: NDArray, i: int, reach: NDArray, q: NDArray) -> float:
     """A lower bound [mm] on the distance from point q to segment i's body axis: every point
     of it lies within the segment's straight length ``reach[i]`` of the segment's base (an
     arc, or the chain's links, is no longer than that)."""
-    bx, by, bz = _segment_base(disks, i, k)
+    bx, by, bz = _segment_base(segs, i)
     dx, dy, dz = q[0] - bx, q[1] - by, q[2] - bz
     return math.sqrt(dx * dx + dy * dy + dz * dz) - reach[i]
 
@@ -162,9 +165,9 @@ def _distance(disks: NDArray, row: int, c: NDArray) -> float:
 
 
 @_jit
-def _base_distance(disks: NDArray, i: int, k: int, c: NDArray) -> float:
+def _base_distance(segs: NDArray, i: int, c: NDArray) -> float:
     """|segment i's base - c| [mm]."""
-    bx, by, bz = _segment_base(disks, i, k)
+    bx, by, bz = _segment_base(segs, i)
     return math.sqrt((bx - c[0]) ** 2 + (by - c[1]) ** 2 + (bz - c[2]) ** 2)
 
 
@@ -173,7 +176,7 @@ def _arc_local(disks, segs, i, k, c):
     """(u, w, d): point c in segment i's bending plane (u towards the bend, w along the
     base's axis) and its distance d [mm] to the arc's full circle (or line), a lower bound
     on its distance to the arc (see :mod:`contiplan.backbone` for the closed form)."""
-    bx, by, bz = _segment_base(disks, i, k)
+    bx, by, bz = _segment_base(segs, i)
     dx, dy, dz = c[0] - bx, c[1] - by, c[2] - bz
     x0 = segs[i, 0] * dx + segs[i, 3] * dy + segs[i, 6] * dz  # R^T (c - base)
     x1 = segs[i, 1] * dx + segs[i, 4] * dy + segs[i, 7] * dz
@@ -215,10 +218,10 @@ def _link_distance(ax, ay, az, bx, by, bz, c):
 
 
 @_inline
-def _chain_piece(disks, joints, row, i, k, c):
+def _chain_piece(disks, segs, joints, row, i, k, c):
     """Distance [mm] from c to the chain's links of piece ``row`` (disk row-1 to disk row)."""
     if row == i * k:
-        ax, ay, az = _segment_base(disks, i, k)
+        ax, ay, az = _segment_base(segs, i)
     else:
         ax, ay, az = disks[row - 1, 0], disks[row - 1, 1], disks[row - 1, 2]
     jx, jy, jz = joints[row, 0], joints[row, 1], joints[row, 2]
@@ -247,18 +250,18 @@ def segment_clearances_into(
         c = centers[m]
         for i in range(reach.shape[0]):
             best = out[i]
-            if _lower_gap(disks, i, k, reach, c) - limits[m] >= best:
+            if _lower_gap(segs, i, reach, c) - limits[m] >= best:
                 continue
             if body and chain:
                 for row in range(i * k, (i + 1) * k):
-                    best = min(best, _chain_piece(disks, joints, row, i, k, c) - limits[m])
+                    best = min(best, _chain_piece(disks, segs, joints, row, i, k, c) - limits[m])
             elif body:
                 u, w, dist = _arc_local(disks, segs, i, k, c)
                 if dist - limits[m] >= best:
                     continue  # not even the full circle comes closer
                 # on the arc, or else at one of its ends (the distance is unimodal)
                 if _arc_position(segs, i, u, w) < 0.0:
-                    dist = min(_base_distance(disks, i, k, c), _distance(disks, (i + 1) * k - 1, c))
+                    dist = min(_base_distance(segs, i, c), _distance(disks, (i + 1) * k - 1, c))
                 best = min(best, dist - limits[m])
             else:
                 for row in range(i * k, (i + 1) * k):
@@ -272,11 +275,11 @@ def _body_distance(disks, segs, joints, o, k, chain, c):
     if chain:
         best = np.inf
         for row in range(o * k, (o + 1) * k):
-            best = min(best, _chain_piece(disks, joints, row, o, k, c))
+            best = min(best, _chain_piece(disks, segs, joints, row, o, k, c))
         return best
     u, w, dist = _arc_local(disks, segs, o, k, c)
     if _arc_position(segs, o, u, w) < 0.0:
-        return min(_base_distance(disks, o, k, c), _distance(disks, (o + 1) * k - 1, c))
+        return min(_base_distance(segs, o, c), _distance(disks, (o + 1) * k - 1, c))
     return dist
 
 
@@ -389,7 +392,7 @@ def potential_of(
         c = centers[m]
         influence = max(d_0, limits[m])
         for i in range(reach.shape[0]):
-            lower = _lower_gap(disks, i, k, reach, c)
+            lower = _lower_gap(segs, i, reach, c)
             if lower > influence and lower - limits[m] >= clear:
                 continue
             # the body's pieces: where along the arc the nearest point lies (none: -1)
@@ -402,18 +405,18 @@ def potential_of(
                         # no piece repels or collides: only the clearance can change
                         if nearest_d - limits[m] < clear:
                             if _arc_position(segs, i, u_c, w_c) < 0.0:
-                                nearest_d = min(_base_distance(disks, i, k, c),
+                                nearest_d = min(_base_distance(segs, i, c),
                                                 _distance(disks, (i + 1) * k - 1, c))  # fmt: skip
                             clear = min(clear, nearest_d - limits[m])
                         continue
                     nearest_s = _arc_position(segs, i, u_c, w_c)
-                previous = _base_distance(disks, i, k, c)
+                previous = _base_distance(segs, i, c)
             for row in range(i * k, (i + 1) * k):
                 dist = _distance(disks, row, c)
                 if body:
                     here = dist
                     if chain:
-                        dist = _chain_piece(disks, joints, row, i, k, c)
+                        dist = _chain_piece(disks, segs, joints, row, i, k, c)
                     else:
                         j = row - i * k
                         if j * piece <= nearest_s <= (j + 1) * piece:
@@ -486,18 +489,22 @@ def segment_rates_into(
     qa: NDArray, qb: NDArray, lengths: NDArray, chain: bool, half: float, body: bool, out: NDArray
 ) -> None:
     """Per segment i, a bound [mm] on any of its points' displacement along qa -> qb, into
-    out (N,) (as robot.motion_bound, each joint's reach cut at the end of segment i)."""
+    out (N,) (as robot.motion_bound, each joint's reach cut at the end of segment i; the
+    insertion s, when qa starts with it, moves every point by its own change)."""
     n = lengths.shape[0]
+    stage = qa.shape[0] - 2 * n
+    lift = abs(qb[0] - qa[0]) if stage else 0.0
     links = half if chain and body else 0.0  # the chain's joints sit l off the disks
     for i in range(n):
-        total = 0.0
+        total = lift
         reach = 0.0
         for j in range(i, -1, -1):  # joints j <= i move segment i; reach: base j to end i
             reach += lengths[j]
             rate_beta = reach + (0.5 * math.pi * half if chain else 0.0) + links
-            beta_max = max(abs(qa[2 * j]), abs(qb[2 * j]))
-            total += rate_beta * abs(qb[2 * j] - qa[2 * j])
-            total += beta_max * (reach + links) * abs(qb[2 * j + 1] - qa[2 * j + 1])
+            b, g = stage + 2 * j, stage + 2 * j + 1
+            beta_max = max(abs(qa[b]), abs(qb[b]))
+            total += rate_beta * abs(qb[b] - qa[b])
+            total += beta_max * (reach + links) * abs(qb[g] - qa[g])
         out[i] = total
 
 

@@ -25,6 +25,7 @@ from contiplan.kernels import Kernel
 from contiplan.potential import PotentialField
 from contiplan.robot import Robot
 from contiplan.scene import Scene
+from contiplan.stage import shaft_limit
 
 if TYPE_CHECKING:
     from contiplan.scenario import Scenario
@@ -53,7 +54,8 @@ class Problem:
         robot: the robot (its joint limits bound every configuration).
         scene: the obstacles.
         field: the potential field's gains.
-        start: start configuration [rad], shape (2N,).
+        start: start configuration, shape (dof,): [rad], after the insertion s [mm] when the
+            robot has a stage.
         goal: goal position of the tip [mm], shape (3,).
         tolerance: ``r_th`` [mm]: the goal is reached when the tip is within it.
         resolution: spacing [mm] of the certified motion check (see :meth:`motion_is_free`).
@@ -74,6 +76,9 @@ class Problem:
     goal_configuration: NDArray[np.float64] | None = None
     margin: float = 0.0
     kernel: Kernel = dataclasses.field(init=False, repr=False)
+    #: The largest insertion s [mm] whose shaft clears the obstacles (:mod:`contiplan.stage`):
+    #: the stage's upper limit as far as planners are concerned; +inf without a stage.
+    shaft_limit: float = dataclasses.field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         start = self.robot.check_configuration(self.start, "start.angles").reshape(-1).copy()
@@ -96,6 +101,13 @@ class Problem:
         kernel = Kernel.pack(self.robot, self.scene, self.field, goal, self.margin)
         kernel.warm()
         object.__setattr__(self, "kernel", kernel)
+        limit = shaft_limit(self.robot, self.scene, self.margin)
+        object.__setattr__(self, "shaft_limit", limit)
+        upper = self.robot.upper
+        if self.robot.stage:
+            upper[0] = min(upper[0], limit)
+        upper.setflags(write=False)
+        object.__setattr__(self, "_upper", upper)
 
     @classmethod
     def from_scenario(
@@ -121,13 +133,14 @@ class Problem:
 
     @property
     def lower(self) -> NDArray[np.float64]:
-        """Lower joint limits [rad], shape (2N,)."""
+        """Lower joint limits, shape (dof,) (:attr:`Robot.lower`)."""
         return self.robot.lower
 
     @property
     def upper(self) -> NDArray[np.float64]:
-        """Upper joint limits [rad], shape (2N,)."""
-        return self.robot.upper
+        """Upper joint limits, shape (dof,): the robot's, the stage's cut at
+        :attr:`shaft_limit`."""
+        return self._upper  # type: ignore[attr-defined, no-any-return]
 
     def _q(self, q: ArrayLike) -> NDArray[np.float64]:
         return np.ascontiguousarray(self.robot.check_configuration(q), dtype=np.float64)
@@ -208,7 +221,13 @@ class Problem:
         """Every reason found up front why the problem cannot be solved, start first."""
         out: list[tuple[Status, str]] = []
         q = self.start
+        stage = self.robot.stage
         for j, (v, lo, hi) in enumerate(zip(q, self.lower, self.upper, strict=True)):
+            if stage and j == 0 and self.robot.lower[0] <= v <= self.robot.upper[0] and v > hi:
+                out.append((Status.INVALID_START,
+                            f"start insertion s = {v} mm pushes the stage's shaft into an "
+                            f"obstacle (its shaft is free up to s = {hi:g} mm)"))  # fmt: skip
+                break
             if not lo <= v <= hi:
                 out.append((Status.INVALID_START, f"start angle {j} = {v} is outside [{lo}, {hi}]"))
                 break
@@ -222,10 +241,14 @@ class Problem:
                             f"start clears the obstacles by {clear:.3f} mm, not more than the "
                             f"safety margin of {self.margin:g} mm"))  # fmt: skip
         reach = self.robot.total_length
-        distance = float(np.linalg.norm(self.goal))
+        base = np.zeros(3)
+        if stage:  # the nearest base the stage can offer
+            base[2] = min(max(self.goal[2], self.lower[0]), self.upper[0])
+        distance = float(np.linalg.norm(self.goal - base))
         if distance > reach + self.tolerance:
+            where = "the base" if not stage else f"the nearest base (0, 0, {base[2]:g})"
             out.append((Status.INVALID_GOAL,
-                        f"goal is {distance:.3f} mm from the base, beyond the robot's reach "
+                        f"goal is {distance:.3f} mm from {where}, beyond the robot's reach "
                         f"of {reach:.3f} mm"))  # fmt: skip
         inflated = self.kernel.limits
         gaps = np.linalg.norm(self.scene.centers - self.goal, axis=1) - inflated

@@ -1,9 +1,13 @@
 """Geometry and forward kinematics of an N-segment cable-driven continuum robot (SPEC §1-2).
 
 A configuration ``q = [beta_1, gamma_1, ..., beta_N, gamma_N]`` [rad] has shape ``(..., 2N)``;
-every function here is batched over the leading axes. Each segment is a constant-curvature
-arc (paper eq. 4-5, with the typo of entry (2,1) corrected) carrying ``k`` spacer disks at arc
-fractions ``j/k``; the last disk closes the segment.
+every function here is batched over the leading axes. A robot on an insertion stage (SPEC §14)
+has one more coordinate in front, ``q = [s, beta_1, gamma_1, ...]``: the stage pushes the
+segments' base to ``(0, 0, s)`` [mm] along the base's z axis; ``dof`` is then 2N + 1 and
+:meth:`Robot.angles` / :meth:`Robot.insertion_of` split a configuration.
+
+Each segment is a constant-curvature arc (paper eq. 4-5, with the typo of entry (2,1)
+corrected) carrying ``k`` spacer disks at arc fractions ``j/k``; the last disk closes it.
 
 The trigonometry is exact for every bend: ``1 - cos b`` is computed as ``2 sin^2(b/2)`` so no
 precision is lost for small bends, and only for ``|b| < 1e-8`` (where the exact quotient is
@@ -63,6 +67,10 @@ class Robot:
             number is the cables per segment n, and segment i's holes are turned by
             ``(i - 1) 360 / (n N)`` (SPEC §3, §14). Stored in [0, 360), in the given order.
             None (the default) means the paper's four, ``[0, 90, 180, 270]``.
+        insertion: ``(min, max)`` [mm] of a prismatic insertion stage along the base's z
+            axis, in front of the segments (SPEC §14): the configuration then starts with
+            ``s``, and the rigid shaft from ``(0, 0, min)`` to the segments' base
+            ``(0, 0, s)`` is part of the body. None (the default): no stage.
     """
 
     segment_lengths: tuple[float, ...]
@@ -76,6 +84,7 @@ class Robot:
     collision: Collision = "body"
     self_collision: bool = False
     cable_angles: tuple[float, ...] | None = None
+    insertion: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         lengths = _float_tuple("segment_lengths", self.segment_lengths)
@@ -119,6 +128,8 @@ class Robot:
         object.__setattr__(self, "angle_max", hi)
         if self.cable_angles is not None:
             object.__setattr__(self, "cable_angles", _hole_angles(self.cable_angles))
+        if self.insertion is not None:
+            object.__setattr__(self, "insertion", _stage_range(self.insertion))
 
     @property
     def n_segments(self) -> int:
@@ -126,9 +137,29 @@ class Robot:
         return len(self.segment_lengths)
 
     @property
+    def stage(self) -> int:
+        """1 when the robot stands on an insertion stage (``q[0]`` is s), else 0."""
+        return 0 if self.insertion is None else 1
+
+    @property
     def dof(self) -> int:
-        """2N, the length of a configuration."""
-        return 2 * self.n_segments
+        """The length of a configuration: 2N, or 2N + 1 with an insertion stage."""
+        return self.stage + 2 * self.n_segments
+
+    def angles(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The bending angles [rad] of configurations q (..., dof), shape (..., 2N)."""
+        return q[..., self.stage :]
+
+    def insertion_of(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The insertion s [mm] of configurations q (..., dof), shape (...): 0 without a
+        stage."""
+        return q[..., 0] if self.stage else np.zeros(q.shape[:-1])
+
+    def root_frames(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The segments' base frame, shape (..., 4, 4): the identity moved by s along z."""
+        frames = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4)).copy()
+        frames[..., 2, 3] = self.insertion_of(q)
+        return frames
 
     @property
     def n_disks(self) -> int:
@@ -147,13 +178,15 @@ class Robot:
 
     @property
     def lower(self) -> NDArray[np.float64]:
-        """Lower joint limits [rad], shape (2N,)."""
-        return np.asarray(self.angle_min, dtype=float)
+        """Lower joint limits, shape (dof,): the stage's min [mm] first, then [rad]."""
+        stage = () if self.insertion is None else self.insertion[:1]
+        return np.asarray(stage + self.angle_min, dtype=float)  # type: ignore[operator]
 
     @property
     def upper(self) -> NDArray[np.float64]:
-        """Upper joint limits [rad], shape (2N,)."""
-        return np.asarray(self.angle_max, dtype=float)
+        """Upper joint limits, shape (dof,): the stage's max [mm] first, then [rad]."""
+        stage = () if self.insertion is None else self.insertion[1:]
+        return np.asarray(stage + self.angle_max, dtype=float)  # type: ignore[operator]
 
     @property
     def straight_lengths(self) -> NDArray[np.float64]:
@@ -169,24 +202,27 @@ class Robot:
         return float(self.straight_lengths.sum())
 
     def arc_lengths(self, q: ArrayLike) -> NDArray[np.float64]:
-        """Arc length of each segment [mm], shape (..., N), at configurations q (..., 2N).
+        """Arc length of each segment [mm], shape (..., N), at configurations q (..., dof).
 
         Constant in the fixed-arc model; ``beta l / tan(beta/2k)`` in the disk-chain model
         (paper eq. 3), which is ``2 k l`` at ``beta = 0``.
         """
         q = self.check_configuration(q)
-        beta = q[..., 0::2]
+        beta = self.angles(q)[..., 0::2]
         if self.model == "fixed-arc":
             return np.broadcast_to(self.straight_lengths, beta.shape).copy()
         x = beta / (2 * self.disks_per_segment)
         return self.straight_lengths * _x_over_tan(x)
 
     def check_configuration(self, q: ArrayLike, name: str = "angles") -> NDArray[np.float64]:
-        """``q`` as a float array of shape (..., 2N); raises InputError if it is not one."""
+        """``q`` as a float array of shape (..., dof); raises InputError if it is not one."""
         arr = np.asarray(q, dtype=float)
         if arr.ndim == 0 or arr.shape[-1] != self.dof:
+            stage = "the insertion s, then " if self.stage else ""
             raise InputError(
-                name, _short(q), f"needs {self.dof} values (2 per segment, N = {self.n_segments})"
+                name,
+                _short(q),
+                f"needs {self.dof} values ({stage}2 per segment, N = {self.n_segments})",
             )
         return arr
 
@@ -230,9 +266,10 @@ def segment_transform(beta: ArrayLike, gamma: ArrayLike, length: ArrayLike) -> N
 def segment_end_frames(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
     """Frames ``0T_i`` at the end of each segment, shape (..., N, 4, 4) (paper eq. 5)."""
     q = robot.check_configuration(q)
-    local = segment_transform(q[..., 0::2], q[..., 1::2], robot.arc_lengths(q))
+    angles = robot.angles(q)
+    local = segment_transform(angles[..., 0::2], angles[..., 1::2], robot.arc_lengths(q))
     frames = np.empty_like(local)
-    current = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
+    current = robot.root_frames(q)
     for i in range(robot.n_segments):
         current = current @ local[..., i, :, :]
         frames[..., i, :, :] = current
@@ -249,10 +286,11 @@ def disk_frames(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
     k = robot.disks_per_segment
     frac = np.arange(1, k + 1) / k  # (k,)
     lengths = robot.arc_lengths(q)
-    base = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
+    base = robot.root_frames(q)
+    angles = robot.angles(q)
     frames = []
     for i in range(robot.n_segments):
-        beta, gamma = q[..., 2 * i, None], q[..., 2 * i + 1, None]
+        beta, gamma = angles[..., 2 * i, None], angles[..., 2 * i + 1, None]
         local = segment_transform(beta * frac, gamma, lengths[..., i, None] * frac)
         disks = base[..., None, :, :] @ local  # (..., k, 4, 4)
         frames.append(disks)
@@ -261,7 +299,7 @@ def disk_frames(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
 
 
 def disk_centers(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
-    """Disk centres [mm], shape (..., N*k, 3), for configurations q [rad] of shape (..., 2N)."""
+    """Disk centres [mm], shape (..., N*k, 3), for configurations q of shape (..., dof)."""
     return disk_frames(robot, q)[..., :3, 3]
 
 
@@ -272,8 +310,9 @@ def tip(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
 
 def motion_bound(robot: Robot, q_from: ArrayLike, q_to: ArrayLike) -> float:
     """Upper bound [mm] on how far any point of the body's axis moves on the straight
-    joint-space motion from q_from to q_to (both shape (2N,)).
+    joint-space motion from q_from to q_to (both shape (dof,)).
 
+    The insertion s moves every point by exactly its own change (rate 1 mm/mm).
     With ``S_i`` the straight length from the base of segment i to the tip,
     ``|dP/d beta_i| <= S_i`` (plus ``pi l / 2`` for the disk-chain arc length, whose
     derivative is bounded by that) and ``|dP/d gamma_i| <= |beta_i| S_i``: gamma turns the
@@ -292,8 +331,8 @@ def motion_bound(robot: Robot, q_from: ArrayLike, q_to: ArrayLike) -> float:
 
 
 def motion_rates(robot: Robot, q_from: NDArray, q_to: NDArray) -> NDArray[np.float64]:
-    """Per-coordinate displacement rates [mm/rad], shape (..., 2N), of the motions q_from ->
-    q_to (..., 2N), used by :func:`motion_bound`."""
+    """Per-coordinate displacement rates [mm/rad, mm/mm for s], shape (..., dof), of the
+    motions q_from -> q_to (..., dof), used by :func:`motion_bound`."""
     reach = np.cumsum(robot.straight_lengths[::-1])[::-1]  # S_i
     rate_beta = reach.copy()
     rate_gamma = reach.copy()
@@ -303,10 +342,13 @@ def motion_rates(robot: Robot, q_from: NDArray, q_to: NDArray) -> NDArray[np.flo
         if robot.collision == "body":
             rate_beta += robot.disk_half_spacing
             rate_gamma += robot.disk_half_spacing
-    beta_max = np.maximum(np.abs(q_from[..., 0::2]), np.abs(q_to[..., 0::2]))
+    a, b = robot.angles(q_from), robot.angles(q_to)
+    beta_max = np.maximum(np.abs(a[..., 0::2]), np.abs(b[..., 0::2]))
     rates = np.empty(beta_max.shape[:-1] + (robot.dof,))
-    rates[..., 0::2] = rate_beta
-    rates[..., 1::2] = beta_max * rate_gamma
+    rates[..., 0] = 1.0  # the stage's s, overwritten by beta_1 without one
+    bends = robot.angles(rates)
+    bends[..., 0::2] = rate_beta
+    bends[..., 1::2] = beta_max * rate_gamma
     return rates
 
 
@@ -356,6 +398,18 @@ def _hole_angles(values: object) -> tuple[float, ...]:
                     f"is the same hole as cable_angles[{i}] = {items[i]:g} (modulo 360)",
                 )
     return normal
+
+
+def _stage_range(values: object) -> tuple[float, float]:
+    """``insertion`` as (min, max) [mm] with min < max, or InputError."""
+    if isinstance(values, str | bytes) or not hasattr(values, "__iter__"):
+        raise InputError("insertion", values, "must be [min, max] [mm]")
+    items = _float_tuple("insertion", values)
+    if len(items) != 2:
+        raise InputError("insertion", list(items), "needs 2 values: [min, max] [mm]")
+    if not items[0] < items[1]:
+        raise InputError("insertion", list(items), "needs min < max [mm]")
+    return items[0], items[1]
 
 
 def _check_positive(name: str, value: object, allow_zero: bool = False) -> None:

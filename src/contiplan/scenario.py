@@ -222,11 +222,10 @@ class Scenario:
             raise InputError("description", self.description, "must be a string")
 
     def _configuration(self, name: str, values: object) -> tuple[float, ...]:
-        """``values`` as 2N finite angles inside the robot's limits, or InputError."""
+        """``values`` as a configuration (dof finite values) inside the robot's limits, or
+        InputError."""
         q = self.robot.check_configuration(vector(name, values), name)
-        for j, (v, lo, hi) in enumerate(
-            zip(q, self.robot.angle_min, self.robot.angle_max, strict=True)  # type: ignore[arg-type]
-        ):
+        for j, (v, lo, hi) in enumerate(zip(q, self.robot.lower, self.robot.upper, strict=True)):
             if not lo <= v <= hi:
                 raise InputError(f"{name}[{j}]", float(v), f"outside the limits [{lo}, {hi}]")
         return tuple(float(v) for v in q)
@@ -262,6 +261,7 @@ class _RobotTable(_Table):
     collision: Str = "body"
     self_collision: Annotated[bool, Strict()] = False
     cable_angles: list[Num] | None = None  # [deg], segment 1's holes (SPEC §14)
+    insertion: list[Num] | None = None  # [mm], the stage's [min, max] (SPEC §14)
 
 
 class _StartTable(_Table):
@@ -501,6 +501,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         "collision": r.collision,
         **({"self_collision": True} if r.self_collision else {}),
         **({} if r.cable_angles is None else {"cable_angles": list(r.cable_angles)}),
+        **({} if r.insertion is None else {"insertion": list(r.insertion)}),
     }
     if r.disk_half_spacing is not None:
         robot["disk_half_spacing"] = float(r.disk_half_spacing)
@@ -748,6 +749,7 @@ def _build_robot(table: _RobotTable) -> Robot:
         collision=table.collision,  # type: ignore[arg-type]
         self_collision=table.self_collision,
         cable_angles=None if table.cable_angles is None else tuple(table.cable_angles),
+        insertion=None if table.insertion is None else tuple(table.insertion),  # type: ignore[arg-type]
     )
     if chain:
         # The disk-chain kinematics use 2*k*l as the straight length and would silently

@@ -126,11 +126,7 @@ def shape_gap(shapes, x, y, z):
 @_inline
 def arc_point(segs, disks, i, k, s):
     """Point [mm] at arc length s of segment i's arc (fixed-arc model)."""
-    if i == 0:
-        bx, by, bz = 0.0, 0.0, 0.0
-    else:
-        row = i * k - 1
-        bx, by, bz = disks[row, 0], disks[row, 1], disks[row, 2]
+    bx, by, bz = segs[i, 13], segs[i, 14], segs[i, 15]  # the segment's base point
     kappa = segs[i, 11]
     b = kappa * s
     if abs(b) < 1e-8:
@@ -161,10 +157,7 @@ def piece_sample(segs, disks, joints, i, j, k, chain, m, at):
     if chain:
         row = i * k + j
         if row == i * k:
-            if i == 0:
-                ax, ay, az = 0.0, 0.0, 0.0
-            else:
-                ax, ay, az = disks[i * k - 1, 0], disks[i * k - 1, 1], disks[i * k - 1, 2]
+            ax, ay, az = segs[i, 13], segs[i, 14], segs[i, 15]  # the segment's base point
         else:
             ax, ay, az = disks[row - 1, 0], disks[row - 1, 1], disks[row - 1, 2]
         jx, jy, jz = joints[row, 0], joints[row, 1], joints[row, 2]

@@ -306,6 +306,11 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, work)
     lower, upper = bounds
     dof = q.shape[0]
     b = _unit(rng, dof)
+    lengths = model[0]
+    if dof > 2 * lengths.shape[0]:
+        # the stage's s [mm]: a mm of it moves the body as far as a rad of bend moves the tip
+        # of a robot of length L by at most L, so it steps L times further
+        b[0] *= lengths.sum()
     left, right, trial = np.empty(dof), np.empty(dof), np.empty(dof)
     raw_left, gap_left = _antenna(q, lam, b, aim, params, bounds, model, origin, work, left)
     raw_right, gap_right = _antenna(q, -lam, b, aim, params, bounds, model, origin, work,
