@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from contiplan.backbone import backbone_samples
 from contiplan.robot import Robot, disk_centers
 from contiplan.scene import Scene
+from contiplan.stage import shaft_points
 
 #: Largest joint step [rad] between two re-checked configurations.
 JOINT_STEP = 0.002
@@ -26,11 +27,14 @@ JOINT_STEP = 0.002
 PER_PIECE = 8
 #: Configurations per vectorised chunk (bounds the memory of a long trajectory).
 CHUNK = 1000
+#: Spacing [mm] of the samples along an insertion stage's shaft.
+SHAFT_SPACING = 1.0
 
 
 def sampled_clearance(robot: Robot, scene: Scene, q: ArrayLike) -> NDArray[np.float64]:
-    """Clearance [mm], shape (n,), of configurations q (n, 2N) from sampled points: the disk
-    centres (``collision = "disks"``) or points along the whole backbone (``"body"``)."""
+    """Clearance [mm], shape (n,), of configurations q (n, dof) from sampled points: the disk
+    centres (``collision = "disks"``) or points along the whole backbone (``"body"``), and
+    an insertion stage's shaft."""
     q = np.atleast_2d(robot.check_configuration(q))
     out = np.full(len(q), np.inf)
     if not (scene.obstacles or scene.shapes or robot.self_collision):
@@ -41,15 +45,37 @@ def sampled_clearance(robot: Robot, scene: Scene, q: ArrayLike) -> NDArray[np.fl
             points = disk_centers(robot, part)
         else:
             points = backbone_samples(robot, part, PER_PIECE)
-        gaps = np.linalg.norm(points[:, :, None, :] - scene.centers, axis=-1) - scene.radii
-        lowest = gaps.min(axis=(1, 2)) if scene.obstacles else np.full(len(part), np.inf)
-        for shape in scene.shapes:
-            flat = shape.lower_distance(points.reshape(-1, 3)).reshape(points.shape[:2])
-            lowest = np.minimum(lowest, flat.min(axis=1))
+        lowest = _gaps(scene, points).min(axis=1)
         if robot.self_collision:
             lowest = np.minimum(lowest, _self_gaps(robot, points) - robot.body_radius)
         out[start : start + CHUNK] = lowest - robot.body_radius
+    if robot.stage:
+        for i, s in enumerate(robot.insertion_of(q)):
+            shaft = shaft_points(robot, float(s), SHAFT_SPACING)
+            if len(shaft):
+                out[i] = min(out[i], float(_gaps(scene, shaft[None])[0].min()) - robot.body_radius)
     return out
+
+
+def _gaps(scene: Scene, points: NDArray) -> NDArray:
+    """Distance [mm] from points (n, P, 3) to the nearest obstacle surface, shape (n, P)."""
+    lowest = np.full(points.shape[:2], np.inf)
+    if scene.obstacles:
+        gaps = np.linalg.norm(points[:, :, None, :] - scene.centers, axis=-1) - scene.radii
+        lowest = gaps.min(axis=2)
+    for shape in scene.shapes:
+        flat = shape.lower_distance(points.reshape(-1, 3)).reshape(points.shape[:2])
+        lowest = np.minimum(lowest, flat)
+    return lowest
+
+
+def joint_units(robot: Robot) -> NDArray[np.float64]:
+    """Per coordinate, what one unit of it counts as in rad when motions are cut into
+    steps, shape (dof,): 1 for the angles, 1/L [1/mm] for the stage's s (a mm of s moves
+    the body no more than a rad of bend moves a robot of length L's tip, 1/L of it)."""
+    units = np.ones(robot.dof)
+    units[: robot.stage] = 1.0 / robot.total_length
+    return units
 
 
 def _self_gaps(robot: Robot, points: NDArray) -> NDArray:
@@ -68,34 +94,42 @@ def _self_gaps(robot: Robot, points: NDArray) -> NDArray:
     return best
 
 
-def dense_path(path: ArrayLike, step: float = JOINT_STEP) -> NDArray[np.float64]:
-    """A waypoint path (n, 2N) with its straight edges cut so no joint moves more than
-    ``step`` [rad] between consecutive configurations."""
+def dense_path(
+    path: ArrayLike, step: float = JOINT_STEP, units: ArrayLike = 1.0
+) -> NDArray[np.float64]:
+    """A waypoint path (n, dof) with its straight edges cut so no joint moves more than
+    ``step`` [rad] between consecutive configurations (``units``, see :func:`joint_units`,
+    turns a stage's mm into rad)."""
     path = np.atleast_2d(np.asarray(path, dtype=float))
+    scale = np.asarray(units, dtype=float)
     pieces = []
     for a, b in zip(path[:-1], path[1:], strict=True):
-        count = max(1, math.ceil(float(np.abs(b - a).max()) / step))
+        count = max(1, math.ceil(float((np.abs(b - a) * scale).max()) / step))
         pieces.append(a + np.linspace(0.0, 1.0, count + 1)[:-1, None] * (b - a))
     pieces.append(path[-1:])
     return np.concatenate(pieces)
 
 
-def dense_times(trajectory, step: float = JOINT_STEP) -> NDArray[np.float64]:
+def dense_times(
+    trajectory, step: float = JOINT_STEP, units: ArrayLike = 1.0
+) -> NDArray[np.float64]:
     """Times [s] along a trajectory (anything with ``times``, ``velocity`` and ``duration``)
-    so that no joint moves more than about ``step`` [rad] between them."""
-    speed = float(np.abs(trajectory.velocity(trajectory.times(400))).max())
+    so that no joint moves more than about ``step`` [rad] between them (``units`` as for
+    :func:`dense_path`)."""
+    scale = np.asarray(units, dtype=float)
+    speed = float((np.abs(trajectory.velocity(trajectory.times(400))) * scale).max())
     count = max(2, math.ceil(1.25 * speed * trajectory.duration / step) + 1)
     return trajectory.times(count)
 
 
 def path_clearance(robot: Robot, scene: Scene, path: ArrayLike) -> float:
     """Lowest sampled clearance [mm] along a waypoint path's straight edges."""
-    return float(sampled_clearance(robot, scene, dense_path(path)).min())
+    return float(sampled_clearance(robot, scene, dense_path(path, units=joint_units(robot))).min())
 
 
 def trajectory_clearance(robot: Robot, scene: Scene, trajectory) -> float:
     """Lowest sampled clearance [mm] along a timed trajectory."""
-    q = trajectory.angles(dense_times(trajectory))
+    q = trajectory.angles(dense_times(trajectory, units=joint_units(robot)))
     return float(sampled_clearance(robot, scene, q).min())
 
 

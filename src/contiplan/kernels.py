@@ -645,6 +645,9 @@ def _first_failing_chord_py(qs, extras, resolution, lengths, k, chain, half, cen
 #: Sampling step [mm] of the body axis against shapes other than spheres (and against the
 #: robot's own segments): every point of the axis is within half of it of a sample.
 SHAPE_STEP = 5.0
+#: The step [mm] in a scene with a tube: a lumen leaves the body a few mm of play, of which
+#: the sampling would otherwise take up to half of SHAPE_STEP.
+TUBE_STEP = 1.0
 
 
 def pack_shapes(scene: Scene, robot: Robot, margin: float = 0.0) -> tuple:
@@ -686,7 +689,8 @@ def pack_shapes(scene: Scene, robot: Robot, margin: float = 0.0) -> tuple:
     return (np.asarray(kinds, dtype=np.int64),
             np.asarray(params, dtype=np.float64).reshape(-1, PARAMS),
             np.asarray(meta, dtype=np.float64).reshape(-1, 9),
-            np.asarray(starts, dtype=np.int64), values, SHAPE_STEP, self_limit, limit,
+            np.asarray(starts, dtype=np.int64), values,
+            TUBE_STEP if polylines else SHAPE_STEP, self_limit, limit,
             np.ascontiguousarray(np.concatenate(polylines) if polylines
                                  else np.zeros((1, 3))))  # fmt: skip
 

@@ -98,7 +98,8 @@ def plan_scenario(
     problem = Problem.from_scenario(scenario, margin=margin)
     result = spec.plan(problem, options, np.random.default_rng(seed))
     started = time.perf_counter()
-    trajectory, clear = smooth_verified(problem, result.waypoints, max_speed=MAX_JOINT_SPEED)
+    trajectory, clear = smooth_verified(problem, result.waypoints, max_speed=MAX_JOINT_SPEED,
+                                        shortcut_first=spec.shortcut)  # fmt: skip
     smoothing = time.perf_counter() - started
     return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear,
                        smoothing)  # fmt: skip

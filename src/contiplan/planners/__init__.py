@@ -4,7 +4,7 @@ rng) -> PlanResult``."""
 from __future__ import annotations
 
 from contiplan.errors import InputError
-from contiplan.planners import apf_traverse, bas_apf, ompl_adapter, rrt_connect
+from contiplan.planners import apf_traverse, bas_apf, follow_the_leader, ompl_adapter, rrt_connect
 from contiplan.planners.base import PlannerSpec
 
 PLANNERS: dict[str, PlannerSpec] = {
@@ -36,6 +36,13 @@ PLANNERS: dict[str, PlannerSpec] = {
             "RRT-Connect to the goal configuration (goal.angles): sampling peer",
             rrt_connect.RrtConnectOptions,
             rrt_connect.plan,
+        ),
+        PlannerSpec(
+            "follow-the-leader",
+            "insertion and bending together, the body on the tip's trace (SPEC §14)",
+            follow_the_leader.FollowOptions,
+            follow_the_leader.plan,
+            shortcut=False,
         ),
         # OMPL's planners (optional package, imported when they run): goal from contiplan's
         # IK, contiplan's certified motion check

@@ -32,6 +32,9 @@ class PlannerSpec:
             (``bas-apf-paper`` is BAS-APF with ``mode="paper"``).
         warm: ``warm(problem)`` loads the planner's compiled code before a clock starts;
             None when its first run does that itself.
+        shortcut: whether the pipeline may shortcut the planner's path before smoothing;
+            False when the path itself is the point (a follow-the-leader deployment, whose
+            body must follow the tip's trace between the waypoints too).
     """
 
     name: str
@@ -40,6 +43,7 @@ class PlannerSpec:
     plan: PlanFunction
     defaults: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     warm: Callable[[Problem], None] | None = None
+    shortcut: bool = True
 
     def make_options(self, *layers: Mapping[str, Any]) -> Any:
         """Options from the defaults overridden by each mapping in turn (file, then CLI).
