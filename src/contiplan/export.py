@@ -27,7 +27,12 @@ is turned into a command trajectory in three steps:
 
 Files: CSV (a ``# `` comment line with units, rate and the scaling factor, then a header row,
 then one row per command) or JSON (one object with named column arrays); see
-``docs/protocol.md``. Numbers are written in the shortest form that reads back exactly.
+``docs/protocol.md``. A robot on an insertion stage (SPEC §14) gets the stage's position as
+one more column, ``insertion_mm`` (JSON: an array of that name), and its range and peak
+speed in the metadata; the cable lengths do not depend on it, and the time scaling is by the
+cable limits alone. A robot whose holes are not the paper's four (``cable_angles``) gets
+``cable_angles_deg`` in the metadata. Files of other robots are as they always were.
+Numbers are written in the shortest form that reads back exactly.
 Files are written atomically: a temporary file beside the target, renamed over it.
 """
 
@@ -51,6 +56,8 @@ from contiplan.trajectory import Trajectory
 #: Format name and version written into JSON command files.
 FORMAT_NAME = "contiplan-cable-commands"
 FORMAT_VERSION = 1
+#: The paper's hole angles [deg]; other layouts are named in the file's metadata.
+DEFAULT_HOLES_DEG = (0.0, 90.0, 180.0, 270.0)
 #: Finite-difference step [rad] of the directional first derivative of the cable lengths.
 FIRST_STEP = 1e-5
 #: Finite-difference step [rad] of the directional second derivative (larger: it divides by h^2).
@@ -61,6 +68,8 @@ SAMPLES_PER_KNOT = 64
 MAX_ROUNDS = 20
 #: Relative tolerance of the verification (floating-point noise of the differences).
 TOLERANCE = 1e-9
+#: Name of the insertion stage's column (CSV) and array (JSON) [mm], only with a stage.
+INSERTION_COLUMN = "insertion_mm"
 #: Highest control rate accepted [Hz]; beyond it the grid gets unreasonably large.
 MAX_RATE_HZ = 100_000.0
 #: Most command rows an export may have (a guard against a rate/limit typo).
@@ -96,7 +105,9 @@ class CommandTrajectory:
         time_scale: the slow-down s >= 1: command time t is plan time ``t / s``.
         source_duration_s: duration of the plan's trajectory T [s]; the commands last s T.
         t: command times [s], shape (n,), ``j / rate_hz``.
-        angles: the plan's configurations at those times [rad], shape (n, 2N).
+        angles: the plan's configurations at those times, shape (n, dof): the 2N attitude
+            angles [rad], after the insertion s [mm] when the robot has a stage (see
+            :attr:`insertion_mm` and :attr:`attitude`).
         changes: cable length changes [mm], shape (n, nN), SPEC §3 order (segment-major,
             positive = shortened).
         lengths: absolute cable lengths [mm], shape (n, nN): straight length minus change.
@@ -110,6 +121,10 @@ class CommandTrajectory:
             physics model predicts for them.
         cable_angles: the robot's ``cable_angles`` [deg] (segment 1's holes, SPEC §14); None
             means the paper's four.
+        insertion: the robot's insertion stage range ``(min, max)`` [mm] (SPEC §14), or None
+            without a stage.
+        peak_insertion_speed: the fastest the stage moves in the scaled motion [mm/s]
+            (analytic, dense), or None without a stage.
     """
 
     rate_hz: float
@@ -126,6 +141,23 @@ class CommandTrajectory:
     compensated: bool = False
     predicted_max_error_mm: float | None = None
     cable_angles: tuple[float, ...] | None = None
+    insertion: tuple[float, float] | None = None
+    peak_insertion_speed: float | None = None
+
+    @property
+    def stage(self) -> int:
+        """1 when the robot stands on an insertion stage (``angles[:, 0]`` is s), else 0."""
+        return 0 if self.insertion is None else 1
+
+    @property
+    def insertion_mm(self) -> NDArray[np.float64] | None:
+        """The stage's position s [mm] at each command, shape (n,), or None without a stage."""
+        return self.angles[:, 0] if self.stage else None
+
+    @property
+    def attitude(self) -> NDArray[np.float64]:
+        """The attitude angles [rad] at each command, shape (n, 2N) (no s)."""
+        return self.angles[:, self.stage :]
 
     @property
     def duration(self) -> float:
@@ -172,18 +204,30 @@ def cable_rates(
     """Cable speeds [mm/s] and accelerations [mm/s^2] of the plan at plan times tau [s].
 
     ``dl/dtau = J q'`` and ``d2l/dtau2 = J q'' + q'^T H q'`` (chain rule), each directional
-    term a central difference of :func:`cable_length_changes` along ``q'`` or ``q''``.
+    term a central difference of :func:`cable_length_changes` along ``q'`` or ``q''``. The
+    cable lengths do not depend on an insertion stage's s, so the directions leave it out
+    (and the steps stay in rad).
 
     Returns:
         Two arrays of shape (n, nN) for tau of shape (n,).
     """
     tau = np.atleast_1d(np.asarray(tau, dtype=float))
     q = trajectory.angles(tau)
-    qd = trajectory.velocity(tau)
-    qdd = trajectory.acceleration(tau)
+    qd = _bends_only(robot, trajectory.velocity(tau))
+    qdd = _bends_only(robot, trajectory.acceleration(tau))
     speed = _directional(robot, q, qd)
     accel = _directional(robot, q, qdd) + _second_directional(robot, q, qd)
     return speed, accel
+
+
+def _bends_only(robot: Robot, d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Joint-space directions d (..., dof) without their insertion part (J's column for s
+    is zero): as they are without a stage."""
+    if not robot.stage:
+        return d
+    d = d.copy()
+    d[..., : robot.stage] = 0.0
+    return d
 
 
 def _unit(d: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -260,6 +304,10 @@ def command_trajectory(
         raise InputError("limits", limits, "could not be met by time scaling (check the values)")
     peak_speed = max(np.abs(speed).max(), np.abs(grid_speed).max()) / scale
     peak_accel = max(np.abs(accel).max(), np.abs(grid_accel).max()) / scale**2
+    stage_speed = None
+    if robot.stage:
+        stage_rate = trajectory.velocity(np.concatenate([dense, tau]))[:, 0]
+        stage_speed = float(np.abs(stage_rate).max()) / scale
     return CommandTrajectory(
         rate_hz=float(rate_hz),
         time_scale=float(scale),
@@ -273,6 +321,8 @@ def command_trajectory(
         peak_accel=float(peak_accel),
         name=name,
         cable_angles=robot.cable_angles,
+        insertion=robot.insertion,
+        peak_insertion_speed=stage_speed,
     )
 
 
@@ -352,16 +402,22 @@ def commands_from_plan(
 
 
 def column_names(
-    n_segments: int, with_lengths: bool = True, cables_per_segment: int = DEFAULT_CABLES
+    n_segments: int,
+    with_lengths: bool = True,
+    cables_per_segment: int = DEFAULT_CABLES,
+    stage: int = 0,
 ) -> list[str]:
     """CSV column names, each ending in its unit (the convention of every contiplan CSV):
     ``t_s``, ``dl_<segment>_<cable>_mm`` (nN, cable 1..n), ``len_<segment>_<cable>_mm`` (nN,
-    when ``with_lengths``), then ``beta_<i>_rad``, ``gamma_<i>_rad`` (2N)."""
+    when ``with_lengths``), ``insertion_mm`` (only when ``stage``: the insertion stage's s),
+    then ``beta_<i>_rad``, ``gamma_<i>_rad`` (2N)."""
     per = cables_per_segment
     cables = [f"{i}_{m}" for i in range(1, n_segments + 1) for m in range(1, per + 1)]
     names = ["t_s", *(f"dl_{c}_mm" for c in cables)]
     if with_lengths:
         names += [f"len_{c}_mm" for c in cables]
+    if stage:
+        names.append(INSERTION_COLUMN)
     for i in range(1, n_segments + 1):
         names += [f"beta_{i}_rad", f"gamma_{i}_rad"]
     return names
@@ -372,14 +428,17 @@ def rows(commands: CommandTrajectory, with_lengths: bool = True) -> NDArray[np.f
     parts = [commands.t[:, None], commands.changes]
     if with_lengths:
         parts.append(commands.lengths)
-    parts.append(commands.angles)
+    parts.append(commands.angles)  # s (with a stage), then the angles: the columns' order
     return np.hstack(parts)
 
 
 def header(commands: CommandTrajectory) -> dict[str, Any]:
-    """The metadata of a command file: rate, scaling, limits, peaks, units."""
+    """The metadata of a command file: rate, scaling, limits, peaks, units; with an
+    insertion stage also ``insertion_min_mm``, ``insertion_max_mm`` and
+    ``peak_insertion_speed_mm_s``, and for holes other than the paper's four
+    ``cable_angles_deg`` (segment 1's, SPEC §14). Without either, the keys are as always."""
     limits = commands.limits
-    return {
+    out: dict[str, Any] = {
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
         "scenario": commands.name,
@@ -395,6 +454,14 @@ def header(commands: CommandTrajectory) -> dict[str, Any]:
         "compensated": commands.compensated,
         "predicted_max_tip_error_mm": commands.predicted_max_error_mm,
     }
+    holes = commands.cable_angles
+    if holes is not None and tuple(float(h) for h in holes) != DEFAULT_HOLES_DEG:
+        out["cable_angles_deg"] = [float(h) for h in holes]
+    if commands.insertion is not None:
+        out["insertion_min_mm"] = float(commands.insertion[0])
+        out["insertion_max_mm"] = float(commands.insertion[1])
+        out["peak_insertion_speed_mm_s"] = commands.peak_insertion_speed
+    return out
 
 
 def _num(value: float) -> str:
@@ -405,8 +472,9 @@ def _num(value: float) -> str:
 def to_csv(commands: CommandTrajectory, with_lengths: bool = True) -> str:
     """The commands as CSV text: a ``# `` comment line, a header row, one row per command.
 
-    The comment gives the units (t [s], dl_* and len_* [mm], beta_*/gamma_* [rad]), the rate,
-    the time scale and the limits as ``key=value`` pairs.
+    The comment gives the units (t [s], dl_* and len_* [mm], insertion_mm [mm] with a stage,
+    beta_*/gamma_* [rad]), the rate, the time scale and the limits as ``key=value`` pairs
+    (a list, such as ``cable_angles_deg``, comma-separated).
     """
     meta = header(commands)
     pairs = " ".join(f"{k}={_meta(v)}" for k, v in meta.items() if k not in ("format",))
@@ -414,9 +482,12 @@ def to_csv(commands: CommandTrajectory, with_lengths: bool = True) -> str:
         "units in the column names: t_s time; dl_<segment>_<cable>_mm cable length change "
         "(+ = shortened, SPEC 3 order)"
         + ("; len_<segment>_<cable>_mm absolute cable length" if with_lengths else "")
+        + (f"; {INSERTION_COLUMN} insertion stage position s" if commands.stage else "")
         + "; beta_<i>_rad, gamma_<i>_rad attitude angles"
     )
-    names = column_names(commands.n_segments, with_lengths, commands.cables_per_segment)
+    names = column_names(
+        commands.n_segments, with_lengths, commands.cables_per_segment, commands.stage
+    )
     lines = [f"# {FORMAT_NAME} {pairs}; {units}", ",".join(names)]
     table = rows(commands, with_lengths)
     lines += [",".join(_num(v) for v in row) for row in table]
@@ -428,13 +499,16 @@ def _meta(value: object) -> str:
         return "none"
     if isinstance(value, float):
         return _num(value)
+    if isinstance(value, list | tuple):
+        return ",".join(_num(v) for v in value)
     return str(value).replace(" ", "_") or "-"
 
 
 def to_json(commands: CommandTrajectory, with_lengths: bool = True) -> dict[str, Any]:
     """The commands as one JSON object: :func:`header`'s keys, ``units``, ``cables`` and the
     column arrays ``t`` (n), ``cable_length_changes`` (n x nN), ``cable_lengths`` (n x nN,
-    when ``with_lengths``) and ``angles`` (n x 2N)."""
+    when ``with_lengths``), ``insertion_mm`` (n, only with an insertion stage) and
+    ``angles`` (n x 2N, the attitude angles [rad] alone, as the CSV's beta/gamma columns)."""
     per = commands.cables_per_segment
     psi = cable_angles(commands.n_segments, commands.cable_angles)
     out: dict[str, Any] = header(commands)
@@ -445,6 +519,8 @@ def to_json(commands: CommandTrajectory, with_lengths: bool = True) -> dict[str,
         "angles": "rad",
         "rate_hz": "Hz",
     }
+    if commands.stage:
+        out["units"][INSERTION_COLUMN] = "mm"
     out["cables"] = [
         {"segment": j // per + 1, "cable": j % per + 1, "psi_rad": float(psi[j])}
         for j in range(len(psi))
@@ -453,7 +529,10 @@ def to_json(commands: CommandTrajectory, with_lengths: bool = True) -> dict[str,
     out["cable_length_changes"] = commands.changes.tolist()
     if with_lengths:
         out["cable_lengths"] = commands.lengths.tolist()
-    out["angles"] = commands.angles.tolist()
+    insertion = commands.insertion_mm
+    if insertion is not None:
+        out[INSERTION_COLUMN] = insertion.tolist()
+    out["angles"] = commands.attitude.tolist()
     return out
 
 

@@ -27,6 +27,7 @@ from contiplan.trajectory import (
     dedupe,
     fit_blend,
     fit_spline,
+    joint_units,
     rebuild,
     still,
 )
@@ -42,7 +43,7 @@ SHORTCUT_BUFFER = 0.0
 def shortcut(
     problem: Problem, path: ArrayLike, buffer: float = SHORTCUT_BUFFER
 ) -> NDArray[np.float64]:
-    """The path (n, 2N) with every waypoint a certified straight motion can skip removed.
+    """The path (n, dof) with every waypoint a certified straight motion can skip removed.
 
     Greedy: from each kept waypoint, jump to the farthest later one found by doubling the
     jump until the motion check fails (O(n log n) checks). Endpoints are kept. A jump over
@@ -73,12 +74,15 @@ def smooth(
     max_speed: float = 0.2,
     shortcut_first: bool = True,
 ) -> Trajectory:
-    """A smooth trajectory through the path (n, 2N) [rad], verified collision-free.
+    """A smooth trajectory through the path (n, dof), verified collision-free.
 
     Args:
         problem: gives the obstacles and the motion-check resolution.
         path: a path whose straight edges are certified free (a planner's waypoints).
-        max_speed: the fastest any joint moves [rad/s]; sets the duration.
+        max_speed: the fastest any joint moves [rad/s]; sets the duration. An insertion
+            stage's s counts in units of the robot's length
+            (:func:`~contiplan.trajectory.joint_units`): it moves at up to
+            ``max_speed * total_length`` [mm/s].
         shortcut_first: drop skippable waypoints before fitting.
     """
     return smooth_verified(problem, path, max_speed, shortcut_first)[0]
@@ -99,16 +103,17 @@ def smooth_verified(
         motionless = still(original[0])
         return motionless, first_collision(problem, motionless) is None
     certified = shortcut(problem, original) if shortcut_first else original
+    units = joint_units(problem.robot)
     points = certified
     for _ in range(MAX_REFITS):
-        trajectory = fit_spline(points, max_speed)
+        trajectory = fit_spline(points, max_speed, units)
         bad = first_collision(problem, trajectory)
         if bad is None:
             return trajectory, True
         points = _densify(points, trajectory, bad)
     # Blends through the certified waypoints move along exactly the edges that were
     # certified (by the planner or the shortcut), so their check repeats those and passes.
-    blend = fit_blend(certified, max_speed)
+    blend = fit_blend(certified, max_speed, units)
     return blend, first_collision(problem, blend) is None
 
 
@@ -142,7 +147,7 @@ def first_collision(
     peak = np.maximum(np.maximum(acc_ends[:-1], acc_ends[1:]), acc_mid) * 1.5
     # never trust the estimate below what the midpoint shows
     seen = 2.0 * np.abs(mid - 0.5 * (q[:-1] + q[1:]))
-    stray = np.maximum(h * h / 8.0 * peak, seen)  # (n - 1, 2N)
+    stray = np.maximum(h * h / 8.0 * peak, seen)  # (n - 1, dof)
     extras = np.sum(motion_rates(problem.robot, q[:-1], q[1:]) * stray, axis=1)
     bad = problem.kernel.first_failing_chord(q, extras, problem.resolution)
     return None if bad < 0 else float(t[bad])
@@ -225,7 +230,7 @@ def track(
 
     Args:
         problem: the scene; its goal is the line's first point x_0 [mm].
-        q_start: a configuration whose tip is near x_0 [rad], shape (2N,).
+        q_start: a configuration whose tip is near x_0, shape (dof,).
         direction: unit vector of the line, shape (3,).
         step: distance [mm] per reference step; steps: number of steps;
         step_time: time [s] per reference step.

@@ -129,8 +129,9 @@ def export(
     s = max(1, v_peak/v_max, sqrt(a_peak/a_max)) from the analytic cable speeds and
     accelerations (dl/dt = (dl/dq) q', d2l/dt2 = (dl/dq) q'' + q'^T (d2l/dq2) q'), rounded
     up to whole control periods and verified on the resampled grid; it starts and ends at
-    rest. Columns: t [s], the 4N cable length changes [mm] (SPEC §3 order), the absolute
-    lengths [mm], the attitude angles [rad]. See docs/protocol.md.
+    rest. Columns: t [s], the nN cable length changes [mm] (SPEC §3 order), the absolute
+    lengths [mm], the insertion stage's position insertion_mm [mm] (only for a robot on
+    one), the attitude angles [rad]. See docs/protocol.md.
     """
     from contiplan.export import commands_from_plan, render
 
@@ -187,7 +188,9 @@ def export(
               help="Longest wait for READY and each ACK [s]; then it stops.")  # fmt: skip
 @click.option("--format", "template", default=None, metavar="TEMPLATE",
               help="Command line template with {seq}, {t}, {values}, {values_csv}, {n}, "
-                   "{v0}..; default 'CMD {seq} {t:.6f} {values}'.")  # fmt: skip
+                   "{v0}.. (and {s}, {insertion} for a robot on an insertion stage); "
+                   "default 'CMD {seq} {t:.6f} {values}', with a stage "
+                   "'CMD {seq} {t:.6f} {values} {insertion}'.")  # fmt: skip
 @click.option("--values", "kind", type=click.Choice(["changes", "lengths"]), default="changes",
               show_default=True, help="Send length changes or absolute lengths [mm].")  # fmt: skip
 @cable_limit_options
@@ -212,34 +215,35 @@ def stream(
 ) -> None:
     """Stream PLAN.json's cable commands to a controller over a serial port.
 
-    Protocol (docs/protocol.md): HELLO -> READY, then per tick `CMD seq t v1 .. v4N` ->
-    `ACK seq`, then END -> DONE. A missing ACK within --timeout, an ERR reply or a closed
+    Protocol (docs/protocol.md): HELLO -> READY, then per tick `CMD seq t v1 .. vnN` ->
+    `ACK seq` (a robot on an insertion stage: `STAGE 1` in HELLO and its s [mm] after the
+    cable values), then END -> DONE. A missing ACK within --timeout, an ERR reply or a closed
     port stops the stream: no further command is sent, STOP is sent when the port still
     works, and the message names the last acknowledged command (exit status 3). A port
     that cannot be opened is exit status 2.
     """
     from contiplan.export import commands_from_plan
     from contiplan.stream import (
-        DEFAULT_TEMPLATE,
         LineChannel,
         Streamer,
         check_template,
         command_lines,
+        default_template,
         greeting,
     )
 
-    template = DEFAULT_TEMPLATE if template is None else template
     _positive("--timeout", timeout, "s")
     _check_baud(baud)  # even for --dry-run: a bad value is bad whatever else is asked
     if port is None and not dry_run:
         raise InputError("--port", None, "is required (or use --dry-run)")
     limits = cable_limits(max_cable_speed, max_cable_accel)
     commands = commands_from_plan(plan, _rate(rate), limits, allow_failed)
-    check_template(template, commands.n_cables, "--format")
+    template = default_template(commands.stage) if template is None else template
+    check_template(template, commands.n_cables, "--format", commands.stage)
     values = commands.changes if kind == "changes" else commands.lengths
-    lines = command_lines(commands.t, values, template)
+    lines = command_lines(commands.t, values, template, commands.insertion_mm)
     hello = greeting(commands.n_cables, commands.rate_hz, len(lines), kind,
-                     commands.cables_per_segment)  # fmt: skip
+                     commands.cables_per_segment, commands.stage)  # fmt: skip
     if dry_run:
         click.echo("\n".join([hello, *lines, f"END {len(lines)}"]))
         return
@@ -399,6 +403,12 @@ def _report_text(report: ControllerReport, name: str) -> str:
             per = report.cables_per_segment
             cable = f"{j // per + 1}.{j % per + 1}"
             lines.append(f"  {cable:<5}   {peak:14.6f}   {rms:14.6f}   {last:16.6f}")
+        if report.stage and report.insertion_max_error_mm is not None:
+            lines.append(
+                f"  stage   {report.insertion_max_error_mm:14.6f}   "
+                f"{report.insertion_rms_error_mm:14.6f}   {report.insertion_final_error_mm:16.6f}"
+                f"   (insertion s, last {report.last_insertion_mm:.6f} mm)"
+            )
         summary = report.to_dict()
         lines.append(
             f"  overall max {summary['max_error_overall_mm']:.6f} mm, "

@@ -8,6 +8,9 @@ The protocol is ASCII lines ending in ``\\n`` (a ``\\r`` before it is ignored), 
 * per control tick, host ``CMD <seq> <t> <v_1> ... <v_nN>`` (seq = 0, 1, ...; t [s]; values
   [mm], SPEC §3 order; the layout is a configurable template), controller ``ACK <seq>``;
   the host sends the next command only once this one is acknowledged;
+* a robot on an insertion stage (SPEC §14) adds ``STAGE 1`` to the greeting and its stage
+  position s [mm] after the cable values of every command (``CMD <seq> <t> <v_1> ...
+  <v_nN> <s>``); nothing changes for robots without one;
 * host ``END <n>``, controller ``DONE <n>``.
 
 Controller lines starting with ``#`` are comments and are ignored. The stream stops safely on
@@ -29,10 +32,12 @@ from contiplan.stream.controller import (
     ActuatorModel,
     ControllerReport,
     Faults,
+    ReceivedCommand,
     SimulatedController,
 )
 from contiplan.stream.host import Streamer, StreamResult, StreamStatus
 from contiplan.stream.protocol import (
+    DEFAULT_STAGE_TEMPLATE,
     DEFAULT_TEMPLATE,
     PROTOCOL_VERSION,
     VALUE_DECIMALS,
@@ -40,11 +45,13 @@ from contiplan.stream.protocol import (
     check_template,
     command_line,
     command_lines,
+    default_template,
     greeting,
     template_fields,
 )
 
 __all__ = [
+    "DEFAULT_STAGE_TEMPLATE",
     "DEFAULT_TEMPLATE",
     "MAX_LINE",
     "PROTOCOL_VERSION",
@@ -55,6 +62,7 @@ __all__ = [
     "Faults",
     "LineChannel",
     "LinkClosed",
+    "ReceivedCommand",
     "SimulatedController",
     "StreamResult",
     "StreamStatus",
@@ -62,6 +70,7 @@ __all__ = [
     "check_template",
     "command_line",
     "command_lines",
+    "default_template",
     "greeting",
     "template_fields",
 ]

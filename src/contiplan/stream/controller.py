@@ -1,5 +1,10 @@
 """A simulated controller: first-order cable drives behind the protocol, with faults to
-order, for trying a stream without a robot."""
+order, for trying a stream without a robot.
+
+A greeting with ``STAGE 1`` announces a robot on an insertion stage (SPEC §14): each
+command then carries the stage's position s [mm] after the cable values, and a simulated
+stage drive (the same :class:`ActuatorModel`) follows it next to the cable drives.
+"""
 
 from __future__ import annotations
 
@@ -41,7 +46,8 @@ class ActuatorModel:
             raise InputError("max_speed_mm_s", v, "must be a finite number > 0 [mm/s]")
 
     def advance(self, x: NDArray, u: NDArray, dt: float) -> NDArray[np.float64]:
-        """Cable lengths [mm] after holding command u [mm] for dt [s] from x [mm], (nN,)."""
+        """Drive positions [mm] (cable lengths, and the stage's s when there is one) after
+        holding command u [mm] for dt [s] from x [mm]."""
         if dt <= 0:
             return x
         tau = self.time_constant_s
@@ -94,6 +100,11 @@ class ControllerReport:
         final_error_mm: per cable, the error at the last command [mm].
         actuator: the drive model.
         cables_per_segment: cables of each segment (the greeting's ``PER_SEGMENT``, else 4).
+        stage: 1 when the greeting announced an insertion stage (``STAGE 1``), else 0.
+        insertion_max_error_mm, insertion_rms_error_mm, insertion_final_error_mm: the same
+            statistics for the stage drive's s [mm]; None without a stage.
+        last_insertion_mm: the s [mm] of the last command executed; None without a stage.
+        The stage's entries are left out of :meth:`to_dict` without a stage.
     """
 
     status: str
@@ -108,6 +119,11 @@ class ControllerReport:
     final_error_mm: list[float]
     actuator: ActuatorModel
     cables_per_segment: int = 4
+    stage: int = 0
+    insertion_max_error_mm: float | None = None
+    insertion_rms_error_mm: float | None = None
+    insertion_final_error_mm: float | None = None
+    last_insertion_mm: float | None = None
 
     @property
     def completed(self) -> bool:
@@ -124,7 +140,37 @@ class ControllerReport:
         out["rms_error_overall_mm"] = (
             float(np.sqrt(np.mean(np.square(self.rms_error_mm)))) if self.rms_error_mm else 0.0
         )
+        if not self.stage:  # a session without a stage reports as it always did
+            for key in _STAGE_KEYS:
+                del out[key]
         return out
+
+
+#: The report's entries about an insertion stage.
+_STAGE_KEYS = (
+    "stage",
+    "insertion_max_error_mm",
+    "insertion_rms_error_mm",
+    "insertion_final_error_mm",
+    "last_insertion_mm",
+)
+
+
+@dataclass(frozen=True)
+class ReceivedCommand:
+    """One command as the simulated controller parsed it.
+
+    Attributes:
+        seq: its sequence number.
+        t: its time [s].
+        values: the cable values [mm], shape (nN,).
+        insertion: the insertion stage's s [mm], or None without a stage.
+    """
+
+    seq: int
+    t: float
+    values: NDArray[np.float64]
+    insertion: float | None = None
 
 
 @dataclass
@@ -178,8 +224,11 @@ class SimulatedController:
         self.start_timeout = start_timeout
         #: Every line received, in order (for tests and logs).
         self.received: list[str] = []
+        #: Every command executed, parsed (cable values and the stage's s), in order.
+        self.executed: list[ReceivedCommand] = []
         self._cables = 0
         self._per_segment = 4
+        self._stage = 0
         self._sequence: list[int] = []
         self._acknowledged = 0
         self._after_fault = 0
@@ -201,7 +250,7 @@ class SimulatedController:
         if problem:
             self._reply(f"ERR {problem}")
             return self._report("protocol error", problem)
-        self._reply(f"READY CABLES {self._cables}")
+        self._reply(f"READY CABLES {self._cables}" + (" STAGE 1" if self._stage else ""))
         while True:
             line = self._next(self.timeout)
             if line is None:
@@ -247,7 +296,10 @@ class SimulatedController:
                 return "PER_SEGMENT must be a whole number >= 1 that divides CABLES"
         else:  # the paper's four, or a count that is not in segments of four: one group
             per_segment = 4 if cables % 4 == 0 else cables
-        self._cables, self._per_segment = cables, per_segment
+        stage = integer(pairs.get("STAGE", "0"))
+        if stage not in (0, 1):
+            return f"STAGE must be 0 or 1 (insertion stages), got {pairs['STAGE'][:20]!r}"
+        self._cables, self._per_segment, self._stage = cables, per_segment, stage
         return ""
 
     def _command(self, line: str) -> ControllerReport | None:
@@ -272,7 +324,10 @@ class SimulatedController:
             self._fault = f"simulated fault: replied ERR to command {seq}"
             self._reply(f"ERR {seq} simulated fault")
             return None
-        self._execute(*parsed)
+        t, u = parsed
+        s = float(u[self._cables]) if self._stage else None
+        self.executed.append(ReceivedCommand(seq, t, u[: self._cables].copy(), s))
+        self._execute(t, u)
         if self.faults.stop_acking_at is not None and seq >= self.faults.stop_acking_at:
             self._fault = f"simulated fault: stopped acknowledging at command {seq}"
         else:
@@ -281,14 +336,16 @@ class SimulatedController:
         return None
 
     def _parse(self, words: list[str], seq: int | None) -> tuple[float, NDArray] | str:
-        """(t, values) of a command, or what is wrong with it."""
+        """(t, values) of a command, or what is wrong with it; the values are the nN cable
+        values, then the stage's s when the greeting announced one."""
         expected = len(self._sequence)
         if seq is None:
             return "malformed command (no sequence number)"
         if seq != expected:
             return f"command {seq} out of order (expected {expected})"
-        if len(words) != 3 + self._cables:
-            return f"command {seq} has {len(words) - 3} values, expected {self._cables}"
+        if len(words) != 3 + self._cables + self._stage:
+            expected_values = f"{self._cables}" + (" and the stage's s" if self._stage else "")
+            return f"command {seq} has {len(words) - 3} values, expected {expected_values}"
         try:
             t = float(words[2])
             values = np.array([float(w) for w in words[3:]])
@@ -322,6 +379,11 @@ class SimulatedController:
             max_err = track.max_abs.tolist()
             rms = np.sqrt(track.sum_sq / track.count).tolist()
             last = np.abs(track.last).tolist()
+        stage: list[float | None] = [None, None, None]
+        if self._stage and max_err:  # the stage drive is the last entry: split it off
+            n = self._cables
+            stage = [max_err[n], rms[n], last[n]]
+            max_err, rms, last = max_err[:n], rms[:n], last[:n]
         return ControllerReport(
             status=status,
             reason=reason,
@@ -335,4 +397,9 @@ class SimulatedController:
             rms_error_mm=rms,
             final_error_mm=last,
             actuator=self.actuator,
+            stage=self._stage,
+            insertion_max_error_mm=stage[0],
+            insertion_rms_error_mm=stage[1],
+            insertion_final_error_mm=stage[2],
+            last_insertion_mm=self.executed[-1].insertion if self.executed else None,
         )
