@@ -68,9 +68,10 @@ def simulate(
 
     The cable commands of the plan drive a MuJoCo model of the robot (spacer disks on
     universal joints, an elastic backbone, position-controlled cables through the disks'
-    holes) among the scenario's obstacles. Reported: the tip's error against the plan per
-    axis, its maximum and its ratio to the robot's length (the paper's Figs. 16-17), the
-    contacts with obstacles and the real-time factor.
+    holes; on an insertion stage, a slide driven to the plan's s) among the scenario's
+    obstacles. Reported: the tip's error against the plan per axis, its maximum and its
+    ratio to the robot's length (the paper's Figs. 16-17), the contacts with obstacles and
+    the real-time factor (and the stage's error, on a stage).
 
     Exit status 0 when the simulation ran (contacts are a result, not an error), 1 when
     it became unstable, 2 for bad input or when the optional mujoco is not installed.
@@ -138,6 +139,12 @@ def _print(summary: dict[str, Any], extra: dict[str, Any], folder: Path | None) 
         f"  speed             {summary['sim_time_s']:.2f} s simulated in "
         f"{summary['wall_time_s']:.2f} s: real-time factor {summary['real_time_factor']:.1f}",
     ]
+    if "stage_max_error_mm" in summary:  # a robot on an insertion stage (SPEC §14)
+        lines.append(
+            f"  insertion stage   final s {summary['final_insertion_mm']:.3f} mm (commanded "
+            f"{summary['planned_final_insertion_mm']:.3f} mm); max error "
+            f"{summary['stage_max_error_mm']:.3f} mm"
+        )
     if folder is not None:
         lines.append(f"  saved             {folder}")
     click.echo("\n".join(lines))

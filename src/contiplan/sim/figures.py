@@ -103,3 +103,27 @@ FIGURES = {
     "errors.png": errors_figure,
     "tensions.png": tensions_figure,
 }
+
+
+def stage_figure(result: SimulationResult) -> Any:
+    """A robot on an insertion stage (SPEC §14): commanded and executed insertion s [mm]
+    against time, and the stage's error [mm]."""
+    plt = pyplot()
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True,
+                                      constrained_layout=True)  # fmt: skip
+    top.plot(result.t, result.planned_insertion, "--", color="0.35", label="commanded")
+    top.plot(result.t, result.insertion, color="C0", label="executed")
+    top.set_ylabel("insertion s [mm]")
+    top.legend(loc="best", fontsize="small")
+    top.grid(alpha=0.3)
+    bottom.plot(result.t, result.stage_error, color="C3")
+    _shade_contacts(bottom, result)
+    bottom.set_ylabel("executed - commanded [mm]")
+    bottom.set_xlabel("time [s]")
+    bottom.grid(alpha=0.3)
+    fig.suptitle("Insertion stage")
+    return fig
+
+
+#: Figures of robots on an insertion stage only.
+STAGE_FIGURES = {"stage.png": stage_figure}

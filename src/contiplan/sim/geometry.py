@@ -66,8 +66,9 @@ def gap_links(robot: Robot, reference: ArrayLike | None = None) -> NDArray[np.fl
 
     Args:
         robot: the robot.
-        reference: fixed-arc robots only: a configuration [rad] (2N,) at which the chain is
-            to be exact (module docstring); default the fourth-order fit ``(s/6, 2s/3)``.
+        reference: fixed-arc robots only: a configuration (dof,) at which the chain is to
+            be exact (module docstring; its insertion s, if any, plays no part); default
+            the fourth-order fit ``(s/6, 2s/3)``.
     """
     n = robot.n_segments
     if robot.model == "disk-chain":
@@ -79,7 +80,7 @@ def gap_links(robot: Robot, reference: ArrayLike | None = None) -> NDArray[np.fl
         q = robot.check_configuration(reference, "physics.reference_angles")
         if q.shape != (robot.dof,):
             raise InputError("physics.reference_angles", q.tolist(), f"needs {robot.dof} values")
-        b = np.abs(q[0::2]) / robot.disks_per_segment
+        b = np.abs(robot.angles(q)[0::2]) / robot.disks_per_segment
         if np.any(b >= math.pi):
             raise InputError("physics.reference_angles", q.tolist(), "bends a gap by pi or more")
         fit = b > 1e-3  # below, the fourth-order fit is exact to 1e-13 of s
@@ -97,18 +98,19 @@ def gap_segments(robot: Robot) -> NDArray[np.int64]:
 def hinge_angles(robot: Robot, q: ArrayLike, joint: Joint = "cv") -> NDArray[np.float64]:
     """Hinge angles [rad] that bend every gap as configuration q does, (..., N*k, G, J).
 
-    For q [rad] of shape (..., 2N); G = :func:`joints_per_gap`, each joint turning
-    ``b = beta_i / (k G)`` about ``(-sin gamma_i, cos gamma_i, 0)``; J = 3 hinges for
-    ``"cv"`` (x, y, x; the two x equal) and 2 for ``"hooke"`` (x, y). The cv angles
+    For q of shape (..., dof) (an insertion s, if any, bends nothing);
+    G = :func:`joints_per_gap`, each joint turning ``b = beta_i / (k G)`` about
+    ``(-sin gamma_i, cos gamma_i, 0)``; J = 3 hinges for ``"cv"`` (x, y, x; the two x
+    equal) and 2 for ``"hooke"`` (x, y). The cv angles
     reproduce the tilt exactly; the Hooke angles point the next disk's axis the same way
     (``Rx(u) Ry(v) z = R z``) but leave the twist described in the module docstring.
     """
     if joint not in JOINTS:
         raise InputError("physics.joint", joint, f"must be one of {', '.join(JOINTS)}")
-    q = robot.check_configuration(q)
+    angles = robot.angles(robot.check_configuration(q))
     k, per_gap = robot.disks_per_segment, joints_per_gap(robot)
-    b = np.repeat(q[..., 0::2] / (k * per_gap), k, axis=-1)  # (..., N*k)
-    g = np.repeat(q[..., 1::2], k, axis=-1)
+    b = np.repeat(angles[..., 0::2] / (k * per_gap), k, axis=-1)  # (..., N*k)
+    g = np.repeat(angles[..., 1::2], k, axis=-1)
     if joint == "cv":
         half = 0.5 * b
         u = np.arctan2(-np.sin(g) * np.sin(half), np.cos(half))
@@ -149,16 +151,17 @@ def _axis_rotation(axis: NDArray, angle: NDArray) -> NDArray:
 def chain_frames(
     robot: Robot, q: ArrayLike, joint: Joint = "cv", reference: ArrayLike | None = None
 ) -> NDArray[np.float64]:
-    """Disk frames of the chain [mm], shape (..., N*k, 4, 4), its hinges set for q (..., 2N).
+    """Disk frames of the chain [mm], shape (..., N*k, 4, 4), its hinges set for q (..., dof).
 
-    What the physics model's bodies are at :func:`hinge_angles`, computed with matrices
-    (numpy, no MuJoCo), to compare with :func:`contiplan.robot.disk_frames`.
+    What the physics model's bodies are at :func:`hinge_angles` (and its stage's slide at
+    the insertion s), computed with matrices (numpy, no MuJoCo), to compare with
+    :func:`contiplan.robot.disk_frames`.
     """
     q = robot.check_configuration(q)
     links = gap_links(robot, reference)[gap_segments(robot)]  # (N*k, 2)
     rot = chain_rotation(hinge_angles(robot, q, joint), joint)  # (..., N*k, G, 3, 3)
     lead = q.shape[:-1]
-    frame = np.broadcast_to(np.eye(4), lead + (4, 4)).copy()
+    frame = robot.root_frames(q)
     out = np.empty(lead + (robot.n_disks, 4, 4))
     for j in range(robot.n_disks):
         a, w = links[j]
@@ -179,19 +182,42 @@ def _lift(z: float) -> NDArray[np.float64]:
 
 
 def body_polyline(
-    robot: Robot, frames: ArrayLike, reference: ArrayLike | None = None
+    robot: Robot,
+    frames: ArrayLike,
+    reference: ArrayLike | None = None,
+    insertion: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
-    """The chain's axis [mm] through its joints and disks, shape (..., (G + 1) N*k + 1, 3).
+    """The chain's axis [mm] through its joints and disks, shape (..., P, 3),
+    ``P = (G + 1) N*k + 1 + stage``.
 
-    Base, the joints of gap 1, disk 1, the joints of gap 2, disk 2, ...; ``frames`` are disk
-    frames (..., N*k, 4, 4). A gap's first joint sits ``a`` above the disk below it, its
-    last ``a`` below the disk above it. The robot's body is this polyline grown by d.
+    With an insertion stage the foot of the shaft ``(0, 0, min)`` comes first (the shaft
+    is the polyline's first piece, SPEC §14); then the segments' base, the joints of gap 1,
+    disk 1, the joints of gap 2, disk 2, ...; ``frames`` are disk frames (..., N*k, 4, 4).
+    A gap's first joint sits ``a`` above the disk below it, its last ``a`` below the disk
+    above it. The robot's body is this polyline grown by d.
+
+    Args:
+        robot: the robot.
+        frames: its disk frames.
+        reference: as for :func:`gap_links`.
+        insertion: the insertion s [mm] of each set of frames, shape (...) (stage robots:
+            the base is at ``(0, 0, s)``); default the one the first disk's frame implies.
     """
     frames = np.asarray(frames, dtype=float)
     links = gap_links(robot, reference)[gap_segments(robot)]
     per_gap = joints_per_gap(robot)
     centres, axes = frames[..., :3, 3], frames[..., :3, 2]
-    below = np.concatenate([np.zeros_like(centres[..., :1, :]), centres[..., :-1, :]], -2)
+    base = np.zeros_like(centres[..., :1, :])  # the segments' base (0, 0, s)
+    if robot.insertion is not None:
+        if insertion is None:
+            # disk 1 = base + a z + w R(b/2) z + a R(b) z: R(b) z is disk 1's axis and
+            # R(b/2) z, a tilt without twist, the unit bisector of z and that axis
+            a, w = links[0]
+            half = axes[..., 0, :] + np.array([0.0, 0.0, 1.0])
+            half /= np.linalg.norm(half, axis=-1, keepdims=True)
+            insertion = (centres[..., 0, :] - a * axes[..., 0, :] - w * half)[..., 2] - a
+        base[..., 0, 2] = insertion
+    below = np.concatenate([base, centres[..., :-1, :]], -2)
     below_axes = np.concatenate(
         [np.broadcast_to([0.0, 0.0, 1.0], axes[..., :1, :].shape), axes[..., :-1, :]], -2
     )
@@ -199,8 +225,11 @@ def body_polyline(
     pieces = [upper] if per_gap == 1 else [below + links[:, 0, None] * below_axes, upper]
     stacked = np.stack([*pieces, centres], axis=-2)  # (..., N*k, G + 1, 3)
     out = stacked.reshape(stacked.shape[:-3] + (-1, 3))
-    origin = np.zeros(out.shape[:-2] + (1, 3))
-    return np.concatenate([origin, out], axis=-2)
+    if robot.insertion is None:
+        return np.concatenate([base, out], axis=-2)
+    foot = np.zeros_like(base)
+    foot[..., 0, 2] = robot.insertion[0]
+    return np.concatenate([foot, base, out], axis=-2)
 
 
 def body_clearance(

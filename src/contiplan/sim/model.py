@@ -13,6 +13,13 @@ pull. Obstacles are geoms of their true surface
 obstacle. With ``robot.self_collision`` the tubes of non-adjacent segments collide with one
 another too (physically; such contacts are not robot-obstacle contacts).
 
+A robot on an insertion stage (SPEC §14) stands on a carriage body, ``stage``, that slides
+along the base's z axis (a slide joint, its qpos the insertion s) and carries the whole chain
+with the cables' base holes; a position servo drives it to the commanded s (see
+:func:`stage_gains`). The shaft, a capsule of radius d from ``(0, 0, min)`` to the carriage
+at ``(0, 0, s)``, collides with the obstacles like the tubes; it grows and shrinks with s
+(:meth:`RobotModel.fit_shaft`), so that it is always the body the planner sees.
+
 MuJoCo works in SI units here (m, kg, s): the model is built from millimetres and every
 length read back is converted to millimetres.
 """
@@ -46,6 +53,12 @@ from contiplan.sim.options import PhysicsOptions
 
 #: Rotor inertia of the joints that need one, as a fraction of the disk's (see mjcf).
 ARMATURE = 0.01
+#: The insertion stage's carriage [kg] (what slides besides the robot's disks).
+STAGE_MASS = 0.1
+#: Natural frequency [Hz] and damping ratio of the stage's position servo with the whole
+#: sliding mass on it (see :func:`stage_gains`).
+STAGE_FREQUENCY_HZ = 30.0
+STAGE_DAMPING_RATIO = 1.0
 #: The longest physics step [s] the automatic choice tries, and how often it halves it.
 MAX_AUTO_STEP = 1e-3
 AUTO_HALVINGS = 8
@@ -86,6 +99,9 @@ class RobotModel:
             index in :func:`obstacles` (the spheres, then the other shapes).
         geom_disk: for every geom id, the disk (1..N*k) it belongs to, 0 for others.
         straight_lengths: cable lengths [mm] of the straight robot, shape (nN,).
+        stage_joint, stage_actuator, shaft_geom: ids of the insertion stage's slide joint,
+            its servo and the shaft's geom (SPEC §14), -1 without a stage.
+        stage_gains: the servo's (kp [N/m], kv [N s/m]), (0, 0) without a stage.
     """
 
     robot: Robot
@@ -101,25 +117,72 @@ class RobotModel:
     geom_obstacle: NDArray[np.int64]
     geom_disk: NDArray[np.int64]
     straight_lengths: NDArray[np.float64]
+    stage_joint: int = -1
+    stage_actuator: int = -1
+    shaft_geom: int = -1
+    stage_gains: tuple[float, float] = (0.0, 0.0)
 
     def qpos(self, q: ArrayLike) -> NDArray[np.float64]:
-        """MuJoCo joint angles [rad], shape (..., nq), of configuration q [rad] (..., 2N).
+        """MuJoCo joint positions, shape (..., nq), of configuration q (..., dof): the
+        stage's slide at s [m] first (stage robots), then the hinge angles [rad].
 
         The hinges bend every gap as q does, so the disks are at
         :func:`contiplan.robot.disk_frames` (SPEC §2) up to the chain's fit
         (:mod:`contiplan.sim.geometry`).
         """
+        q = self.robot.check_configuration(q)
         angles = hinge_angles(self.robot, q, self.options.joint)
-        return angles.reshape(angles.shape[:-3] + (-1,))
+        hinges = angles.reshape(angles.shape[:-3] + (-1,))
+        if self.stage_joint < 0:
+            return hinges
+        s = self.robot.insertion_of(q)[..., None] * M
+        return np.concatenate([s, hinges], axis=-1)
 
     def data_at(self, q: ArrayLike) -> Any:
-        """A fresh ``mujoco.MjData`` posed at configuration q [rad] (2N,), at rest, with
-        kinematics, tendons and contacts computed (``mj_forward``)."""
+        """A fresh ``mujoco.MjData`` posed at configuration q (dof,), at rest (the stage's
+        servo holding its s), with kinematics, tendons and contacts computed
+        (``mj_forward``)."""
         mujoco = require_mujoco()
         data = mujoco.MjData(self.model)
         data.qpos[:] = self.qpos(q)
+        if self.stage_joint >= 0:
+            data.ctrl[self.stage_actuator] = data.qpos[self.stage_qpos]
+            self.fit_shaft(data)
         mujoco.mj_forward(self.model, data)
         return data
+
+    @property
+    def stage_qpos(self) -> int:
+        """The stage's slide in ``qpos`` (and its dof in ``qvel``), -1 without a stage."""
+        return -1 if self.stage_joint < 0 else int(self.model.jnt_qposadr[self.stage_joint])
+
+    def insertion(self, data: Any) -> float:
+        """The stage's current insertion s [mm] (0 without a stage)."""
+        return 0.0 if self.stage_joint < 0 else float(data.qpos[self.stage_qpos]) / M
+
+    def stage_control(self, s: ArrayLike, speed: ArrayLike = 0.0) -> NDArray[np.float64]:
+        """The stage servo's control [m] that holds insertion s [mm] moving at ``speed``
+        [mm/s]: ``s + speed kv / kp``, so that the servo's force
+        ``kp (ctrl - x) - kv v`` is ``kp (s - x) + kv (speed - v)``, a position loop with
+        velocity feed-forward (no lag on a ramp)."""
+        kp, kv = self.stage_gains
+        return (np.asarray(s, dtype=float) + np.asarray(speed, dtype=float) * kv / kp) * M
+
+    def fit_shaft(self, data: Any) -> None:
+        """Size the shaft's capsule to run from ``(0, 0, min)`` to the carriage at the
+        stage's current s (SPEC §14: the shaft above the stage's foot is the body; below it
+        the shaft is inside the stage). Changes the model's geom in place: call it whenever
+        the stage has moved (:func:`contiplan.sim.run.simulate` does at every step)."""
+        if self.shaft_geom < 0:
+            return
+        assert self.robot.insertion is not None
+        g, d = self.shaft_geom, self.robot.body_radius * M
+        half = max(0.5 * (data.qpos[self.stage_qpos] - self.robot.insertion[0] * M), 0.0)
+        m = self.model
+        m.geom_size[g, 1] = half
+        m.geom_pos[g] = (0.0, 0.0, -half)  # in the carriage's frame, at (0, 0, s)
+        m.geom_rbound[g] = d + half
+        m.geom_aabb[g] = (0.0, 0.0, 0.0, d, d, d + half)
 
     def cable_lengths(self, data: Any) -> NDArray[np.float64]:
         """Current cable (tendon) lengths [mm], shape (nN,)."""
@@ -148,13 +211,18 @@ class RobotModel:
         return out
 
     def body_polyline(self, data: Any) -> NDArray[np.float64]:
-        """The body's axis [mm], shape ((G + 1) N*k + 1, 3): base, the joints of gap 1,
-        disk 1, ... (as :func:`contiplan.sim.geometry.body_polyline`)."""
+        """The body's axis [mm], shape ((G + 1) N*k + 1 + stage, 3): the shaft's foot
+        (stage robots), the base, the joints of gap 1, disk 1, ... (as
+        :func:`contiplan.sim.geometry.body_polyline`)."""
         per_gap = self.pivots.shape[1]
         stacked = np.empty((len(self.disk_bodies), per_gap + 1, 3))
         stacked[:, :per_gap] = np.asarray(data.xanchor)[self.pivots] / M
         stacked[:, per_gap] = np.asarray(data.xpos)[self.disk_bodies] / M
-        return np.concatenate([np.zeros((1, 3)), stacked.reshape(-1, 3)])
+        if self.robot.insertion is None:
+            return np.concatenate([np.zeros((1, 3)), stacked.reshape(-1, 3)])
+        ends = np.zeros((2, 3))
+        ends[0, 2], ends[1, 2] = self.robot.insertion[0], self.insertion(data)
+        return np.concatenate([ends, stacked.reshape(-1, 3)])
 
 
 def build_model(
@@ -246,6 +314,14 @@ def _compile(scenario: Scenario, options: PhysicsOptions) -> RobotModel:
             geom_obstacle[g] = int(name[len("obstacle") :].partition("_")[0])
     pivot_bodies = ("link", "disk") if joints_per_gap(robot) == 2 else ("disk",)
     pivots = [[f"{b}{j}_h0" for b in pivot_bodies] for j in disks]
+    stage: dict[str, Any] = {}
+    if robot.insertion is not None:
+        stage = {
+            "stage_joint": mujoco.mj_name2id(model, obj.mjOBJ_JOINT, "stage"),
+            "stage_actuator": mujoco.mj_name2id(model, obj.mjOBJ_ACTUATOR, "stage_drive"),
+            "shaft_geom": mujoco.mj_name2id(model, obj.mjOBJ_GEOM, "shaft"),
+            "stage_gains": stage_gains(robot, options),
+        }
     return RobotModel(
         robot=robot,
         scene=scene,
@@ -260,7 +336,31 @@ def _compile(scenario: Scenario, options: PhysicsOptions) -> RobotModel:
         geom_obstacle=geom_obstacle,
         geom_disk=geom_disk,
         straight_lengths=straight_cable_lengths(robot),
+        **stage,
     )
+
+
+def sliding_mass(robot: Robot, options: PhysicsOptions) -> float:
+    """What the insertion stage moves [kg]: its carriage, the disks and the light links
+    between a fixed-arc gap's joints (the tubes and sites weigh nothing)."""
+    links = robot.n_disks if joints_per_gap(robot) == 2 else 0
+    return STAGE_MASS + options.disk_mass * (robot.n_disks + ARMATURE * links)
+
+
+def stage_gains(robot: Robot, options: PhysicsOptions) -> tuple[float, float]:
+    """(kp [N/m], kv [N s/m]) of the stage's position servo: the sliding mass m on it rings
+    at STAGE_FREQUENCY_HZ with STAGE_DAMPING_RATIO, ``kp = m w^2``, ``kv = 2 zeta m w``.
+
+    At 30 Hz the servo is far stiffer along z than the backbone is in bending (its
+    slowest bending modes are a few Hz), and ``w h`` stays below 0.2 at the automatic step
+    of at most 1 ms: it adds nothing to :func:`step_growth`'s worries. With the velocity
+    feed-forward of :meth:`RobotModel.stage_control` and the weight's feed-forward in the
+    servo's bias, what is left of the stage's error is the acceleration term ``a / w^2``
+    (0.03 mm at 1 m/s^2) and the chain's reaction while it bends.
+    """
+    mass = sliding_mass(robot, options)
+    omega = 2 * math.pi * STAGE_FREQUENCY_HZ
+    return mass * omega**2, 2 * STAGE_DAMPING_RATIO * mass * omega
 
 
 def step_growth(model: RobotModel, timestep: float, q: ArrayLike | None = None) -> float:
@@ -276,7 +376,11 @@ def step_growth(model: RobotModel, timestep: float, q: ArrayLike | None = None) 
     """
     mujoco = require_mujoco()
     m = model.model
-    data = model.data_at(np.zeros(model.robot.dof) if q is None else q)
+    if q is None:  # straight, and on a stage at the s of its range nearest 0
+        q = np.zeros(model.robot.dof)
+        if model.robot.insertion is not None:
+            q[0] = np.clip(0.0, *model.robot.insertion)
+    data = model.data_at(q)
     nv = m.nv
     eye = np.eye(nv)
     inertia = np.empty((nv, nv))
@@ -289,6 +393,10 @@ def step_growth(model: RobotModel, timestep: float, q: ArrayLike | None = None) 
     dof_joint = m.dof_jntid
     stiffness = np.diag(m.jnt_stiffness[dof_joint]) + (o.cable_stiffness / M) * jac.T @ jac
     damping = np.diag(m.dof_damping) + (o.cable_damping / M) * jac.T @ jac
+    if model.stage_joint >= 0:  # the stage's servo, a spring and damper on its slide
+        slide = int(m.jnt_dofadr[model.stage_joint])
+        stiffness[slide, slide] += model.stage_gains[0]
+        damping[slide, slide] += model.stage_gains[1]
     basis = free_basis(model)
     mass, k, d = (basis.T @ a @ basis for a in (inertia, stiffness, damping))
     n, h = len(mass), timestep
@@ -310,15 +418,26 @@ def tendon_jacobian(model: RobotModel, data: Any) -> NDArray[np.float64]:
     return dense[model.tendons]
 
 
-def free_basis(model: RobotModel) -> NDArray[np.float64]:
+def free_basis(model: RobotModel, stage: bool = True) -> NDArray[np.float64]:
     """Orthonormal basis of the joint motions the cv joints' ties allow, shape (nv, nv -
-    neq): the tied hinge pairs turn together (see :func:`mjcf`)."""
+    neq): the tied hinge pairs turn together (see :func:`mjcf`).
+
+    Args:
+        model: the model.
+        stage: False leaves out the insertion stage's slide (a robot on a stage): the
+            motions of the chain alone, the stage held by its servo, as the statics
+            (:mod:`contiplan.sim.statics`) take them. Its columns are then zero on the
+            slide's dof (shape (nv, nv - neq - 1)).
+    """
     m = model.model
-    ties = np.zeros((m.neq, m.nv))
+    held = [] if stage or model.stage_joint < 0 else [int(m.jnt_dofadr[model.stage_joint])]
+    ties = np.zeros((m.neq + len(held), m.nv))
     for e in range(m.neq):
         ties[e, m.jnt_dofadr[m.eq_obj1id[e]]] = 1.0
         ties[e, m.jnt_dofadr[m.eq_obj2id[e]]] = -1.0
-    return null_space(ties) if m.neq else np.eye(m.nv)
+    for e, dof in enumerate(held):
+        ties[m.neq + e, dof] = 1.0
+    return null_space(ties) if len(ties) else np.eye(m.nv)
 
 
 def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
@@ -400,13 +519,30 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
         *arena,
         *(["  <asset>", *assets, "  </asset>"] if assets else []),
         "  <worldbody>",
-        f'    <geom name="base_tube" type="capsule" fromto="0 0 0 0 0 {_f(links[0, 0])}" '
-        f'size="{_f(d)}"/>',
     ]
-    for name, (x, y) in zip(cables, holes, strict=True):
-        lines.append(f'    <site name="{name}@0" pos="{_f(x)} {_f(y)} 0"/>')
-    lines += obstacle_lines
     depth, closing = "    ", []
+    if robot.insertion is not None:
+        # the carriage: everything of the robot's rides on it, the obstacles stay put
+        low, high = (v * M for v in robot.insertion)
+        lines += obstacle_lines
+        lines += [
+            f'{depth}<body name="stage" pos="0 0 0">',
+            f'{depth}  <joint name="stage" type="slide" axis="0 0 1" range="{_f(low)} '
+            f'{_f(high)}"/>',
+            f'{depth}  <inertial pos="0 0 0" mass="{_f(STAGE_MASS)}" '
+            f'diaginertia="{_v(np.full(3, STAGE_MASS * radius**2 / 2))}"/>',
+            # sized to run from (0, 0, min) to the carriage by RobotModel.fit_shaft
+            f'{depth}  <geom name="shaft" type="capsule" fromto="0 0 {_f(low - high)} 0 0 0" '
+            f'size="{_f(d)}" contype="1" conaffinity="0"/>',
+        ]
+        closing.append(depth)
+        depth += "  "
+    lines.append(f'{depth}<geom name="base_tube" type="capsule" fromto="0 0 0 0 0 '
+                 f'{_f(links[0, 0])}" size="{_f(d)}"/>')  # fmt: skip
+    for name, (x, y) in zip(cables, holes, strict=True):
+        lines.append(f'{depth}<site name="{name}@0" pos="{_f(x)} {_f(y)} 0"/>')
+    if robot.insertion is None:
+        lines += obstacle_lines
     for j in range(1, n_disks + 1):
         a, w = links[j - 1]
         gap = 2 * a + w
@@ -471,6 +607,15 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
             f'    <general name="drive{name[5:]}" tendon="{name}" gainprm="{_f(kp)}" '
             f'biastype="affine" biasprm="0 {_f(-kp)} {_f(-kv)}" forcelimited="true" '
             f'forcerange="{_f(-o.max_tension)} 0"/>'
+        )
+    if robot.insertion is not None:
+        # force = kp (ctrl - s) - kv ds/dt + the sliding weight's feed-forward (gravity's
+        # pull along the slide is the same in every pose: the cables are internal to it)
+        kp_stage, kv_stage = stage_gains(robot, o)
+        weight = -sliding_mass(robot, o) * o.gravity[2] * M  # N, up when gravity is down
+        lines.append(
+            f'    <general name="stage_drive" joint="stage" gainprm="{_f(kp_stage)}" '
+            f'biastype="affine" biasprm="{_f(weight)} {_f(-kp_stage)} {_f(-kv_stage)}"/>'
         )
     lines += ["  </actuator>", "</mujoco>"]
     return "\n".join(lines) + "\n"

@@ -36,7 +36,8 @@ def result_record(result: SimulationResult, series: str = "tip") -> dict[str, An
 def write_simulation_files(
     result: SimulationResult, folder: str | os.PathLike[str], extra: dict[str, Any] | None = None
 ) -> list[Path]:
-    """Write ``simulate.json`` (all series) and the figures (PNG) into an existing folder.
+    """Write ``simulate.json`` (all series) and the figures (PNG) into an existing folder
+    (``stage.png`` too for a robot on an insertion stage).
 
     Not atomic by itself: :func:`write_simulation_report` wraps it, and a report that is
     being built in a temporary folder (``contiplan demo``) can call it directly.
@@ -49,7 +50,7 @@ def write_simulation_files(
     Returns:
         The files written.
     """
-    from contiplan.sim.figures import FIGURES, pyplot
+    from contiplan.sim.figures import FIGURES, STAGE_FIGURES, pyplot
 
     folder = Path(folder)
     plt = pyplot()
@@ -57,7 +58,8 @@ def write_simulation_files(
     path = folder / RESULT_FILE
     path.write_text(json.dumps(jsonable(record), allow_nan=False) + "\n", encoding="utf-8")
     written = [path]
-    for name, draw in FIGURES.items():
+    figures = {**FIGURES, **(STAGE_FIGURES if result.staged else {})}
+    for name, draw in figures.items():
         fig = draw(result)
         try:
             fig.savefig(folder / name, dpi=120)

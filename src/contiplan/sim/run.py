@@ -46,8 +46,9 @@ class CableCommands:
     Attributes:
         t: command times [s], shape (n,), from 0, evenly spaced at the control rate.
         changes: cable-length changes [mm], shape (n, nN) (SPEC §3 order; + = shortened).
-        angles: the planned configuration [rad] at each command time, shape (n, 2N): what
-            the executed robot is compared with.
+        angles: the planned configuration at each command time, shape (n, dof): what
+            the executed robot is compared with; on a robot with an insertion stage its
+            first column, the insertion s [mm], is also the stage's command (SPEC §14).
         source: where the commands come from (``"export"``: :mod:`contiplan.export`).
         time_scale: the slow-down of the plan, s >= 1: command time t is plan time t / s.
     """
@@ -100,7 +101,8 @@ class ContactEvent:
     """A spell of contact between one disk's tube and one obstacle.
 
     Attributes:
-        disk: the disk (1..N*k) whose tube (below or above it) touched.
+        disk: the disk (1..N*k) whose tube (below or above it) touched; 0 for the
+            insertion stage's shaft (SPEC §14).
         obstacle: the obstacle's index (0-based): the scene's spheres in scenario order, then
             its other shapes (:func:`contiplan.sim.model.obstacles`); a contact with any geom
             of a shape is a contact with that shape.
@@ -151,6 +153,9 @@ class SimulationResult:
             (:mod:`contiplan.sim.compensation`), the max tip error [mm] of each round of
             the compensation; empty otherwise.
         cables_per_segment: n, the cables of each segment (the robot's ``cable_angles``).
+        planned_insertion, insertion: robots on an insertion stage (SPEC §14): the
+            commanded and the executed insertion s [mm] (the stage's slide), shape (n,);
+            empty (shape (0,)) without a stage.
     """
 
     status: str
@@ -179,6 +184,18 @@ class SimulationResult:
     time_scale: float
     compensation_errors: tuple[float, ...] = ()
     cables_per_segment: int = 4
+    planned_insertion: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.empty(0))
+    insertion: NDArray[np.float64] = dataclasses.field(default_factory=lambda: np.empty(0))
+
+    @property
+    def staged(self) -> bool:
+        """True for a robot on an insertion stage (the insertion series are recorded)."""
+        return len(self.insertion) > 0
+
+    @property
+    def stage_error(self) -> NDArray[np.float64]:
+        """Executed minus commanded insertion [mm], shape (n,) (empty without a stage)."""
+        return self.insertion - self.planned_insertion
 
     @property
     def compensated(self) -> bool:
@@ -220,6 +237,19 @@ class SimulationResult:
             return float(gap.min())
 
         o = self.options
+        stage: dict[str, Any] = {}
+        if self.staged:  # extras of robots on an insertion stage (SPEC §14)
+            stage_error = self.stage_error[moving]
+            stage = {
+                "stage_max_error_mm": float(np.abs(stage_error).max()),
+                "stage_final_error_mm": float(stage_error[-1]),
+                "final_insertion_mm": float(self.insertion[-1]),
+                "planned_final_insertion_mm": float(self.planned_insertion[-1]),
+                "insertion_range_mm": [
+                    float(self.insertion[moving].min()),
+                    float(self.insertion[moving].max()),
+                ],  # fmt: skip
+            }
         return {
             "status": self.status,
             "reason": self.reason,
@@ -258,12 +288,18 @@ class SimulationResult:
             "command_rate_hz": o.control_rate,
             "gravity_mm_s2": list(o.gravity),
             "physics": dataclasses.asdict(o),
+            **stage,
         }
 
     def series(self) -> dict[str, Any]:
         """The recorded samples as lists: ``t``, ``planned_tip``, ``tip``, ``error``,
         ``disk_centers``, ``commanded_changes``, ``cable_changes``, ``tensions``,
-        ``in_contact``."""
+        ``in_contact``; on an insertion stage also ``planned_insertion`` and ``insertion``
+        [mm]."""
+        stage = {}
+        if self.staged:
+            stage = {"planned_insertion": self.planned_insertion.tolist(),
+                     "insertion": self.insertion.tolist()}  # fmt: skip
         return {
             "t": self.t.tolist(),
             "planned_tip": self.planned_tip.tolist(),
@@ -274,6 +310,7 @@ class SimulationResult:
             "cable_changes": self.cable_changes.tolist(),
             "tensions": self.tensions.tolist(),
             "in_contact": self.in_contact.tolist(),
+            **stage,
         }
 
 
@@ -289,7 +326,10 @@ def simulate(
     command for ``settle_time``, runs the commands (evenly spaced at
     ``options.control_rate``; each is the setpoint for its own time, which the drive ramps
     to linearly over the period before, as a controller does that receives its commands a
-    period ahead), then holds the last for ``hold_time``.
+    period ahead), then holds the last for ``hold_time``. A robot on an insertion stage has
+    its stage driven the same way to the commands' s (their first column), with the ramp's
+    speed fed forward (:meth:`~contiplan.sim.model.RobotModel.stage_control`), and its
+    shaft resized to the stage's position at every step.
 
     Args:
         scenario: the scenario (robot, obstacles, ``[physics]`` table).
@@ -322,16 +362,21 @@ def simulate(
     t = (np.arange(total, dtype=np.float64) - settle) * period
     targets = drive_targets(model, commands.changes, commands.angles) * M  # mm -> m
     data.ctrl[model.actuators] = targets[0]
+    staged = model.stage_joint >= 0
+    stage_s = robot.insertion_of(commands.angles)  # [mm], the stage's commands
+    slide = model.stage_qpos
     mujoco.mj_forward(m, data)  # the first sample's tensions are the first command's
 
     n_disks = robot.n_disks
     frames = np.empty((total, n_disks, 4, 4))
-    body = np.empty((total, (model.pivots.shape[1] + 1) * n_disks + 1, 3))
+    body = np.empty((total, (model.pivots.shape[1] + 1) * n_disks + 1 + robot.stage, 3))
     lengths = np.empty((total, robot.n_cables))
     tensions = np.empty((total, robot.n_cables))
     in_contact = np.zeros(total, dtype=bool)
+    insertion = np.empty(total if staged else 0)
     geom_obstacle = model.geom_obstacle  # every geom of a shape counts as that obstacle
     geom_disk = model.geom_disk
+    shaft = model.shaft_geom  # -1 without a stage
     active: dict[tuple[int, int], list[float]] = {}  # pair -> [start, end, depth, force]
     done: dict[tuple[int, int], list[list[float]]] = {}
     force = np.zeros(6)
@@ -346,9 +391,17 @@ def simulate(
         # the drive ramps to the next command over the period, so that each command's
         # setpoint is reached at its own time (it is sent one period ahead)
         here, ahead = targets[index[tick]], targets[index[min(tick + 1, total - 1)]]
+        if staged:
+            insertion[tick] = data.qpos[slide] / M
+            s_here, s_ahead = stage_s[index[tick]], stage_s[index[min(tick + 1, total - 1)]]
+            speed = (s_ahead - s_here) * o.control_rate
         touching = False
         for step in range(1, sub + 1):
             data.ctrl[model.actuators] = here + (ahead - here) * (step / sub)
+            if staged:
+                s = s_here + (s_ahead - s_here) * (step / sub)
+                data.ctrl[model.stage_actuator] = model.stage_control(s, speed)
+                model.fit_shaft(data)
             mujoco.mj_step(m, data)
             steps += 1
             if not data.ncon:
@@ -362,7 +415,8 @@ def simulate(
                 g1, g2 = int(contact.geom1), int(contact.geom2)
                 obstacle = int(max(geom_obstacle[g1], geom_obstacle[g2]))
                 disk = int(max(geom_disk[g1], geom_disk[g2]))
-                if obstacle < 0 or disk == 0:  # a tube on a tube (self-collision)
+                on_shaft = shaft in (g1, g2)  # the shaft is "disk" 0
+                if obstacle < 0 or (disk == 0 and not on_shaft):  # a tube on a tube
                     continue
                 touching = True
                 mujoco.mj_contactForce(m, data, c, force)
@@ -397,6 +451,7 @@ def simulate(
     keep = slice(0, recorded)
     planned_q = commands.angles[index[keep]]
     planned_frames = disk_frames(robot, planned_q)
+    planned_s = robot.insertion_of(planned_q)
     scene = scenario.scene
     return SimulationResult(
         status=status,
@@ -406,7 +461,7 @@ def simulate(
         tip=frames[keep, -1, :3, 3],
         planned_disk_centers=planned_frames[..., :3, 3],
         disk_centers=frames[keep, :, :3, 3],
-        planned_body=body_polyline(robot, planned_frames, o.reference_angles),
+        planned_body=body_polyline(robot, planned_frames, o.reference_angles, planned_s),
         body=body[keep],
         commanded_changes=commands.changes[index[keep]],
         cable_changes=model.straight_lengths - lengths[keep],
@@ -424,6 +479,8 @@ def simulate(
         command_source=commands.source,
         time_scale=commands.time_scale,
         cables_per_segment=robot.cables_per_segment,
+        planned_insertion=planned_s if staged else np.empty(0),
+        insertion=insertion[keep],
     )
 
 

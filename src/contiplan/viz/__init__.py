@@ -15,6 +15,10 @@ This module holds what they share and imports neither matplotlib nor plotly: the
 drawable geometry (backbone curve, spacer-disk rings, sphere meshes) computed with the
 library's own kinematics (:func:`contiplan.robot.disk_frames`), and the motion samples that
 the animation and the viewer both show.
+
+Configurations are the robot's own, ``(..., dof)``: on an insertion stage (SPEC §14) they
+start with s [mm], the backbone starts at the shaft's foot ``(0, 0, min)`` and the shaft is
+drawn as a tube of radius d up to the segments' base (:func:`shaft_outline`).
 """
 
 from __future__ import annotations
@@ -53,7 +57,9 @@ def planner_label(name: str) -> str:
 def backbone(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
     """Points of the robot's backbone [mm], shape (..., P, 3), base first, tip last.
 
-    A fixed-arc segment is a circular arc, so it is drawn through ``BACKBONE_POINTS`` points
+    On an insertion stage the first two points are the shaft's foot ``(0, 0, min)`` and the
+    segments' base ``(0, 0, s)`` (the shaft is straight), so P grows by one. A fixed-arc
+    segment is a circular arc, so it is drawn through ``BACKBONE_POINTS`` points
     per segment: the same robot with that many disks gives them, by the same kinematics. A
     disk-chain robot is drawn as the polyline through its disk centres (its links are
     straight), since more disks would change its arc length.
@@ -64,8 +70,43 @@ def backbone(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
         points = disk_centers(fine, q)
     else:
         points = disk_centers(robot, q)
-    base = np.zeros(q.shape[:-1] + (1, 3))
+    base = robot.root_frames(q)[..., None, :3, 3]  # (..., 1, 3): the segments' base
+    if robot.insertion is not None:
+        foot = np.zeros_like(base)
+        foot[..., 2] = robot.insertion[0]
+        base = np.concatenate([foot, base], axis=-2)
     return np.concatenate([base, points], axis=-2)
+
+
+#: Straight lines along the drawn shaft's wall (besides its two end rings).
+SHAFT_LINES = 4
+
+
+def shaft_outline(robot: Robot, q: ArrayLike, radius: float | None = None) -> NDArray[np.float64]:
+    """The insertion stage's shaft (SPEC §14) as a wire tube [mm], shape
+    (..., 2 + SHAFT_LINES, RING_POINTS, 3): the rings of radius ``radius`` (default the
+    body radius d) at its foot ``(0, 0, min)`` and at the segments' base ``(0, 0, s)``,
+    then SHAFT_LINES straight lines along its wall from one to the other. Shape
+    (..., 0, RING_POINTS, 3) for a robot without a stage: nothing to draw."""
+    q = robot.check_configuration(q)
+    lead = q.shape[:-1]
+    if robot.insertion is None:
+        return np.empty(lead + (0, RING_POINTS, 3))
+    r = robot.body_radius if radius is None else radius
+    low, s = robot.insertion[0], robot.insertion_of(q)
+    angle = np.linspace(0.0, 2.0 * np.pi, RING_POINTS)
+    ring = np.stack([r * np.cos(angle), r * np.sin(angle), np.zeros_like(angle)], axis=-1)
+    out = np.empty(lead + (2 + SHAFT_LINES, RING_POINTS, 3))
+    out[..., 0, :, :] = ring + [0.0, 0.0, low]
+    out[..., 1, :, :] = ring
+    out[..., 1, :, 2] = s[..., None]
+    along = np.linspace(0.0, 1.0, RING_POINTS)
+    for j in range(SHAFT_LINES):
+        a = 2.0 * np.pi * j / SHAFT_LINES
+        out[..., 2 + j, :, 0] = r * np.cos(a)
+        out[..., 2 + j, :, 1] = r * np.sin(a)
+        out[..., 2 + j, :, 2] = low + along * (s[..., None] - low)
+    return out
 
 
 def disk_rings(robot: Robot, q: ArrayLike, radius: float | None = None) -> NDArray[np.float64]:
@@ -97,15 +138,19 @@ def sphere(center: ArrayLike, radius: float, n: int = 24) -> tuple[NDArray, NDAr
 def edge_tip_path(robot: Robot, waypoints: ArrayLike, step: float = 0.01) -> NDArray[np.float64]:
     """The tip's path [mm], shape (n, 3), along the straight joint-space edges of a path.
 
-    Each edge (waypoints (m, 2N) [rad]) is cut so no joint moves more than ``step`` [rad],
-    as :func:`contiplan.records.tip_path_length` measures it.
+    Each edge (waypoints (m, dof)) is cut so no joint moves more than ``step`` [rad] (the
+    insertion s, if any, no more than ``step`` times the robot's length [mm]: its tip
+    moves about as much), as :func:`contiplan.records.tip_path_length` measures it.
     """
     path = np.atleast_2d(np.asarray(waypoints, dtype=float))
     if len(path) < 2:
         return tip(robot, path)
     pieces = []
+    scale = np.ones(path.shape[-1])
+    if robot.stage:
+        scale[0] = 1.0 / robot.total_length  # mm of s: as far as a radian turns the tip
     for a, b in zip(path[:-1], path[1:], strict=True):
-        count = max(1, int(np.ceil(np.abs(b - a).max() / step)))
+        count = max(1, int(np.ceil((np.abs(b - a) * scale).max() / step)))
         pieces.append(a + np.linspace(0.0, 1.0, count + 1)[:-1, None] * (b - a))
     pieces.append(path[-1:])
     return tip(robot, np.concatenate(pieces))
@@ -118,7 +163,7 @@ class Motion:
     Attributes:
         t: time of each frame [s], shape (F,), increasing; the tracking phase continues the
             approach's clock.
-        angles: configurations [rad], shape (F, 2N).
+        angles: configurations, shape (F, dof) (s [mm] first on an insertion stage).
         phase: ``"approach"`` or ``"tracking"`` per frame, length F.
     """
 

@@ -22,7 +22,15 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from contiplan.scenario import Scenario
-from contiplan.viz import Motion, backbone, disk_rings, edge_tip_path, scene_bounds, sphere
+from contiplan.viz import (
+    Motion,
+    backbone,
+    disk_rings,
+    edge_tip_path,
+    scene_bounds,
+    shaft_outline,
+    sphere,
+)
 from contiplan.viz.figures import (
     GOAL_COLOR,
     OBSTACLE_COLOR,
@@ -87,7 +95,7 @@ def write_animation(
         scenario: the scenario (robot, obstacles, goal).
         motion: the frames (:func:`contiplan.viz.motion_samples`).
         stem: output path without suffix.
-        planned_waypoints: the planner's waypoints [rad] (n, 2N); their tip path is drawn
+        planned_waypoints: the planner's waypoints (n, dof); their tip path is drawn
             faintly for reference.
         mp4: write an MP4 too; default: when ffmpeg is on PATH.
         fps: frames per second.
@@ -98,12 +106,15 @@ def write_animation(
     planned = None if planned_waypoints is None else edge_tip_path(robot, planned_waypoints)
     lines = backbone(robot, motion.angles)  # (F, P, 3)
     rings = disk_rings(robot, motion.angles)  # (F, N*k, R, 3)
+    walls = shaft_outline(robot, motion.angles)  # (F, L, R, 3); L = 0 without a stage
     tips = lines[:, -1, :]
     with mpl.rc_context(STYLE):
         fig, ax, shape_handles = _frame_figure(scenario, motion, planned)
         body = ax.plot([], [], [], color=ROBOT_COLOR, lw=3)[0]
         disks = [ax.plot([], [], [], color=ROBOT_COLOR, lw=1.2, alpha=0.8)[0]
                  for _ in range(rings.shape[1])]  # fmt: skip
+        shaft = [ax.plot([], [], [], color=ROBOT_COLOR, lw=1.0, alpha=0.6)[0]
+                 for _ in range(walls.shape[1])]  # fmt: skip
         trace = ax.plot([], [], [], color="tab:green", lw=2)[0]
         title = ax.set_title(" ")
         handles = [
@@ -128,6 +139,8 @@ def write_animation(
                     body.set_data_3d(lines[f, :, 0], lines[f, :, 1], lines[f, :, 2])
                     for line, ring in zip(disks, rings[f], strict=True):
                         line.set_data_3d(ring[:, 0], ring[:, 1], ring[:, 2])
+                    for line, wall in zip(shaft, walls[f], strict=True):
+                        line.set_data_3d(wall[:, 0], wall[:, 1], wall[:, 2])
                     trace.set_data_3d(tips[: f + 1, 0], tips[: f + 1, 1], tips[: f + 1, 2])
                     title.set_text(f"{scenario.name}: {motion.phase[f]}, t = {motion.t[f]:6.2f} s")
                     writer.grab_frame()

@@ -36,7 +36,7 @@ from contiplan.errors import InputError
 from contiplan.robot import Robot
 from contiplan.scenario import Scenario
 from contiplan.scene import Obstacle, Scene
-from contiplan.viz import Motion, backbone, disk_rings, scene_bounds, sphere
+from contiplan.viz import Motion, backbone, disk_rings, scene_bounds, shaft_outline, sphere
 
 #: Frames per simulated second of the animation and the viewer (the GIF plays in real time).
 FPS = 10
@@ -96,7 +96,7 @@ def clearance_series(
         robot: the robot.
         scene: the obstacles, with their motions.
         times: executed times [s], shape (n,).
-        angles: executed configurations [rad], shape (n, 2N).
+        angles: executed configurations, shape (n, dof).
     """
     t = np.asarray(times, dtype=float).reshape(-1)
     q = np.atleast_2d(np.asarray(angles, dtype=float))
@@ -128,7 +128,7 @@ class DynamicFrames:
     Attributes:
         index: the executed samples shown, shape (F,) (indices into the result's arrays).
         t: their times [s], shape (F,).
-        angles: configurations [rad], shape (F, 2N).
+        angles: configurations, shape (F, dof).
         tips: tip positions [mm], shape (F, 3).
         centers: every obstacle's centre [mm] at each frame's time, shape (F, M, 3).
         clearance: clearance [mm] at each frame (:func:`clearance_series`), shape (F,).
@@ -278,11 +278,14 @@ def write_animation(path: Path, scenario: Scenario, shown: DynamicFrames, fps: i
     robot = scenario.robot
     lines = backbone(robot, shown.angles)  # (F, P, 3)
     rings = disk_rings(robot, shown.angles)  # (F, N*k, R, 3)
+    walls = shaft_outline(robot, shown.angles)  # (F, L, R, 3); L = 0 without a stage
     with mpl.rc_context(STYLE), tempfile.TemporaryDirectory() as work:
         fig, ax = _animation_axes(scenario, shown)
         body = ax.plot([], [], [], color=ROBOT_COLOR, lw=3)[0]
         disks = [ax.plot([], [], [], color=ROBOT_COLOR, lw=1.2, alpha=0.8)[0]
                  for _ in range(rings.shape[1])]  # fmt: skip
+        shaft = [ax.plot([], [], [], color=ROBOT_COLOR, lw=1.0, alpha=0.6)[0]
+                 for _ in range(walls.shape[1])]  # fmt: skip
         trail = ax.plot([], [], [], color="tab:green", lw=2)[0]
         title = ax.set_title(" ")
         # PillowWriter picks the format from the file's suffix: render to a .gif, then copy
@@ -294,6 +297,8 @@ def write_animation(path: Path, scenario: Scenario, shown: DynamicFrames, fps: i
                 body.set_data_3d(lines[f, :, 0], lines[f, :, 1], lines[f, :, 2])
                 for line, ring in zip(disks, rings[f], strict=True):
                     line.set_data_3d(ring[:, 0], ring[:, 1], ring[:, 2])
+                for line, wall in zip(shaft, walls[f], strict=True):
+                    line.set_data_3d(wall[:, 0], wall[:, 1], wall[:, 2])
                 trail.set_data_3d(*shown.executed_tips[: shown.index[f] + 1].T)
                 title.set_text(title_at(scenario, shown.t[f], shown.clearance[f]))
                 writer.grab_frame()
@@ -410,7 +415,8 @@ def viewer_figure(scenario: Scenario, shown: DynamicFrames) -> Any:
     extra = list(range(first, len(fig.data)))
     frames = []
     for k, frame in enumerate(fig.frames):
-        robot = [_compact(trace) for trace in frame.data]  # backbone, disks, tip trail
+        # backbone, disks, tip trail (and the shaft, on an insertion stage)
+        robot = [_compact(trace) for trace in frame.data]
         frame.data = (*robot, *_moving_surfaces(scenario.scene, shown.centers[k]))
         frame.traces = [*frame.traces, *extra]
         frame.layout = {"title": {"text": title_at(scenario, shown.t[k], shown.clearance[k])}}

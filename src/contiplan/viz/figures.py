@@ -15,6 +15,10 @@ function                  figure
 :func:`tracking_figure`   Fig. 13: the tip following the line, and its error per axis
 :func:`clearance_figure`  ours: clearance along the smoothed trajectories vs time
 ========================  ==================================================================
+
+A robot on an insertion stage (SPEC §14) is drawn with its shaft, a tube from ``(0, 0, min)``
+to the segments' base (:func:`contiplan.viz.shaft_outline`); the figures against iteration
+and time give its insertion s [mm] a panel of its own, under the angles [rad].
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from contiplan.viz import (
     edge_tip_path,
     planner_label,
     scene_bounds,
+    shaft_outline,
     sphere,
 )
 from contiplan.viz.shapes import draw_matplotlib
@@ -69,6 +74,9 @@ STYLE: Any = {  # Any: matplotlib types the rcParams keys as literals
     "grid.alpha": 0.3,
     "svg.fonttype": "none",  # SVG text stays text: smaller files, selectable labels
 }
+
+#: Label of the insertion stage's coordinate (SPEC §14) in the per-joint figures.
+INSERTION_LABEL = "insertion s"
 
 #: Colours: one per planner (first = the primary planner), obstacles, poses.
 PLANNER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple")
@@ -132,7 +140,7 @@ def _cable_style(index: int, per: int) -> dict[str, Any]:
 
 
 def _iteration_steps(record: Record) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(iteration stamps (n+1,), waypoints (n+1, 2N)) for a step plot that holds the last
+    """(iteration stamps (n+1,), waypoints (n+1, dof)) for a step plot that holds the last
     waypoint until the planner's last iteration; waypoint index when there is no history."""
     waypoints = np.atleast_2d(np.asarray(record["waypoints"], dtype=float))
     stamps = np.asarray(record.get("history", {}).get("iteration", []), dtype=float)
@@ -169,11 +177,14 @@ def _draw_obstacles(ax: Any, scenario: Scenario) -> list[Any]:
 def _draw_robot(
     ax: Any, robot: Robot, q: NDArray, color: str, alpha: float = 1.0, lw: float = 3.0
 ) -> None:
-    """The robot at configuration q (2N,): backbone curve and spacer-disk rings."""
+    """The robot at configuration q (dof,): backbone curve and spacer-disk rings, and the
+    shaft's wire tube on an insertion stage."""
     line = backbone(robot, q)
     ax.plot(line[:, 0], line[:, 1], line[:, 2], color=color, alpha=alpha, lw=lw)
     for ring in disk_rings(robot, q):
         ax.plot(ring[:, 0], ring[:, 1], ring[:, 2], color=color, alpha=alpha * 0.8, lw=1.2)
+    for wall in shaft_outline(robot, q):
+        ax.plot(wall[:, 0], wall[:, 1], wall[:, 2], color=color, alpha=alpha * 0.6, lw=1.0)
 
 
 def equal_axes(ax: Any, low: NDArray, high: NDArray, zoom: float = 1.0) -> None:
@@ -275,27 +286,68 @@ def _per_plan_axes(fig: Figure, count: int) -> list[Any]:
     return list(axes)
 
 
+def _per_plan_stage_axes(fig: Figure, count: int) -> tuple[list[Any], list[Any]]:
+    """Per plan an angle panel [rad] over a lower insertion panel [mm] (SPEC §14): the
+    angle panels share their y axis, the insertion panels theirs."""
+    count = max(count, 1)
+    grid = fig.add_gridspec(2 * count, 1, height_ratios=(2.0, 1.0) * count)
+    angles: list[Any] = []
+    stage: list[Any] = []
+    for i in range(count):
+        top = fig.add_subplot(grid[2 * i], sharey=angles[0] if angles else None)
+        angles.append(top)
+        stage.append(fig.add_subplot(grid[2 * i + 1], sharex=top,
+                                     sharey=stage[0] if stage else None))  # fmt: skip
+        top.tick_params(labelbottom=False)
+    return angles, stage
+
+
+def _plot_insertion(ax: Any, robot: Robot, x: NDArray, q: NDArray, step: bool = False) -> None:
+    """The insertion s [mm] of configurations q (n, dof) against x (n,), on its own axes."""
+    s = robot.insertion_of(q)
+    if step:
+        ax.step(x, s, where="post", color="black", label=INSERTION_LABEL)
+    else:
+        ax.plot(x, s, color="black", label=INSERTION_LABEL)
+    assert robot.insertion is not None
+    low, high = robot.insertion
+    ax.set_ylim(low - 0.05 * (high - low), high + 0.05 * (high - low))
+    ax.set_ylabel("insertion s [mm]")
+
+
 def attitude_figure(scenario: Scenario, plans: Sequence[Record]) -> Figure:
     """Fig. 7/10: attitude angles [rad] of the accepted waypoints vs planner iteration.
 
-    One panel per plan. The planner's ``history["iteration"]`` stamps say at which iteration
-    each waypoint was accepted, so the angles are a step plot: they hold between accepted
-    moves, and the last one holds until the planner stopped.
+    One panel per plan (on an insertion stage, with the insertion s [mm] under it). The
+    planner's ``history["iteration"]`` stamps say at which iteration each waypoint was
+    accepted, so the angles are a step plot: they hold between accepted moves, and the last
+    one holds until the planner stopped.
     """
-    labels = _angle_labels(scenario.robot.n_segments)
+    robot = scenario.robot
+    labels = _angle_labels(robot.n_segments)
     with mpl.rc_context(STYLE):
-        fig = _figure(SIZE_TALL if len(plans) > 1 else SIZE_WIDE)
-        axes = _per_plan_axes(fig, len(plans))
-        for ax, record in zip(axes, plans, strict=False):
+        fig = _figure(SIZE_TALL if len(plans) > 1 or robot.stage else SIZE_WIDE)
+        if robot.stage:
+            axes, stage_axes = _per_plan_stage_axes(fig, len(plans))
+        else:
+            axes, stage_axes = _per_plan_axes(fig, len(plans)), []
+        for i, (ax, record) in enumerate(zip(axes, plans, strict=False)):
             stamps, q = _iteration_steps(record)
+            angles = robot.angles(q)
             for j, label in enumerate(labels):
                 style = "-" if j % 2 == 0 else "--"
-                ax.step(stamps, q[:, j], where="post", label=label, ls=style)
+                ax.step(stamps, angles[:, j], where="post", label=label, ls=style)
             ax.set_title(f"{planner_label(record['planner'])} ({_status_text(record)})")
             ax.set_ylabel("attitude angle [rad]")
             ax.set_xlim(0, max(stamps[-1], 1.0))
-        axes[-1].set_xlabel("iteration")
-        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside right upper")
+            if stage_axes:
+                _plot_insertion(stage_axes[i], robot, stamps, q, step=True)
+        (stage_axes or axes)[-1].set_xlabel("iteration")
+        handles, names = axes[0].get_legend_handles_labels()
+        if stage_axes:
+            more = stage_axes[0].get_legend_handles_labels()
+            handles, names = handles + more[0], names + more[1]
+        fig.legend(handles, names, loc="outside right upper")
         fig.suptitle(f"{scenario.name}: attitude angles during planning")
     return fig
 
@@ -335,7 +387,8 @@ def cable_figure(scenario: Scenario, plans: Sequence[Record]) -> Figure:
 def smoothed_figure(
     scenario: Scenario, record: Record, trajectory: Trajectory | None = None, samples: int = 400
 ) -> Figure:
-    """Fig. 12: the smoothed trajectory's angles [rad] and cable changes [mm] vs time [s].
+    """Fig. 12: the smoothed trajectory's angles [rad] and cable changes [mm] vs time [s]
+    (and, on an insertion stage, its s [mm] in a panel between them).
 
     Args:
         scenario: the scenario.
@@ -351,14 +404,22 @@ def smoothed_figure(
     knot_q = trajectory.angles(trajectory.knots)
     with mpl.rc_context(STYLE):
         fig = _figure(SIZE_TALL)
-        top, bottom = fig.subplots(2, 1, sharex=True)
+        if robot.stage:
+            top, middle, bottom = fig.subplots(3, 1, sharex=True, height_ratios=(2, 1, 2))
+        else:
+            top, bottom = fig.subplots(2, 1, sharex=True)
+        angles, knot_angles = robot.angles(q), robot.angles(knot_q)
         for j, label in enumerate(_angle_labels(robot.n_segments)):
             style = "-" if j % 2 == 0 else "--"
-            (line,) = top.plot(t, q[:, j], label=label, ls=style)
-            top.plot(trajectory.knots, knot_q[:, j], "o", color=line.get_color(), ms=4)
+            (line,) = top.plot(t, angles[:, j], label=label, ls=style)
+            top.plot(trajectory.knots, knot_angles[:, j], "o", color=line.get_color(), ms=4)
         top.plot([], [], "o", color="gray", ms=4, label="knots")
         top.set_ylabel("attitude angle [rad]")
         top.legend(loc="center left", bbox_to_anchor=(1.01, 0.5))
+        if robot.stage:
+            _plot_insertion(middle, robot, t, q)
+            middle.plot(trajectory.knots, robot.insertion_of(knot_q), "o", color="black", ms=4)
+            middle.legend(loc="center left", bbox_to_anchor=(1.01, 0.5))
         per = robot.cables_per_segment
         for c, label in enumerate(_cable_labels(robot)):
             bottom.plot(t, changes[:, c], label=label, **_cable_style(c, per))

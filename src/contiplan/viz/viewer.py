@@ -26,7 +26,15 @@ from numpy.typing import NDArray
 from plotly.offline import get_plotlyjs
 
 from contiplan.scenario import Scenario
-from contiplan.viz import Motion, backbone, disk_rings, edge_tip_path, planner_label, sphere
+from contiplan.viz import (
+    Motion,
+    backbone,
+    disk_rings,
+    edge_tip_path,
+    planner_label,
+    shaft_outline,
+    sphere,
+)
 from contiplan.viz.shapes import plotly_traces
 
 #: Trace colours (CSS), matching the matplotlib figures.
@@ -59,10 +67,17 @@ def _surface(x: NDArray, y: NDArray, z: NDArray, opacity: float, name: str, show
 
 
 def _robot_traces(robot: Any, q: NDArray, trace_tips: NDArray) -> list[Any]:
-    """The three moving traces at configuration q: backbone, disk rings, tip trace."""
+    """The moving traces at configuration q: backbone, disk rings, tip trace, and on an
+    insertion stage (SPEC §14) the shaft's wire tube (:func:`contiplan.viz.shaft_outline`)."""
     line = backbone(robot, q)
     rings = disk_rings(robot, q)
     rx, ry, rz = _gapped(rings)
+    shaft = []
+    if robot.stage:
+        sx, sy, sz = _gapped(shaft_outline(robot, q))
+        shaft = [go.Scatter3d(x=sx, y=sy, z=sz, mode="lines", name="insertion shaft",
+                              line={"color": ROBOT_COLOR, "width": 3}, opacity=0.6,
+                              connectgaps=False)]  # fmt: skip
     return [
         go.Scatter3d(x=line[:, 0], y=line[:, 1], z=line[:, 2], mode="lines",
                      line={"color": ROBOT_COLOR, "width": 7}, name="robot"),
@@ -70,6 +85,7 @@ def _robot_traces(robot: Any, q: NDArray, trace_tips: NDArray) -> list[Any]:
                      name="spacer disks", connectgaps=False),
         go.Scatter3d(x=trace_tips[:, 0], y=trace_tips[:, 1], z=trace_tips[:, 2],
                      mode="lines", line={"color": TRACE_COLOR, "width": 5}, name="tip trace"),
+        *shaft,
     ]  # fmt: skip
 
 
@@ -88,7 +104,8 @@ def scene_view(scenario: Scenario, plans: Sequence[dict[str, Any]], motion: Moti
             sample k, and the slider is labelled with its time [s].
 
     Everything that stands still (obstacles, shapes, goal, tip paths) is in the figure's
-    data once; the frames carry only the three moving robot traces.
+    data once; the frames carry only the moving robot traces (three, four with an insertion
+    stage's shaft).
     """
     robot, scene = scenario.robot, scenario.scene
     data: list[Any] = []
@@ -116,8 +133,9 @@ def scene_view(scenario: Scenario, plans: Sequence[dict[str, Any]], motion: Moti
             name=f"tip path, {planner_label(record['planner'])} ({record['status']})",
         ))  # fmt: skip
     tips = backbone(robot, motion.angles)[:, -1, :]
-    moving = list(range(len(data), len(data) + 3))
-    data += _robot_traces(robot, motion.angles[0], tips[:1])
+    first = _robot_traces(robot, motion.angles[0], tips[:1])
+    moving = list(range(len(data), len(data) + len(first)))
+    data += first
 
     frames = [
         go.Frame(name=frame_name(k), traces=moving,
