@@ -20,6 +20,7 @@ from contiplan.shapes import (
     Capsule,
     Mesh,
     PointCloud,
+    Tube,
     lower_bound,
     quaternion_matrix,
     triangle_distances,
@@ -389,3 +390,18 @@ def test_a_bad_tube_names_its_field(centerline, field):
     with pytest.raises(InputError) as caught:
         scenario_from_dict(data)
     assert caught.value.field.startswith(field)
+
+
+def test_the_tube_lower_distance_bounds_the_exact_one():
+    """The k-d tree lookup the audit uses never exceeds the exact signed distance, and is
+    exact for points near a smooth centerline."""
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 3.0, 120)
+    line = np.column_stack([40 * np.sin(t), 30 * np.cos(2 * t), 60 * t])
+    tube = Tube(line, 8.0)
+    near = line[rng.integers(0, len(line), 3000)] + rng.normal(0.0, 5.0, (3000, 3))
+    far = rng.uniform(-100.0, 200.0, (3000, 3))
+    for points in (near, far):
+        exact, lower = tube.signed_distance(points), tube.lower_distance(points)
+        assert np.all(lower <= exact + 1e-9)
+    np.testing.assert_allclose(tube.lower_distance(near), tube.signed_distance(near), atol=1e-9)

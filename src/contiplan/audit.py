@@ -20,6 +20,7 @@ from contiplan.backbone import backbone_samples
 from contiplan.robot import Robot, disk_centers
 from contiplan.scene import Scene
 from contiplan.stage import shaft_points
+from contiplan.trajectory import joint_units
 
 #: Largest joint step [rad] between two re-checked configurations.
 JOINT_STEP = 0.002
@@ -69,15 +70,6 @@ def _gaps(scene: Scene, points: NDArray) -> NDArray:
     return lowest
 
 
-def joint_units(robot: Robot) -> NDArray[np.float64]:
-    """Per coordinate, what one unit of it counts as in rad when motions are cut into
-    steps, shape (dof,): 1 for the angles, 1/L [1/mm] for the stage's s (a mm of s moves
-    the body no more than a rad of bend moves a robot of length L's tip, 1/L of it)."""
-    units = np.ones(robot.dof)
-    units[: robot.stage] = 1.0 / robot.total_length
-    return units
-
-
 def _self_gaps(robot: Robot, points: NDArray) -> NDArray:
     """Per configuration, the smallest distance [mm] between sampled backbone points of
     segments two or more apart, shape (n,) (points (n, P, 3) as backbone_samples gives,
@@ -95,29 +87,29 @@ def _self_gaps(robot: Robot, points: NDArray) -> NDArray:
 
 
 def dense_path(
-    path: ArrayLike, step: float = JOINT_STEP, units: ArrayLike = 1.0
+    path: ArrayLike, step: float = JOINT_STEP, units: ArrayLike | None = None
 ) -> NDArray[np.float64]:
     """A waypoint path (n, dof) with its straight edges cut so no joint moves more than
-    ``step`` [rad] between consecutive configurations (``units``, see :func:`joint_units`,
-    turns a stage's mm into rad)."""
+    ``step`` [rad] between consecutive configurations (a coordinate counted in its
+    ``units``, :func:`contiplan.trajectory.joint_units`: a stage's s in robot lengths)."""
     path = np.atleast_2d(np.asarray(path, dtype=float))
-    scale = np.asarray(units, dtype=float)
+    scale = 1.0 if units is None else np.asarray(units, dtype=float)
     pieces = []
     for a, b in zip(path[:-1], path[1:], strict=True):
-        count = max(1, math.ceil(float((np.abs(b - a) * scale).max()) / step))
+        count = max(1, math.ceil(float((np.abs(b - a) / scale).max()) / step))
         pieces.append(a + np.linspace(0.0, 1.0, count + 1)[:-1, None] * (b - a))
     pieces.append(path[-1:])
     return np.concatenate(pieces)
 
 
 def dense_times(
-    trajectory, step: float = JOINT_STEP, units: ArrayLike = 1.0
+    trajectory, step: float = JOINT_STEP, units: ArrayLike | None = None
 ) -> NDArray[np.float64]:
     """Times [s] along a trajectory (anything with ``times``, ``velocity`` and ``duration``)
     so that no joint moves more than about ``step`` [rad] between them (``units`` as for
     :func:`dense_path`)."""
-    scale = np.asarray(units, dtype=float)
-    speed = float((np.abs(trajectory.velocity(trajectory.times(400))) * scale).max())
+    scale = 1.0 if units is None else np.asarray(units, dtype=float)
+    speed = float((np.abs(trajectory.velocity(trajectory.times(400))) / scale).max())
     count = max(2, math.ceil(1.25 * speed * trajectory.duration / step) + 1)
     return trajectory.times(count)
 

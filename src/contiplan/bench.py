@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 
 from contiplan import audit
+from contiplan.deploy_suites import DEPLOY_SUITES, deploy_suite
+from contiplan.deviation import path_deviation, trajectory_deviation
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
 from contiplan.pipeline import plan_scenario
 from contiplan.planners import get_planner
@@ -51,6 +53,8 @@ def load_suite(name: str | os.PathLike) -> list[Scenario]:
     text = str(name)
     if text in BUILTIN_SUITES:
         return builtin_suite(text)
+    if text in DEPLOY_SUITES:
+        return deploy_suite(text)
     if text.endswith(".jsonl"):
         if not os.path.isfile(text):
             raise InputError("SUITE", text, "no such file")
@@ -61,7 +65,7 @@ def load_suite(name: str | os.PathLike) -> list[Scenario]:
     try:
         return [load_scenario(text)]
     except ScenarioNotFound:
-        valid = ", ".join([*BUILTIN_SUITES])
+        valid = ", ".join([*BUILTIN_SUITES, *DEPLOY_SUITES])
         raise InputError(
             "SUITE", text, f"not a suite file (.jsonl), scenario or built-in suite ({valid})"
         ) from None
@@ -120,6 +124,11 @@ def run_one(task: Task) -> dict[str, Any]:
             verified=verified,
             wrong_answer=not verified,
         )
+    if problem.robot.stage:  # SPEC §14: how far the body strays from the tip's trace
+        robot = problem.robot
+        found = (trajectory_deviation(robot, outcome.trajectory) if reached
+                 else path_deviation(robot, result.waypoints))  # fmt: skip
+        fields.update(shape_deviation_mm=found.to_json(), robot_length_mm=robot.total_length)
     reason = result.reason
     if result.reached and not outcome.trajectory_clear:
         reason = "the smoothed trajectory could not be verified collision-free"
@@ -271,9 +280,12 @@ def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dic
         }
         dense = [r for r in mine if "dense_trajectory_clearance_mm" in r]
         if dense:
-            out[planner]["dense_min_clearance_mm"] = min(
-                min(r["dense_path_clearance_mm"], r["dense_trajectory_clearance_mm"]) for r in dense
-            )
+            lowest = [min(r["dense_path_clearance_mm"], r["dense_trajectory_clearance_mm"])
+                      for r in dense]  # fmt: skip
+            out[planner]["dense_min_clearance_mm"] = min(lowest)
+            # returned motions the dense re-check finds touching an obstacle (a tube's wall)
+            out[planner]["dense_violations"] = sum(c <= 0 for c in lowest)
+        out[planner].update(_deviations(reached))
     if not planners:
         return out
     first = out[planners[0]]
@@ -284,6 +296,25 @@ def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dic
                         "median_joint_path_rad", "success_rate", "median_planning_time_s")
         }  # fmt: skip
     return out
+
+
+def _deviations(reached: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """Shape deviation (SPEC §14) over the reached runs of robots on a stage: the mean of
+    their means and the largest maximum, in mm and in % of each robot's length."""
+    staged = [r for r in reached if "shape_deviation_mm" in r]
+    if not staged:
+        return {}
+    means = [r["shape_deviation_mm"]["mean"] for r in staged]
+    highs = [r["shape_deviation_mm"]["max"] for r in staged]
+    lengths = [r["robot_length_mm"] for r in staged]
+    return {
+        "mean_shape_deviation_mm": statistics.fmean(means),
+        "max_shape_deviation_mm": max(highs),
+        "mean_shape_deviation_pct": statistics.fmean(
+            100 * m / n for m, n in zip(means, lengths, strict=True)
+        ),
+        "max_shape_deviation_pct": max(100 * h / n for h, n in zip(highs, lengths, strict=True)),
+    }
 
 
 def bench_record(runs: Sequence[Mapping[str, Any]], planners: Sequence[str],

@@ -23,13 +23,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from contiplan.audit import JOINT_STEP, dense_path, joint_units
+from contiplan.audit import JOINT_STEP, dense_path, dense_times
 from contiplan.backbone import backbone_samples
 from contiplan.robot import Robot
 from contiplan.stage import shaft_points
+from contiplan.trajectory import joint_units
 
 #: Resampling step [mm] of the traced curve.
 SPACING = 0.25
+#: Largest joint step [rad] between the motion's samples (a stage's mm scaled by
+#: :func:`contiplan.trajectory.joint_units`): the tip moves about L times this between them.
+STEP = 5 * JOINT_STEP
 #: Backbone samples per disk-to-disk piece, and spacing [mm] of the shaft's samples.
 PER_PIECE = 4
 SHAFT_SPACING = 2.0
@@ -70,9 +74,16 @@ def shape_deviation(robot: Robot, motion: ArrayLike) -> Deviation:
 
 def path_deviation(robot: Robot, path: ArrayLike) -> Deviation:
     """:func:`shape_deviation` of a waypoint path (n, dof), straight in joint space between
-    its waypoints, cut so that no joint moves more than ``JOINT_STEP`` [rad] (a stage's mm
-    scaled by :func:`contiplan.audit.joint_units`)."""
-    return shape_deviation(robot, dense_path(path, 5 * JOINT_STEP, joint_units(robot)))
+    its waypoints, sampled every ``STEP``."""
+    return shape_deviation(robot, dense_path(path, STEP, joint_units(robot)))
+
+
+def trajectory_deviation(robot: Robot, trajectory) -> Deviation:
+    """:func:`shape_deviation` of a timed trajectory (a :class:`contiplan.trajectory.
+    Trajectory`), sampled every ``STEP``."""
+    return shape_deviation(
+        robot, trajectory.angles(dense_times(trajectory, STEP, joint_units(robot)))
+    )
 
 
 def _body(robot: Robot, q: NDArray) -> NDArray:

@@ -140,7 +140,7 @@ class Problem:
     def upper(self) -> NDArray[np.float64]:
         """Upper joint limits, shape (dof,): the robot's, the stage's cut at
         :attr:`shaft_limit`."""
-        return self._upper  # type: ignore[attr-defined, no-any-return]
+        return self._upper  # type: ignore[attr-defined]
 
     def _q(self, q: ArrayLike) -> NDArray[np.float64]:
         return np.ascontiguousarray(self.robot.check_configuration(q), dtype=np.float64)

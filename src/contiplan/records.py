@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from contiplan.deviation import path_deviation, trajectory_deviation
 from contiplan.errors import InputError
 from contiplan.robot import Robot, tip
 from contiplan.scenario import Scenario, scenario_from_dict, scenario_to_dict
@@ -103,7 +104,21 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
             "duration_s": trajectory.duration,
         },
         "history": {k: v.tolist() for k, v in result.history.items()},
+        **_deviation(outcome),
     }
+
+
+def _deviation(outcome: PlanOutcome) -> dict[str, Any]:
+    """``shape_deviation_mm`` (SPEC §14) of a robot on a stage: of the trajectory the user
+    gets, or of the planner's path when it did not reach the goal."""
+    robot = outcome.problem.robot
+    if not robot.stage:
+        return {}
+    if outcome.reached:
+        found = trajectory_deviation(robot, outcome.trajectory)
+    else:
+        found = path_deviation(robot, outcome.result.waypoints)
+    return {"shape_deviation_mm": found.to_json()}
 
 
 def track_record(outcome: PlanOutcome, tracked: TrackingResult | None) -> dict[str, Any]:

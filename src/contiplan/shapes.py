@@ -179,6 +179,7 @@ class Tube(Shape):
     shape: ClassVar[str] = "tube"
     centerline: NDArray[np.float64]
     radius: float
+    _cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         c = np.asarray(self.centerline, dtype=float)
@@ -204,6 +205,25 @@ class Tube(Shape):
                     0.0, 1.0)  # fmt: skip
         nearest = a + t[..., None] * ab
         return self.radius - np.linalg.norm(p[:, None, :] - nearest, axis=2).min(axis=1)
+
+    def lower_distance(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Radius minus the distance to the centerline's vertex nearest each point (a k-d
+        tree) or to a piece beside it: each is the distance to some point of the centerline,
+        at least the true one, so this is a lower bound of the signed distance, and exact
+        where the nearest point lies on a piece beside the nearest vertex (always, for the
+        points of a body a few mm inside a smooth lumen)."""
+        from scipy.spatial import cKDTree
+
+        p = _points(points)
+        line = self.centerline
+        tree = self._once("tree", lambda: cKDTree(line))
+        _, j = tree.query(p)
+        best = np.linalg.norm(line[j] - p, axis=1)
+        for a in (np.maximum(j - 1, 0), np.minimum(j, len(line) - 2)):
+            ab = line[a + 1] - line[a]
+            t = np.clip(np.sum((p - line[a]) * ab, axis=1) / np.sum(ab * ab, axis=1), 0.0, 1.0)
+            best = np.minimum(best, np.linalg.norm(line[a] + t[:, None] * ab - p, axis=1))
+        return self.radius - best
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         return self.centerline.min(axis=0) - self.radius, self.centerline.max(axis=0) + self.radius

@@ -65,6 +65,7 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
     start to goal; the goal configuration is kept as `goal.angles`; every scenario is kept
     only once RRT-Connect has solved it.
     """
+    from contiplan.deploy_suites import DEPLOY_SUITES, deploy_suite
     from contiplan.suites import BUILTIN_SUITES, SuiteSpec, draw_builtin, generate, write_jsonl
 
     if count < 1:
@@ -72,9 +73,12 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
     if seed < 0:
         raise InputError("--seed", seed, "must be >= 0")
     files.check_file(out, "--out", force)  # before the work, not after
-    if builtin is not None:
+    if builtin in DEPLOY_SUITES:
+        scenarios = deploy_suite(builtin)
+    elif builtin is not None:
         if builtin not in BUILTIN_SUITES:
-            raise InputError("--builtin", builtin, f"unknown suite ({', '.join(BUILTIN_SUITES)})")
+            known = ", ".join([*BUILTIN_SUITES, *DEPLOY_SUITES])
+            raise InputError("--builtin", builtin, f"unknown suite ({known})")
         scenarios = draw_builtin(builtin)
     else:
         spec = SuiteSpec(segments=_int_list("--segments", segments),
@@ -116,8 +120,10 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
 
     Each run is the whole pipeline a user gets (plan, smooth, verify): success is a
     verified trajectory, and times are totals (planning alone in extra columns). SUITE is a
-    JSON-lines file, a built-in suite (random-100, random-200, cluttered-200, long-100, ...)
-    or a single scenario. Every reached plan is re-verified with the certified motion check.
+    JSON-lines file, a built-in suite (random-100, random-200, cluttered-200, long-100, ...,
+    deploy-120 for follow-the-leader) or a single scenario. Every reached plan is re-verified
+    with the certified motion check; robots on an insertion stage also get their shape
+    deviation (SPEC §14).
     """
     from contiplan import bench as lib
 
@@ -193,7 +199,15 @@ def _print_table(record: dict[str, Any], names: list[str]) -> None:
             _fmt(s["ratios_to_first"]["median_time_s"], "x"),
         )  # fmt: skip
     width = max(120, shutil.get_terminal_size().columns)
-    Console(highlight=False, markup=False, width=width).print(table)
+    console = Console(highlight=False, markup=False, width=width)
+    console.print(table)
+    for name in names:
+        s = record["planners"][name]
+        if "mean_shape_deviation_mm" in s:
+            console.print(f"{name}: shape deviation mean {s['mean_shape_deviation_mm']:.2f} mm "
+                          f"({s['mean_shape_deviation_pct']:.2f}% of length), max "
+                          f"{s['max_shape_deviation_mm']:.2f} mm "
+                          f"({s['max_shape_deviation_pct']:.2f}%)")  # fmt: skip
 
 
 def _ms(seconds: float | None) -> str:

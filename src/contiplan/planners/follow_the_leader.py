@@ -29,14 +29,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.backbone import backbone_samples
 from contiplan.errors import InputError
+from contiplan.kernels import disk_centers_into
 from contiplan.leader import Curve, leader_curve
 from contiplan.planners.base import check_options
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
 
 #: Finite-difference step of the fit's Jacobian [rad of bending vector].
 FD_STEP = 1e-6
+#: A fit has converged when its step is shorter than this [rad of bending vector]: it then
+#: moves no body point by more than about L * STILL, a few nanometres.
+STILL = 1e-7
 
 
 @dataclass(frozen=True)
@@ -152,11 +155,13 @@ class _Fitter:
         fractions = np.arange(1, k * m + 1) / (k * m)
         lengths = robot.straight_lengths
         before = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
-        # arc length [mm] from the segments' base of each body sample, as backbone_samples
+        # arc length [mm] from the segments' base of each body sample
         self.offsets = (before[:, None] + lengths[:, None] * fractions).reshape(-1)
         self.limit = np.minimum(np.abs(robot.lower[robot.stage :: 2]),
                                 np.abs(robot.upper[robot.stage :: 2]))  # fmt: skip
         self.evaluations = 0
+        self.lengths = np.ascontiguousarray(lengths, dtype=np.float64)
+        self.samples = k * m
 
     @property
     def s_at_goal(self) -> float:
@@ -184,9 +189,12 @@ class _Fitter:
         the curve in full, along it by ``slip`` (a sample a little ahead or behind along the
         curve is still on it)."""
         self.evaluations += len(bends)
-        robot = self.problem.robot
-        body = backbone_samples(robot, self._configurations(s, bends), self.options.per_piece)
-        offset = body[:, 1:, :] - target
+        qs = self._configurations(s, bends)
+        body = np.empty((len(bends), len(self.offsets), 3))
+        for row, q in enumerate(qs):
+            # the compiled FK with per_piece times the disks: its disks are the samples
+            disk_centers_into(q, self.lengths, self.samples, False, body[row])
+        offset = body - target
         along = np.sum(offset * tangents, axis=-1, keepdims=True)
         offset -= (1.0 - self.options.slip) * along * tangents
         return (offset * weights[:, None]).reshape(len(bends), -1)
@@ -223,7 +231,7 @@ class _Fitter:
                 mu *= 4.0
                 if mu > 1e12 * (float(np.trace(normal)) / n + 1e-12):
                     return x  # no step lowers the cost: a minimum
-            if float(np.linalg.norm(step)) < 1e-9:
+            if float(np.linalg.norm(step)) < STILL:
                 break
             probes = x + np.vstack([np.zeros(n), FD_STEP * np.eye(n)])
         return x

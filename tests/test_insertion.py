@@ -1,0 +1,158 @@
+"""The insertion stage (SPEC §14): s in front of the configuration, in every model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from contiplan import audit
+from contiplan.backbone import backbone_samples
+from contiplan.errors import InputError
+from contiplan.ik import solve_ik
+from contiplan.kernels import Kernel
+from contiplan.potential import PotentialField
+from contiplan.problem import Problem, Status
+from contiplan.robot import Robot, disk_centers, motion_bound, tip
+from contiplan.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.scene import Obstacle, Scene
+from contiplan.shapes import Tube
+from contiplan.stage import shaft_limit
+
+LENGTHS = (100.0, 80.0)
+
+
+def staged(**kw) -> Robot:
+    return Robot(LENGTHS, 5, 5.0, 4.0, insertion=(-50.0, 120.0), **kw)
+
+
+def plain(**kw) -> Robot:
+    return Robot(LENGTHS, 5, 5.0, 4.0, **kw)
+
+
+angles = st.lists(st.floats(-1.5, 1.5), min_size=4, max_size=4)
+
+
+@settings(max_examples=40, deadline=None)
+@given(s=st.floats(-50.0, 120.0), q=angles)
+def test_the_stage_lifts_the_whole_robot_by_s(s, q):
+    """The body of (s, angles) is the stage-less body of the angles moved by s along z."""
+    for model in ({}, {"model": "disk-chain", "disk_half_spacing": 10.0}):
+        lengths = LENGTHS if not model else (100.0, 100.0)
+        a = Robot(lengths, 5, 5.0, 4.0, insertion=(-50.0, 120.0), **model)
+        b = Robot(lengths, 5, 5.0, 4.0, **model)
+        lift = np.array([0.0, 0.0, s])
+        full = np.array([s, *q])
+        np.testing.assert_allclose(disk_centers(a, full), disk_centers(b, q) + lift, atol=1e-9)
+        np.testing.assert_allclose(backbone_samples(a, full, 3),
+                                   backbone_samples(b, q, 3) + lift, atol=1e-9)  # fmt: skip
+
+
+@settings(max_examples=25, deadline=None)
+@given(s=st.floats(-50.0, 120.0), q=angles)
+def test_compiled_kernels_see_the_lifted_robot(s, q):
+    """Clearance and potential with a stage equal those of the stage-less robot among
+    obstacles moved down by s (the same relative geometry)."""
+    centers = [(40.0, 10.0, 150.0), (-30.0, 0.0, 60.0)]
+    down = [(x, y, z - s) for x, y, z in centers]
+    goal = np.array([50.0, 0.0, 200.0])
+    tube = np.array([[0.0, 0.0, -60.0], [0.0, 0.0, 100.0], [60.0, 0.0, 250.0]])
+    for shapes, moved in (((), ()), ((Tube(tube, 40.0),), (Tube(tube - [0, 0, s], 40.0),))):
+        a = Kernel.pack(staged(), Scene([Obstacle(c, 10.0) for c in centers], shapes),
+                        PotentialField(d_0=60.0), goal, 0.0)  # fmt: skip
+        b = Kernel.pack(plain(), Scene([Obstacle(c, 10.0) for c in down], moved),
+                        PotentialField(d_0=60.0), goal - [0, 0, s], 0.0)  # fmt: skip
+        ua, rho_a, ca = a.evaluate(np.array([s, *q]))
+        ub, rho_b, cb = b.evaluate(np.array(q, dtype=float))
+        assert ca == pytest.approx(cb, abs=1e-9)
+        assert rho_a == pytest.approx(rho_b, abs=1e-9)
+        assert ua == pytest.approx(ub, rel=1e-9) or (math.isinf(ua) and math.isinf(ub))
+
+
+@settings(max_examples=40, deadline=None)
+@given(a=angles, b=angles, sa=st.floats(-50.0, 120.0), sb=st.floats(-50.0, 120.0))
+def test_motion_bound_holds_with_the_stage(a, b, sa, sb):
+    """No body point moves farther than motion_bound along the straight joint motion."""
+    robot = staged()
+    qa, qb = np.array([sa, *a]), np.array([sb, *b])
+    bound = motion_bound(robot, qa, qb)
+    t = np.linspace(0.0, 1.0, 200)[:, None]
+    points = backbone_samples(robot, qa + t * (qb - qa), 4)
+    moved = np.linalg.norm(points - points[0], axis=-1).max()
+    assert moved <= bound + 1e-9
+    assert bound >= abs(sb - sa)
+
+
+def test_the_configuration_has_s_first_and_limits_include_the_stage():
+    robot = staged()
+    assert robot.stage == 1 and robot.dof == 5
+    assert robot.lower[0] == -50.0 and robot.upper[0] == 120.0
+    assert plain().dof == 4 and plain().stage == 0
+    with pytest.raises(InputError, match="insertion s, then 2 per segment"):
+        robot.check_configuration([0.0] * 4)
+
+
+@pytest.mark.parametrize(
+    "value, problem",
+    [([1.0], "needs 2 values"), ([5.0, 5.0], "min < max"), ("far", "must be [min, max]"),
+     ([0.0, math.inf], "must be finite")],
+)  # fmt: skip
+def test_bad_insertion_names_the_field(value, problem):
+    with pytest.raises(InputError) as caught:
+        Robot(LENGTHS, 5, 5.0, 4.0, insertion=value)
+    assert caught.value.field.startswith("insertion") and problem in str(caught.value)
+
+
+def test_the_shaft_caps_the_insertion_where_the_axis_meets_an_obstacle():
+    """A sphere on the z axis at z = 0 (D 10, d 5): the shaft, from z = -50, is free up to
+    z = -15 (less a sampling step). Above that the stage pushes the shaft through it: the
+    planner's limits refuse it, and the audit, sampling the shaft, sees the collision that
+    the segments (far above the sphere) do not have."""
+    robot = staged()
+    scene = Scene([Obstacle((0.0, 0.0, 0.0), 10.0)])
+    limit = shaft_limit(robot, scene)
+    assert -15.5 <= limit <= -15.0
+    straight = [0.0, 0.0, 0.0, 0.0]
+    problem = Problem(robot, scene, PotentialField(), [-50.0, *straight], [0, 0, 1.0])
+    assert problem.upper[0] == limit
+    high = [60.0, *straight]  # segments from z = 60 up: 45 mm clear of the sphere
+    assert problem.clearance(high) == pytest.approx(45.0)  # the segments' own clearance
+    assert not problem.is_free(high)  # but the shaft runs through the sphere
+    assert audit.sampled_clearance(robot, scene, [high])[0] < -10.0
+    start = Problem(robot, scene, PotentialField(), high, [0, 0, 200.0])
+    status, why = start.check()
+    assert status is Status.INVALID_START and "shaft" in why
+
+
+def test_ik_uses_the_stage_to_reach_beyond_the_segments():
+    robot = staged()
+    goal = np.array([30.0, 0.0, 250.0])  # 250 mm up: out of reach without the stage
+    problem = Problem(robot, Scene(), PotentialField(), np.zeros(5), goal, 0.5)
+    found = solve_ik(problem, np.random.default_rng(0))
+    assert found.success
+    assert np.linalg.norm(tip(robot, found.q) - goal) < 0.05
+    assert robot.lower[0] <= found.q[0] <= robot.upper[0]
+    far = Problem(robot, Scene(), PotentialField(), np.zeros(5), [0, 0, 400.0], 0.5)
+    assert far.check()[0] is Status.INVALID_GOAL
+    assert "nearest base (0, 0, 120)" in far.check()[1]
+
+
+def test_scenarios_read_and_write_the_stage():
+    doc = {
+        "name": "staged",
+        "robot": {"segment_lengths": list(LENGTHS), "disks_per_segment": 5,
+                  "body_radius": 5.0, "cable_radius": 4.0, "insertion": [-50.0, 120.0]},
+        "start": {"angles": [-50.0, 0.0, 0.0, 0.0, 0.0]},
+        "goal": {"position": [0.0, 0.0, 130.0]},
+    }  # fmt: skip
+    scenario = scenario_from_dict(doc)
+    assert scenario.robot.insertion == (-50.0, 120.0)
+    again = scenario_from_dict(scenario_to_dict(scenario))
+    assert again.robot == scenario.robot
+    doc["start"] = {"angles": [200.0, 0.0, 0.0, 0.0, 0.0]}
+    with pytest.raises(InputError) as caught:
+        scenario_from_dict(doc)
+    assert caught.value.field == "start.angles[0]"
