@@ -12,6 +12,7 @@ nav:
       - Executing a plan (body, margin, compensation): compensation.md
       - Driving a robot (protocol and files): protocol.md
       - Moving obstacles (online replanning): dynamic.md
+      - Insertion and follow-the-leader: follow-the-leader.md
   - API reference:
       - Robot and body: api/robot.md
       - Obstacles and potential: api/scene.md

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -156,3 +157,81 @@ def test_scenarios_read_and_write_the_stage():
     with pytest.raises(InputError) as caught:
         scenario_from_dict(doc)
     assert caught.value.field == "start.angles[0]"
+
+
+DEMO = """name = "insertion-demo"
+[robot]
+segment_lengths = [100.0, 100.0]
+disks_per_segment = 5
+body_radius = 5.0
+cable_radius = 4.0
+insertion = [0.0, 150.0]
+[start]
+angles = [0.0, 0.0, 0.0, 0.0, 0.0]
+[goal]
+position = [80.0, 0.0, 300.0]
+[[obstacles]]
+center = [40.0, 0.0, 200.0]
+radius = 10.0
+"""
+
+
+@pytest.fixture
+def demo(tmp_path):
+    path = tmp_path / "insertion-demo.toml"
+    path.write_text(DEMO)
+    return path
+
+
+@pytest.mark.parametrize("planner", ["bas-apf", "rrt-connect"])
+def test_planners_use_the_stage_and_the_audit_agrees(demo, planner):
+    """The goal is 300 mm up, beyond the segments' 200 mm: only the stage gets there."""
+    from contiplan.pipeline import plan_scenario
+    from contiplan.scenario import load_scenario
+
+    outcome = plan_scenario(load_scenario(demo), planner)
+    assert outcome.reached, outcome.result.reason
+    robot, scene = outcome.problem.robot, outcome.problem.scene
+    assert outcome.result.waypoints[-1, 0] > 50.0
+    assert audit.trajectory_clearance(robot, scene, outcome.trajectory) > 0
+    assert audit.path_clearance(robot, scene, outcome.result.waypoints) > 0
+
+
+def test_the_report_csv_has_the_stage_column(demo, tmp_path):
+    import csv
+
+    from contiplan.pipeline import plan_scenario
+    from contiplan.records import plan_record
+    from contiplan.report import write_trajectory_csv
+    from contiplan.scenario import load_scenario
+
+    scenario = load_scenario(demo)
+    record = plan_record(plan_scenario(scenario))
+    path = tmp_path / "trajectory.csv"
+    write_trajectory_csv(path, scenario, record["trajectory"])
+    rows = list(csv.reader(path.open()))
+    assert rows[0][:3] == ["t_s", "insertion_mm", "beta_1_rad"]
+    assert all(len(row) == len(rows[0]) for row in rows)
+    s = [float(row[1]) for row in rows[1:]]
+    assert s[0] == 0.0 and s[-1] == pytest.approx(record["waypoints"][-1][0], abs=1e-9)
+
+
+def test_show_and_fk_name_the_stage(demo):
+    from tests.test_cli import invoke
+
+    shown = invoke("show", str(demo))
+    assert shown.exit_code == 0 and "insertion s in [0, 150] mm" in shown.stdout
+    fk = invoke("fk", str(demo), "--angles", "40,0,0,0,0")
+    assert fk.exit_code == 0 and "insertion s = 40.000000 mm" in fk.stdout
+    as_json = json.loads(invoke("fk", str(demo), "--angles", "40,0,0,0,0", "--json").stdout)
+    assert as_json["tip"] == pytest.approx([0.0, 0.0, 240.0])
+    bad = invoke("fk", str(demo), "--angles", "0,0,0,0")
+    assert bad.exit_code == 2 and "insertion s, then 2 per segment" in bad.stderr
+
+
+def test_moving_obstacles_refuse_a_stage_with_exit_2(demo):
+    from tests.test_cli import invoke
+
+    result = invoke("dynamic", str(demo), "--json")
+    assert result.exit_code == 2
+    assert "robot.insertion" in result.stderr and "Traceback" not in result.stderr

@@ -120,7 +120,7 @@ def run_one(task: Task) -> dict[str, Any]:
         fields.update(
             tip_path_mm=trajectory_tip_path(problem.robot, outcome.trajectory),
             raw_tip_path_mm=tip_path_length(problem.robot, result.waypoints),
-            joint_path_rad=joint_path_length(result.waypoints),
+            joint_path_rad=joint_path_length(result.waypoints, problem.robot),
             verified=verified,
             wrong_answer=not verified,
         )

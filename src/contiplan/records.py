@@ -15,11 +15,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from contiplan.audit import dense_path
 from contiplan.deviation import path_deviation, trajectory_deviation
 from contiplan.errors import InputError
 from contiplan.robot import Robot, tip
 from contiplan.scenario import Scenario, scenario_from_dict, scenario_to_dict
-from contiplan.trajectory import Trajectory, rebuild, sample
+from contiplan.trajectory import Trajectory, joint_units, rebuild, sample
 
 if TYPE_CHECKING:
     from contiplan.pipeline import PlanOutcome
@@ -94,7 +95,7 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
         "options": dataclasses.asdict(outcome.options),
         "tip_path_mm": tip_path_length(problem.robot, result.waypoints),
         "trajectory_tip_path_mm": trajectory_tip_path(problem.robot, trajectory),
-        "joint_path_rad": joint_path_length(result.waypoints),
+        "joint_path_rad": joint_path_length(result.waypoints, problem.robot),
         "resolution_mm": problem.resolution,
         "collision": problem.robot.collision,
         "spline": {
@@ -150,35 +151,36 @@ def track_record(outcome: PlanOutcome, tracked: TrackingResult | None) -> dict[s
 
 
 def tip_path_length(robot: Robot, waypoints: NDArray[np.float64], step: float = 0.01) -> float:
-    """Length [mm] of the tip's path along the straight joint-space edges of a path (n, 2N).
+    """Length [mm] of the tip's path along the straight joint-space edges of a path (n, dof).
 
-    Each edge is cut so that no joint moves more than ``step`` [rad] between samples.
+    Each edge is cut so that no joint moves more than ``step`` [rad] between samples (a
+    stage's s counted in robot lengths, :func:`contiplan.trajectory.joint_units`).
     """
     path = np.atleast_2d(waypoints)
     if len(path) < 2:
         return 0.0
-    pieces = []
-    for a, b in zip(path[:-1], path[1:], strict=True):
-        count = max(1, int(np.ceil(np.abs(b - a).max() / step)))
-        pieces.append(a + np.linspace(0.0, 1.0, count + 1)[:-1, None] * (b - a))
-    pieces.append(path[-1:])
-    tips = tip(robot, np.concatenate(pieces))
+    tips = tip(robot, dense_path(path, step, joint_units(robot)))
     return float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum())
 
 
 def trajectory_tip_path(robot: Robot, trajectory: Trajectory, step: float = 0.01) -> float:
     """Length [mm] of the tip's path along a timed trajectory, sampled so that no joint
     moves more than about ``step`` [rad] between samples."""
-    speed = float(np.abs(trajectory.velocity(trajectory.times(200))).max())
+    units = joint_units(robot)
+    rates = np.abs(trajectory.velocity(trajectory.times(200)))
+    speed = float((rates if units is None else rates / units).max())
     samples = int(np.clip(np.ceil(speed * trajectory.duration / step), 2, 20_000))
     tips = tip(robot, trajectory.angles(trajectory.times(samples + 1)))
     return float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum())
 
 
-def joint_path_length(waypoints: NDArray[np.float64]) -> float:
-    """Euclidean length [rad] of a joint-space path (n, 2N)."""
+def joint_path_length(waypoints: NDArray[np.float64], robot: Robot | None = None) -> float:
+    """Euclidean length [rad] of a joint-space path (n, dof); with a robot on a stage, its
+    s counted in robot lengths (:func:`contiplan.trajectory.joint_units`)."""
     path = np.atleast_2d(waypoints)
-    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    units = None if robot is None else joint_units(robot)
+    steps = np.diff(path, axis=0) if units is None else np.diff(path, axis=0) / units
+    return float(np.linalg.norm(steps, axis=1).sum())
 
 
 def trajectory_of(record: Mapping[str, Any]) -> Trajectory:

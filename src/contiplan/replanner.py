@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from contiplan.errors import InputError
 from contiplan.kernels import Kernel
 from contiplan.planners import get_planner
 from contiplan.problem import Problem
@@ -173,6 +174,11 @@ class Replanner:
         seed: int = 0,
         margin: float = 0.0,
     ) -> None:
+        if robot.insertion is not None:
+            # the shaft is certified by a height limit for standing obstacles only
+            raise InputError("robot.insertion", list(robot.insertion),
+                             "is not supported among moving obstacles: the stage's shaft is "
+                             "not checked against obstacles that move")  # fmt: skip
         self.robot = robot
         self.options = options or ReplannerOptions()
         self.moving_ids = tuple(

@@ -94,17 +94,18 @@ def summary_rows(run: ScenarioRun) -> list[dict[str, Any]]:
 # --------------------------------------------------------------------------------------------
 
 
-def trajectory_columns(n_segments: int) -> list[str]:
+def trajectory_columns(n_segments: int, cables: int = 4, stage: bool = False) -> list[str]:
     """Column names of ``trajectory.csv``, each ending in its unit (SPEC: s, rad, mm).
 
-    ``t_s``; ``beta_i_rad``, ``gamma_i_rad`` per segment i; ``dl_i_m_mm``, the length change
-    of cable m of segment i (positive = shortened, SPEC §3 order); ``tip_x_mm`` ..
+    ``t_s``; ``insertion_mm``, the stage's s, for a robot on a stage; ``beta_i_rad``,
+    ``gamma_i_rad`` per segment i; ``dl_i_m_mm``, the length change of cable m (of
+    ``cables``) of segment i (positive = shortened, SPEC §3 order); ``tip_x_mm`` ..
     ``tip_z_mm``; ``clearance_mm`` (SPEC §4; empty without obstacles).
     """
-    columns = ["t_s"]
+    columns = ["t_s", *(["insertion_mm"] if stage else [])]
     for i in range(1, n_segments + 1):
         columns += [f"beta_{i}_rad", f"gamma_{i}_rad"]
-    columns += [f"dl_{i}_{m}_mm" for i in range(1, n_segments + 1) for m in range(1, 5)]
+    columns += [f"dl_{i}_{m}_mm" for i in range(1, n_segments + 1) for m in range(1, cables + 1)]
     return columns + ["tip_x_mm", "tip_y_mm", "tip_z_mm", "clearance_mm"]
 
 
@@ -117,7 +118,8 @@ def write_trajectory_csv(path: Path, scenario: Scenario, sampled: Mapping[str, A
                  if scene.obstacles else [None] * len(q))  # fmt: skip
     with path.open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(trajectory_columns(robot.n_segments))
+        writer.writerow(trajectory_columns(robot.n_segments, robot.cables_per_segment,
+                                           bool(robot.stage)))  # fmt: skip
         for k, t in enumerate(sampled["t"]):
             c = clearance[k]
             writer.writerow([repr(float(t)), *map(repr, q[k].tolist()),

@@ -70,6 +70,10 @@ def summary(scenario: Scenario) -> list[str]:
         + ("; non-adjacent segments with each other" if robot.self_collision else "")
         + (f"; safety margin {num(scenario.safety.margin)} mm" if scenario.safety.margin else ""),
     ]
+    if robot.insertion is not None:
+        low, high = (num(v) for v in robot.insertion)
+        lines.append(f"  stage      insertion s in [{low}, {high}] mm along z, first in a "
+                     "configuration")  # fmt: skip
     for i in range(n):
         lo, hi = robot.angle_min, robot.angle_max
         assert lo is not None and hi is not None
@@ -102,6 +106,9 @@ def summary(scenario: Scenario) -> list[str]:
         f"  goal       {vec(goal.position)} mm, tolerance {num(goal.tolerance)} mm; "
         f"{num(distance)} mm from the base (reach {num(robot.total_length)} mm)"
     )
+    if robot.insertion is not None and problem.shaft_limit < robot.insertion[1]:
+        lines.append(f"  shaft      free up to s = {num(problem.shaft_limit)} mm (the stage's "
+                     "axis meets an obstacle above it)")  # fmt: skip
     found = problem.findings()
     if not found:
         lines.append("  verdict    no obstacle to planning found")
@@ -112,12 +119,14 @@ def summary(scenario: Scenario) -> list[str]:
         lines.append(f"             goal angles (hint) {vec(goal.angles)} rad")
 
     start_clear = problem.clearance(scenario.start)
+    unit = "(s [mm], then rad)" if robot.stage else "rad"
     lines.append(
-        f"  start      {vec(scenario.start)} rad: "
+        f"  start      {vec(scenario.start)} {unit}: "
         + ("free" if start_clear > 0 else "IN COLLISION")
         + f", clearance {clearance_text(start_clear)}"
     )
     straight = np.zeros(robot.dof)
+    straight[: robot.stage] = robot.lower[: robot.stage]  # fully retracted
     lines.append(
         f"  straight   tip {vec(tip(robot, straight))} mm, "
         f"clearance {clearance_text(problem.clearance(straight))}"
@@ -250,11 +259,14 @@ def _print_fk(
     # markup=False: "[mm]" in titles is a unit here, not a rich style tag.
     console = Console(highlight=False, markup=False)
     k = robot.disks_per_segment
+    if robot.stage:
+        console.print(f"insertion s = {q[0]:.6f} mm")
     config = Table(title="configuration [rad]")
     for column in ("segment", "beta", "gamma"):
         config.add_column(column, justify="right")
+    bends = robot.angles(q)
     for i in range(robot.n_segments):
-        config.add_row(str(i + 1), f"{q[2 * i]:.6f}", f"{q[2 * i + 1]:.6f}")
+        config.add_row(str(i + 1), f"{bends[2 * i]:.6f}", f"{bends[2 * i + 1]:.6f}")
     console.print(config)
     if not within:
         console.print("outside the robot's joint limits")

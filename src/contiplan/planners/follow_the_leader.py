@@ -88,7 +88,7 @@ def plan(problem: Problem, options: FollowOptions, rng: np.random.Generator) -> 
     if found is not None:
         return invalid(problem, name, *found)
     curve = leader_curve(problem, rng, options.ik_time)
-    fitter = _Fitter(problem, curve, options)
+    fitter = BodyFit(problem, curve, options)
     s_goal = fitter.s_at_goal
     if not problem.lower[0] <= s_goal <= problem.upper[0]:
         why = (f"the goal is {curve.length:.1f} mm along the leader's path: the stage would "
@@ -121,7 +121,7 @@ def plan(problem: Problem, options: FollowOptions, rng: np.random.Generator) -> 
     return result
 
 
-def _advance(fitter: _Fitter, path: list[NDArray], s: float, bend: NDArray, weight: float,
+def _advance(fitter: BodyFit, path: list[NDArray], s: float, bend: NDArray, weight: float,
              depth: int) -> tuple[bool, NDArray]:  # fmt: skip
     """Fit the body at insertion s, and append it to ``path`` if the motion there from the
     last waypoint is certified; a motion that is not is split at its middle s, ``depth``
@@ -140,8 +140,10 @@ def _advance(fitter: _Fitter, path: list[NDArray], s: float, bend: NDArray, weig
     return _advance(fitter, path, s, bend_mid, weight, depth - 1)
 
 
-class _Fitter:
-    """The body's least-squares fit to the leader's curve at a given insertion."""
+class BodyFit:
+    """The body's least-squares fit to the leader's curve at a given insertion: the
+    residuals, their Levenberg–Marquardt descent (:meth:`fit`) and their size
+    (:meth:`rms`), for the planner and for benchmarks of other inner searches."""
 
     def __init__(self, problem: Problem, curve: Curve, options: FollowOptions) -> None:
         self.problem = problem
@@ -199,15 +201,28 @@ class _Fitter:
         offset -= (1.0 - self.options.slip) * along * tangents
         return (offset * weights[:, None]).reshape(len(bends), -1)
 
-    def fit(self, s: float, bend: NDArray, tip_weight: float) -> NDArray:
-        """Bending vectors (2N,) that lay the body on the curve at insertion s [mm],
-        from ``bend`` by Levenberg–Marquardt."""
+    def targets(self, s: float, tip_weight: float) -> tuple[NDArray, NDArray, NDArray]:
+        """(curve points (P, 3) [mm], unit tangents (P, 3), weights (P,)) of the body's
+        samples at insertion s [mm]."""
         sigma = self.sigma_0 + (s - self.bottom) + self.offsets
         target = self.curve.at(sigma)
         tangents = self.curve.at(sigma + 0.5) - self.curve.at(sigma - 0.5)
         tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
         weights = np.ones(len(sigma))
         weights[-1] = tip_weight
+        return target, tangents, weights
+
+    def rms(self, s: float, bends: NDArray, tip_weight: float) -> NDArray:
+        """Root mean square of the weighted residuals [mm] of bending vectors (m, 2N) at
+        insertion s, shape (m,): what :meth:`fit` lowers."""
+        target, tangents, weights = self.targets(s, tip_weight)
+        rows = self._residuals(s, np.atleast_2d(bends), target, weights, tangents)
+        return np.sqrt(np.mean(rows * rows, axis=1) * 3.0)
+
+    def fit(self, s: float, bend: NDArray, tip_weight: float) -> NDArray:
+        """Bending vectors (2N,) that lay the body on the curve at insertion s [mm],
+        from ``bend`` by Levenberg–Marquardt."""
+        target, tangents, weights = self.targets(s, tip_weight)
         x = self._clip(np.array(bend, dtype=float))
         n = len(x)
         probes = x + np.vstack([np.zeros(n), FD_STEP * np.eye(n)])

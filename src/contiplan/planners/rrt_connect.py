@@ -24,6 +24,7 @@ from contiplan.ik import IKOptions, solve_ik, twins
 from contiplan.kernels import motion_check, new_work
 from contiplan.planners.base import check_options, run_chunked
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
+from contiplan.trajectory import joint_units
 
 _RUNNING, _CONNECTED, _FULL, _ITERATIONS = 0, 1, 2, 3
 
@@ -152,7 +153,10 @@ def connect(
     nodes[1][: len(goals)] = goals
     state = np.array([0, _RUNNING, n_seed, len(goals), -1, -1], dtype=np.int64)
     params = np.array([options.step, problem.resolution, options.max_iterations], dtype=float)
-    bounds = (problem.lower, problem.upper)
+    # distances with a stage's s in robot lengths, so that a step moves the body alike
+    units = joint_units(problem.robot)
+    scale = np.ones(dof) if units is None else units
+    bounds = (problem.lower, problem.upper, scale)
     model = problem.kernel.args
     _connect_loop(rng, nodes, parents, state, params, bounds, model, 0)  # load, or compile
 
@@ -188,7 +192,7 @@ def _connect_loop(rng, nodes, parents, state, params, bounds, model, chunk):
     """Up to ``chunk`` rounds of RRT-Connect, resuming from ``state`` = [iterations, status,
     size of tree 0, size of tree 1, meeting node in tree 0, meeting node in tree 1]."""
     step, res, budget = params[0], params[1], int(params[2])
-    lower, upper = bounds
+    lower, upper, units = bounds
     dof = lower.shape[0]
     work = new_work(model[0], model[1])
     sample = np.empty(dof)
@@ -203,14 +207,14 @@ def _connect_loop(rng, nodes, parents, state, params, bounds, model, chunk):
         for j in range(dof):
             sample[j] = lower[j] + (upper[j] - lower[j]) * rng.random()
         new = _extend(nodes[grow], parents[grow], state, 2 + grow, sample, step, res, model,
-                      work)  # fmt: skip
+                      work, units)  # fmt: skip
         if new == -2:
             state[1] = _FULL
             return
         if new < 0:
             continue
         met = _reach(nodes[other], parents[other], state, 2 + other, nodes[grow][new], step,
-                     res, model, work)  # fmt: skip
+                     res, model, work, units)  # fmt: skip
         if met == -2:
             state[1] = _FULL
             return
@@ -221,21 +225,22 @@ def _connect_loop(rng, nodes, parents, state, params, bounds, model, chunk):
 
 
 @numba.njit(cache=True, nogil=True)
-def _nearest(nodes, size, q):
+def _nearest(nodes, size, q, units):
     best, index = np.inf, 0
     for i in range(size):
         d = 0.0
         for j in range(q.shape[0]):
-            d += (nodes[i, j] - q[j]) ** 2
+            d += ((nodes[i, j] - q[j]) / units[j]) ** 2
         if d < best:
             best, index = d, i
     return index
 
 
 @numba.njit(cache=True, nogil=True)
-def _steer(a, b, step, out):
-    """``out`` = b, or the point ``step`` [rad] from a towards b; True when it is b."""
-    length = np.sqrt(np.sum((b - a) ** 2))
+def _steer(a, b, step, out, units):
+    """``out`` = b, or the point ``step`` [rad] from a towards b (each coordinate in its
+    ``units``); True when it is b."""
+    length = np.sqrt(np.sum(((b - a) / units) ** 2))
     if length <= step:
         out[:] = b
         return True
@@ -256,11 +261,11 @@ def _add(nodes, parents, state, slot, q, parent):
 
 
 @numba.njit(cache=True, nogil=True)
-def _extend(nodes, parents, state, slot, target, step, res, model, work):
+def _extend(nodes, parents, state, slot, target, step, res, model, work, units):
     """One step of a tree towards target: the new node's index, -1 blocked, -2 full."""
-    near = _nearest(nodes, state[slot], target)
+    near = _nearest(nodes, state[slot], target, units)
     q = np.empty(target.shape[0])
-    _steer(nodes[near], target, step, q)
+    _steer(nodes[near], target, step, q, units)
     free, _ = motion_check(nodes[near], q, res, model, work, True)
     if not free:
         return -1
@@ -268,13 +273,13 @@ def _extend(nodes, parents, state, slot, target, step, res, model, work):
 
 
 @numba.njit(cache=True, nogil=True)
-def _reach(nodes, parents, state, slot, target, step, res, model, work):
+def _reach(nodes, parents, state, slot, target, step, res, model, work, units):
     """Grow a tree straight towards target until it gets there (its node's index), is
     blocked (-1) or is full (-2)."""
-    index = _nearest(nodes, state[slot], target)
+    index = _nearest(nodes, state[slot], target, units)
     q = np.empty(target.shape[0])
     while True:
-        arrived = _steer(nodes[index], target, step, q)
+        arrived = _steer(nodes[index], target, step, q, units)
         free, _ = motion_check(nodes[index], q, res, model, work, True)
         if not free:
             return -1
