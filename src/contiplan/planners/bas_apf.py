@@ -386,7 +386,7 @@ def _terminal_step(q, u, gap, lam, aim, params, bounds, model, origin, work):
 def _potential_at(q, aim, params, model, origin, work):
     """(U of q pulled to ``aim``, with the posture term; distance of the tip to ``aim``)."""
     u, gap, _ = evaluate(q, model, aim, work)
-    return u + _posture(q, origin, params[12]), gap
+    return u + _posture(q, origin, params[12], model[0]), gap
 
 
 @numba.njit(cache=True, nogil=True)
@@ -438,11 +438,15 @@ def _antenna(q, lam, b, aim, params, bounds, model, origin, work, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _posture(q, origin, weight):
-    """``weight |q - origin|^2``: the posture term of the potential."""
+def _posture(q, origin, weight, lengths):
+    """``weight |q - origin|^2``: the posture term of the potential (an insertion stage's
+    s counted in robot lengths, as its steps are)."""
     if weight == 0.0:
         return 0.0
     total = 0.0
-    for j in range(q.shape[0]):
+    start = q.shape[0] - 2 * lengths.shape[0]
+    if start:
+        total = ((q[0] - origin[0]) / lengths.sum()) ** 2
+    for j in range(start, q.shape[0]):
         total += (q[j] - origin[j]) ** 2
     return weight * total
