@@ -9,7 +9,13 @@ from contiplan import Robot, Scene, tip
 from contiplan.audit import path_clearance as path_min_clearance
 from contiplan.audit import sampled_clearance
 
-__all__ = ["assert_path_free", "assert_reaches", "path_min_clearance", "sampled_clearance"]
+__all__ = [
+    "assert_path_free",
+    "assert_reaches",
+    "insertion_demo",
+    "path_min_clearance",
+    "sampled_clearance",
+]
 
 
 def assert_path_free(robot: Robot, scene: Scene, path: np.ndarray) -> None:
@@ -21,3 +27,25 @@ def assert_path_free(robot: Robot, scene: Scene, path: np.ndarray) -> None:
 
 def assert_reaches(robot: Robot, goal: np.ndarray, q: np.ndarray, tolerance: float) -> None:
     assert np.linalg.norm(tip(robot, q) - goal) <= tolerance
+
+
+def insertion_demo(low: float = 0.0) -> str:
+    """A scenario (TOML) of a robot on an insertion stage [low, 150] mm: two 100 mm segments
+    straight at s = 0, a goal 300 mm up (beyond the segments' reach: only the stage gets
+    there) and one sphere beside the way."""
+    return f"""\
+name = "insertion-demo"
+[robot]
+segment_lengths = [100.0, 100.0]
+disks_per_segment = 5
+body_radius = 5.0
+cable_radius = 4.0
+insertion = [{low}, 150.0]
+[start]
+angles = [0.0, 0.0, 0.0, 0.0, 0.0]
+[goal]
+position = [80.0, 0.0, 300.0]
+[[obstacles]]
+center = [40.0, 0.0, 200.0]
+radius = 10.0
+"""

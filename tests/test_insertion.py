@@ -22,6 +22,7 @@ from contiplan.scenario import scenario_from_dict, scenario_to_dict
 from contiplan.scene import Obstacle, Scene
 from contiplan.shapes import Tube
 from contiplan.stage import shaft_limit
+from tests.checks import insertion_demo
 
 LENGTHS = (100.0, 80.0)
 
@@ -159,27 +160,10 @@ def test_scenarios_read_and_write_the_stage():
     assert caught.value.field == "start.angles[0]"
 
 
-DEMO = """name = "insertion-demo"
-[robot]
-segment_lengths = [100.0, 100.0]
-disks_per_segment = 5
-body_radius = 5.0
-cable_radius = 4.0
-insertion = [0.0, 150.0]
-[start]
-angles = [0.0, 0.0, 0.0, 0.0, 0.0]
-[goal]
-position = [80.0, 0.0, 300.0]
-[[obstacles]]
-center = [40.0, 0.0, 200.0]
-radius = 10.0
-"""
-
-
 @pytest.fixture
 def demo(tmp_path):
     path = tmp_path / "insertion-demo.toml"
-    path.write_text(DEMO)
+    path.write_text(insertion_demo())
     return path
 
 

@@ -5,12 +5,8 @@ get what they always got."""
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
-import os
-import threading
-import tty
 
 import numpy as np
 import pytest
@@ -35,29 +31,14 @@ from contiplan.stream import (
     DEFAULT_STAGE_TEMPLATE,
     ActuatorModel,
     LineChannel,
-    SimulatedController,
     check_template,
     command_lines,
     greeting,
 )
 from contiplan.trajectory import fit_blend, fit_spline, joint_units, rebuild
+from tests.checks import insertion_demo
+from tests.test_stream import SimThread, pty_pair
 
-DEMO = """\
-name = "insertion-demo"
-[robot]
-segment_lengths = [100.0, 100.0]
-disks_per_segment = 5
-body_radius = 5.0
-cable_radius = 4.0
-insertion = [0.0, 150.0]
-[start]
-angles = [0.0, 0.0, 0.0, 0.0, 0.0]
-[goal]
-position = [80.0, 0.0, 300.0]
-[[obstacles]]
-center = [40.0, 0.0, 200.0]
-radius = 10.0
-"""
 RATE = 20.0
 STAGE_STATS = ("insertion_max_error_mm", "insertion_rms_error_mm", "insertion_final_error_mm")
 
@@ -71,7 +52,7 @@ def stage_plan(tmp_path_factory):
     """`contiplan plan --json` of the insertion demo, saved as a file."""
     folder = tmp_path_factory.mktemp("stage")
     scenario = folder / "demo.toml"
-    scenario.write_text(DEMO)
+    scenario.write_text(insertion_demo())
     result = invoke("plan", str(scenario), "--json")
     assert result.exit_code == 0, result.output
     record = json.loads(result.stdout)
@@ -275,35 +256,6 @@ def test_fit_spline_and_blend_time_s_in_length_units():
 # --------------------------------------------------------------------------------------------
 # Streaming
 # --------------------------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def pty_pair():
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    controller_end = os.fdopen(master, "r+b", buffering=0)
-    try:
-        yield controller_end, os.ttyname(slave)
-    finally:
-        with contextlib.suppress(OSError):
-            controller_end.close()
-        os.close(slave)
-
-
-class SimThread:
-    def __init__(self, port, **options):
-        self.controller = SimulatedController(port, timeout=5.0, start_timeout=20.0, **options)
-        self.report = None
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self):
-        self.report = self.controller.serve()
-
-    def join(self):
-        self.thread.join(30)
-        assert not self.thread.is_alive(), "the simulated controller did not finish"
-        return self.report
 
 
 def test_host_to_simulated_controller_carries_s_and_the_cables(stage_plan, stage_commands):

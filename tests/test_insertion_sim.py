@@ -27,23 +27,8 @@ mujoco = pytest.importorskip("mujoco")
 from contiplan.records import read_plan  # noqa: E402
 from contiplan.sim import simulate_trajectory  # noqa: E402
 from contiplan.sim.model import build_model, sliding_mass, step_growth  # noqa: E402
+from tests.checks import insertion_demo  # noqa: E402
 
-DEMO = """\
-name = "insertion-demo"
-[robot]
-segment_lengths = [100.0, 100.0]
-disks_per_segment = 5
-body_radius = 5.0
-cable_radius = 4.0
-insertion = [0.0, 150.0]
-[start]
-angles = [0.0, 0.0, 0.0, 0.0, 0.0]
-[goal]
-position = [80.0, 0.0, 300.0]
-[[obstacles]]
-center = [40.0, 0.0, 200.0]
-radius = 10.0
-"""
 PHYSICS = """\
 [physics]
 bending_stiffness = 20000.0
@@ -75,7 +60,7 @@ def stage_plan(tmp_path_factory):
     """The demo's scenario file and its plan (``plan --json``), saved."""
     folder = tmp_path_factory.mktemp("stage")
     scenario = folder / "demo.toml"
-    scenario.write_text(DEMO + PHYSICS)
+    scenario.write_text(insertion_demo() + PHYSICS)
     result = invoke("plan", scenario, "--json")
     assert result.exit_code == 0, result.output
     record = json.loads(result.stdout)

@@ -27,31 +27,16 @@ from contiplan.viz import (  # noqa: E402
     motion_samples,
     shaft_outline,
 )
+from tests.checks import insertion_demo  # noqa: E402
 
 LOW = -40.0
-SCENARIO = f"""\
-name = "insertion-demo"
-[robot]
-segment_lengths = [100.0, 100.0]
-disks_per_segment = 5
-body_radius = 5.0
-cable_radius = 4.0
-insertion = [{LOW}, 150.0]
-[start]
-angles = [0.0, 0.0, 0.0, 0.0, 0.0]
-[goal]
-position = [80.0, 0.0, 300.0]
-[[obstacles]]
-center = [40.0, 0.0, 200.0]
-radius = 10.0
-"""
 
 
 @pytest.fixture(scope="module")
 def stage_plan(tmp_path_factory):
     folder = tmp_path_factory.mktemp("stage-viz")
     path = folder / "demo.toml"
-    path.write_text(SCENARIO)
+    path.write_text(insertion_demo(LOW))
     result = CliRunner().invoke(main, ["plan", str(path), "--json"])
     assert result.exit_code == 0, result.output
     plan = folder / "plan.json"
