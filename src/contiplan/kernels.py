@@ -440,7 +440,8 @@ def evaluate(q: NDArray, model: tuple, target: NDArray, work: tuple) -> tuple[fl
     lengths, k, chain, half, centers, limits, _, gains, body, shapes = model
     frames_into(q, lengths, k, chain, half, work)
     u, rho, clear = potential_of(work, k, lengths, centers, limits, target, gains, chain, body)
-    u, clear = shape_potential(work, k, chain, body, shapes, gains, u, clear)
+    if shapes[0].shape[0] > 0 or shapes[6] > 0.0:  # no call (and its tuple) without shapes
+        u, clear = shape_potential(work, k, chain, body, shapes, gains, u, clear)
     return u, rho, clear
 
 
@@ -451,7 +452,8 @@ def segment_clearances_at(q: NDArray, model: tuple, work: tuple, out: NDArray) -
     lengths, k, chain, half, centers, limits, _, _, body, shapes = model
     frames_into(q, lengths, k, chain, half, work)
     segment_clearances_into(work, k, lengths, centers, limits, chain, body, out)
-    shape_clearances_into(work, k, chain, body, shapes, out)
+    if shapes[0].shape[0] > 0 or shapes[6] > 0.0:  # as in evaluate
+        shape_clearances_into(work, k, chain, body, shapes, out)
     return out.min()
 
 
