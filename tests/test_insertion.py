@@ -15,13 +15,14 @@ from contiplan.backbone import backbone_samples
 from contiplan.errors import InputError
 from contiplan.ik import solve_ik
 from contiplan.kernels import Kernel
+from contiplan.motion import ConstantVelocity
 from contiplan.potential import PotentialField
 from contiplan.problem import Problem, Status
 from contiplan.robot import Robot, disk_centers, motion_bound, tip
 from contiplan.scenario import scenario_from_dict, scenario_to_dict
 from contiplan.scene import Obstacle, Scene
 from contiplan.shapes import Tube
-from contiplan.stage import shaft_limit
+from contiplan.stage import segment_distance, shaft_limit
 from tests.checks import insertion_demo
 
 LENGTHS = (100.0, 80.0)
@@ -213,9 +214,59 @@ def test_show_and_fk_name_the_stage(demo):
     assert bad.exit_code == 2 and "insertion s, then 2 per segment" in bad.stderr
 
 
-def test_moving_obstacles_refuse_a_stage_with_exit_2(demo):
-    from tests.test_cli import invoke
+MOVING = """
+[[obstacles]]
+center = [120.0, -150.0, 280.0]
+radius = 15.0
+motion = { velocity = [0.0, 40.0, 0.0] }
+"""
 
-    result = invoke("dynamic", str(demo), "--json")
-    assert result.exit_code == 2
-    assert "robot.insertion" in result.stderr and "Traceback" not in result.stderr
+
+def test_a_stage_among_moving_obstacles_reaches_and_the_audit_agrees(tmp_path):
+    """The closed loop with a stage: the goal needs it, a sphere crosses near the goal; the
+    executed motion, shaft included, re-checked against the true motion."""
+    from contiplan.closed_loop import run_dynamic
+    from contiplan.scenario import load_scenario
+
+    path = tmp_path / "staged-dynamic.toml"
+    path.write_text(insertion_demo() + MOVING)
+    scenario = load_scenario(path)
+    result = run_dynamic(scenario, seed=0)
+    assert result.status == "reached", result.reason
+    t, q = result.times, result.angles
+    assert q[:, 0].max() > 100.0  # the stage did the reaching
+    assert audit.timed_clearance(scenario.robot, scenario.scene, t, q) > 0
+
+
+def test_the_shaft_is_certified_against_moving_obstacles():
+    """A sphere predicted to cross the stage's axis at z = 40 (radius 10, d 5): a window
+    reaching s = 100 puts the shaft in its way, one that stays below s = 20 does not; the
+    audit sees the collision of the first at the crossing."""
+    from contiplan.replanner import Replanner
+    from contiplan.timed_path import TimedPath
+
+    robot = staged()
+    sphere = Obstacle((-30.0, 0.0, 40.0), 10.0, ConstantVelocity((30.0, 0.0, 0.0)))
+    scene = Scene([sphere])
+    loop = Replanner(robot, scene, PotentialField(), [0.0, 0.0, 300.0], 0.5)
+    centers, seen, velocities = np.array([[-30.0, 0, 40.0]]), np.zeros(1), np.array([[30.0, 0, 0]])
+    low, high = [20.0, 1.5, 0.0, 0.0, 0.0], [100.0, 1.5, 0.0, 0.0, 0.0]
+    assert loop._shaft_clear(TimedPath.hold(np.array(low), 0.0, 2.0), centers, seen,
+                             velocities, 0.0)  # fmt: skip
+    assert not loop._shaft_clear(TimedPath.hold(np.array(high), 0.0, 2.0), centers, seen,
+                                 velocities, 0.0)  # fmt: skip
+    times = np.array([0.0, 2.0])
+    assert audit.timed_clearance(robot, scene, times, np.array([high, high])) < -10.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-50.0, 50.0), min_size=12, max_size=12))
+def test_segment_distance_is_the_closest_approach(values):
+    p0, p1, q0, q1 = (np.array(values[i : i + 3]) for i in range(0, 12, 3))
+    u = np.linspace(0.0, 1.0, 201)
+    a = p0 + u[:, None] * (p1 - p0)
+    b = q0 + u[:, None] * (q1 - q0)
+    brute = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1).min()
+    found = segment_distance(p0, p1, q0, q1)
+    step = max(np.linalg.norm(p1 - p0), np.linalg.norm(q1 - q0)) / 200
+    assert found <= brute + 1e-9 and found >= brute - step

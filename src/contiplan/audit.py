@@ -135,17 +135,20 @@ def timed_clearance(
 ) -> float:
     """Lowest sampled clearance [mm] of a timed motion among moving obstacles (SPEC §12).
 
-    The motion is ``angles`` (n, 2N) [rad] at ``times`` (n,) [s], straight in joint space in
+    The motion is ``angles`` (n, dof) at ``times`` (n,) [s], straight in joint space in
     between (as a robot following those commands moves). Each step is cut so that no joint
-    moves more than ``joint_step`` [rad] and no obstacle more than ``travel`` [mm] between
-    samples, and each sample is taken against the obstacles where they truly are then.
+    moves more than ``joint_step`` [rad] (a stage's s in robot lengths) and no obstacle more
+    than ``travel`` [mm] between samples, and each sample, an insertion stage's shaft
+    included, is taken against the obstacles where they truly are then.
     """
     t = np.asarray(times, dtype=float).reshape(-1)
     q = np.atleast_2d(np.asarray(angles, dtype=float))
     speed = scene.max_speed
+    units = joint_units(robot)
+    scale = 1.0 if units is None else units
     dense_t, dense_q = [t[:1]], [q[:1]]
     for i in range(len(t) - 1):
-        dq = float(np.abs(q[i + 1] - q[i]).max())
+        dq = float((np.abs(q[i + 1] - q[i]) / scale).max())
         count = max(1, math.ceil(dq / joint_step), math.ceil(speed * (t[i + 1] - t[i]) / travel))
         w = np.linspace(0.0, 1.0, count + 1)[1:]
         dense_t.append(t[i] + w * (t[i + 1] - t[i]))
@@ -164,6 +167,11 @@ def timed_clearance(
         gaps = np.linalg.norm(points[:, :, None, :] - centers[:, None, :, :], axis=-1)
         gaps -= scene.radii + robot.body_radius
         lowest = min(lowest, float(gaps.min()))
+        for s, at in zip(robot.insertion_of(part_q), centers, strict=True):  # the shafts
+            shaft = shaft_points(robot, float(s), SHAFT_SPACING)
+            if len(shaft):
+                gap = np.linalg.norm(shaft[:, None, :] - at[None], axis=-1) - scene.radii
+                lowest = min(lowest, float(gap.min()) - robot.body_radius)
     return lowest
 
 

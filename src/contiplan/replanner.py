@@ -32,14 +32,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contiplan.errors import InputError
 from contiplan.kernels import Kernel
 from contiplan.planners import get_planner
 from contiplan.problem import Problem
 from contiplan.robot import Robot
 from contiplan.scene import Obstacle, Scene
 from contiplan.spacetime import SpaceTime
+from contiplan.stage import segment_distance, shaft_limit
 from contiplan.timed_path import TimedPath
+from contiplan.trajectory import joint_units
 from contiplan.validate import non_negative, positive
 
 if TYPE_CHECKING:
@@ -174,11 +175,6 @@ class Replanner:
         seed: int = 0,
         margin: float = 0.0,
     ) -> None:
-        if robot.insertion is not None:
-            # the shaft is certified by a height limit for standing obstacles only
-            raise InputError("robot.insertion", list(robot.insertion),
-                             "is not supported among moving obstacles: the stage's shaft is "
-                             "not checked against obstacles that move")  # fmt: skip
         self.robot = robot
         self.options = options or ReplannerOptions()
         self.moving_ids = tuple(
@@ -198,6 +194,9 @@ class Replanner:
         self.rng = np.random.default_rng(seed)
         self._planner = get_planner(self.options.planner)
         self._kernel = Kernel.pack(robot, self.standing, field, self.goal)
+        self._units = joint_units(robot)
+        #: The stage's highest s [mm] whose shaft clears the standing obstacles.
+        self._shaft_top = shaft_limit(robot, self.standing, self.margin)
         self._path: TimedPath | None = None
         self._history: deque[tuple[float, NDArray]] = deque(
             maxlen=max(2, int(HISTORY * self.options.rate))
@@ -263,6 +262,8 @@ class Replanner:
             until = self._window_end(path, horizon)
             window = path.between(t, until)
             index, when = space.first_unsafe(window.times, window.angles)
+            if index < 0 and not self._shaft_clear(window, centers, seen, velocities, grow):
+                index, when = 0, t  # the shaft, not the segments: unsafe from the start
             command = Command(path, action, until if index < 0 else when,
                               action is not Action.KEEP, reason)  # fmt: skip
             if index < 0:
@@ -312,6 +313,29 @@ class Replanner:
         return self._commit(Command(command.path, command.action, command.safe_until,
                                     command.action is not Action.KEEP, reason))  # fmt: skip
 
+    def _shaft_clear(self, window: TimedPath, centers: NDArray, seen: NDArray,
+                     velocities: NDArray, grow: float) -> bool:  # fmt: skip
+        """True when the stage's shaft stays clear over the window: below the standing
+        obstacles' limit, and the axis from (0, 0, min) up to the window's highest s apart
+        from every moving obstacle's predicted track over the window by more than its radius
+        + d + margin + ``grow`` (segment to segment: the shaft only grows with s, so the
+        column up to the highest s holds it at every instant)."""
+        robot = self.robot
+        if robot.insertion is None:
+            return True
+        top = float(window.angles[:, 0].max())
+        if top > self._shaft_top:
+            return False
+        bottom = np.array([0.0, 0.0, robot.insertion[0]])
+        column = np.array([0.0, 0.0, top])
+        for j, i in enumerate(self.moving_ids):
+            a = centers[j] + velocities[j] * (window.start - seen[j])
+            b = centers[j] + velocities[j] * (window.end - seen[j])
+            keep = self.scene.obstacles[i].radius + robot.body_radius + self.margin + grow
+            if segment_distance(bottom, column, a, b) <= keep:
+                return False
+        return True
+
     def _commit(self, command: Command) -> Command:
         if command.action is not Action.KEEP:
             self._path = command.path
@@ -350,7 +374,7 @@ class Replanner:
                 self.planner_faults += 1
                 return None
             if result.reached:
-                return TimedPath.through(result.waypoints, t, self.options.joint_speed)
+                return TimedPath.through(result.waypoints, t, self.options.joint_speed, self._units)
             return None
         return None
 
@@ -375,4 +399,4 @@ class Replanner:
         if len(states) < 2:
             return None
         path = np.stack([q] + [s[1] for s in states[1:]])
-        return TimedPath.through(path, t, self.options.joint_speed)
+        return TimedPath.through(path, t, self.options.joint_speed, self._units)

@@ -65,3 +65,29 @@ def shaft_limit(robot: Robot, scene: Scene, margin: float = 0.0, step: float = S
     first = int(np.argmin(free))  # the first sample that does not clear
     # the shaft up to the sample before it is free; at s = min there is no shaft at all
     return low if first == 0 else float(points[first - 1, 2])
+
+
+def segment_distance(p0: NDArray, p1: NDArray, q0: NDArray, q1: NDArray) -> float:
+    """Distance [mm] between the segments p0-p1 and q0-q1 (each (3,); a segment may be a
+    point): the closest points by the clamped closed form (Ericson, Real-Time Collision
+    Detection, 5.1.9)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    if a <= 1e-18 and e <= 1e-18:
+        return float(np.linalg.norm(r))
+    if a <= 1e-18:
+        s, t = 0.0, min(max(f / e, 0.0), 1.0)
+    else:
+        c = float(d1 @ r)
+        if e <= 1e-18:
+            s, t = min(max(-c / a, 0.0), 1.0), 0.0
+        else:
+            b = float(d1 @ d2)
+            denom = a * e - b * b
+            s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > 1e-18 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = min(max(-c / a, 0.0), 1.0), 0.0
+            elif t > 1.0:
+                s, t = min(max((b - c) / a, 0.0), 1.0), 1.0
+    return float(np.linalg.norm(p0 + s * d1 - (q0 + t * d2)))

@@ -27,11 +27,16 @@ class TimedPath:
         return cls(np.array([t0, max(t0, t1)]), np.stack([q, q]))
 
     @classmethod
-    def through(cls, waypoints: ArrayLike, t0: float, speed: float) -> TimedPath:
-        """Waypoints (n, 2N) run from t0 [s], each piece as fast as the joint-speed limit
-        ``speed`` [rad/s] allows (the slowest joint sets the piece's duration)."""
+    def through(
+        cls, waypoints: ArrayLike, t0: float, speed: float, units: ArrayLike | None = None
+    ) -> TimedPath:
+        """Waypoints (n, dof) run from t0 [s], each piece as fast as the joint-speed limit
+        ``speed`` [rad/s] allows (the slowest joint sets the piece's duration; a coordinate
+        counted in its ``units``, :func:`contiplan.trajectory.joint_units`)."""
         w = np.atleast_2d(np.asarray(waypoints, dtype=float))
-        steps = np.abs(np.diff(w, axis=0)).max(axis=1) / speed if len(w) > 1 else np.zeros(0)
+        scale = 1.0 if units is None else np.asarray(units, dtype=float)
+        steps = (np.abs(np.diff(w, axis=0)) / scale).max(axis=1) / speed if len(w) > 1 \
+            else np.zeros(0)  # fmt: skip
         keep = np.concatenate([[True], steps > 0])
         w, steps = w[keep], steps[keep[1:]]
         return cls(t0 + np.concatenate([[0.0], np.cumsum(steps)]), w)
