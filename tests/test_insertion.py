@@ -168,10 +168,13 @@ def demo(tmp_path):
     return path
 
 
-@pytest.mark.parametrize("planner", ["bas-apf", "rrt-connect"])
+@pytest.mark.parametrize("planner", ["bas-apf", "rrt-connect", "ompl-rrtconnect"])
 def test_planners_use_the_stage_and_the_audit_agrees(demo, planner):
     """The goal is 300 mm up, beyond the segments' 200 mm: only the stage gets there."""
     from contiplan.pipeline import plan_scenario
+
+    if planner.startswith("ompl-"):
+        pytest.importorskip("ompl")
     from contiplan.scenario import load_scenario
 
     outcome = plan_scenario(load_scenario(demo), planner)

@@ -58,6 +58,7 @@ from contiplan.errors import InputError
 from contiplan.ik import IKOptions, solve_ik, twins
 from contiplan.planners.base import check_options
 from contiplan.problem import PlanResult, Problem, Status, finish, invalid
+from contiplan.trajectory import joint_units
 
 #: The message of the InputError raised when the optional package is missing.
 MISSING = "needs the optional 'ompl' package: pip install 'contiplan[baselines]'"
@@ -298,7 +299,6 @@ def plan(problem: Problem, options: OmplOptions, rng: np.random.Generator) -> Pl
     run.extra["goal_configurations"] = goals.tolist()
     setup, checks, objective = _setup(ob, og, problem, options, goals)
     run.checks = checks
-    dof = problem.robot.dof
 
     remaining = options.time_limit - run.elapsed()
     solve_started = time.perf_counter()
@@ -322,7 +322,9 @@ def plan(problem: Problem, options: OmplOptions, rng: np.random.Generator) -> Pl
     run.extra["solve_time_s"] = time.perf_counter() - solve_started
     run.extra["ompl_status"] = "not run: no time left" if status is None else status.asString()
     if not exact:
-        partial = _states(setup.getSolutionPath(), dof) if setup.haveSolutionPath() else None
+        partial = (
+            _states(setup.getSolutionPath(), checks.units) if setup.haveSolutionPath() else None
+        )
         outcome, reason = _failure(None if status is None else status.getStatus(), kind, options)
         if checks.motions >= options.max_iterations:
             outcome = Status.ITERATION_LIMIT
@@ -333,12 +335,12 @@ def plan(problem: Problem, options: OmplOptions, rng: np.random.Generator) -> Pl
             return run.done(partial, outcome, reason)
         return run.done(problem.start[None, :], outcome, reason)
 
-    path = _states(setup.getSolutionPath(), dof)
+    path = _states(setup.getSolutionPath(), checks.units)
     if options.simplify:
         simplify_started = time.perf_counter()
         setup.simplifySolution(options.simplify_time)
         run.extra["simplify_time_s"] = time.perf_counter() - simplify_started
-        simplified = _states(setup.getSolutionPath(), dof)
+        simplified = _states(setup.getSolutionPath(), checks.units)
         # The simplifier's edges went through the certified validator too; checked again
         # so that a surprise in the bindings cannot slip a colliding path through.
         run.extra["simplified"] = _verified(problem, simplified, goals)
@@ -364,20 +366,27 @@ class Checks:
         self.kernel = problem.kernel
         self.resolution = problem.resolution
         self.bounds = tuple(zip(problem.lower.tolist(), problem.upper.tolist(), strict=True))
+        #: What one unit of an OMPL coordinate is: 1, or for a stage's s the robot's length
+        #: [mm] (:func:`contiplan.trajectory.joint_units`), so that OMPL's distances and
+        #: steps move the body alike in every coordinate.
+        units = joint_units(problem.robot)
+        self.units = np.ones(problem.robot.dof) if units is None else units
         self.states = 0
         self.motions = 0
 
-    def state_is_free(self, q: Sequence[float]) -> bool:
-        """Problem.is_free(q) for q, 2N floats [rad]."""
+    def state_is_free(self, x: Sequence[float]) -> bool:
+        """Problem.is_free(q) for the OMPL state x (dof floats, in ``units``)."""
         self.states += 1
-        if not all(lo <= v <= hi for v, (lo, hi) in zip(q, self.bounds, strict=True)):
+        q = np.array(x, dtype=np.float64) * self.units
+        if not all(lo <= v <= hi for v, (lo, hi) in zip(q.tolist(), self.bounds, strict=True)):
             return False
-        return bool(self.kernel.evaluate(np.array(q, dtype=np.float64))[2] > 0)
+        return bool(self.kernel.evaluate(q)[2] > 0)
 
     def motion_is_free(self, a: Sequence[float], b: Sequence[float]) -> bool:
-        """Problem.motion_is_free(a, b) for a, b, 2N floats [rad] each."""
+        """Problem.motion_is_free(qa, qb) for the OMPL states a, b (in ``units``)."""
         self.motions += 1
-        qa, qb = np.array(a, dtype=np.float64), np.array(b, dtype=np.float64)
+        qa = np.array(a, dtype=np.float64) * self.units
+        qb = np.array(b, dtype=np.float64) * self.units
         return bool(self.kernel.motion_check(qa, qb, self.resolution)[0])
 
 
@@ -446,22 +455,24 @@ def _setup(
 ) -> tuple[Any, Checks, Any]:
     """(SimpleSetup, its Checks, the optimisation objective or None) for one run."""
     dof = problem.robot.dof
+    checks = Checks(problem)
     space = ob.RealVectorStateSpace(dof)
     bounds = ob.RealVectorBounds(dof)
-    for j, (lo, hi) in enumerate(zip(problem.lower.tolist(), problem.upper.tolist(), strict=True)):
+    limits = zip((problem.lower / checks.units).tolist(), (problem.upper / checks.units).tolist(),
+                 strict=True)  # fmt: skip
+    for j, (lo, hi) in enumerate(limits):
         bounds.setLow(j, lo)
         bounds.setHigh(j, hi)
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
     info = setup.getSpaceInformation()
-    checks = Checks(problem)
     setup.setStateValidityChecker(lambda state: checks.state_is_free(state[0:dof]))
     # set before setup(), which installs OMPL's discrete validator only when none is set
     info.setMotionValidator(_certified_validator(ob, info, checks, dof))
-    setup.setStartState(_state(info, problem.start))
+    setup.setStartState(_state(info, problem.start / checks.units))
     goal_states = ob.GoalStates(info)
     for q in goals:
-        goal_states.addState(_state(info, q))  # copied in
+        goal_states.addState(_state(info, q / checks.units))  # copied in
     setup.setGoal(goal_states)
     planner = getattr(og, options.ompl_class)(info)
     options.configure(planner)
@@ -497,9 +508,11 @@ def _certified_validator(ob: Any, info: Any, checks: Checks, dof: int) -> Any:
     return CertifiedMotionValidator(info)
 
 
-def _states(path: Any, dof: int) -> NDArray[np.float64]:
-    """The states of an OMPL PathGeometric, shape (n, dof)."""
-    return np.array([state[0:dof] for state in path.getStates()], dtype=float).reshape(-1, dof)
+def _states(path: Any, units: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The configurations of an OMPL PathGeometric's states (in ``units``), shape (n, dof)."""
+    dof = len(units)
+    states = [state[0:dof] for state in path.getStates()]
+    return np.array(states, dtype=float).reshape(-1, dof) * units
 
 
 def _anchored(problem: Problem, path: NDArray[np.float64]) -> bool:
