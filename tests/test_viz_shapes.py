@@ -286,15 +286,21 @@ def test_a_22k_triangle_mesh_draws_in_seconds_and_stays_small_as_svg(scenario, t
     assert red.mean() > 0.01  # the vessel is on the picture
 
 
-def test_animation_draws_the_shapes_once_for_all_frames(scenario, motion, tmp_path, monkeypatch):
-    calls = []
-    real = animation.draw_matplotlib
+def count_draws(monkeypatch, module) -> list[int]:
+    """The shape counts of every call of ``module.draw_matplotlib`` from now on."""
+    calls: list[int] = []
+    real = module.draw_matplotlib
 
     def counted(ax, shapes, *args, **kwargs):
         calls.append(len(shapes))
         return real(ax, shapes, *args, **kwargs)
 
-    monkeypatch.setattr(animation, "draw_matplotlib", counted)
+    monkeypatch.setattr(module, "draw_matplotlib", counted)
+    return calls
+
+
+def test_animation_draws_the_shapes_once_for_all_frames(scenario, motion, tmp_path, monkeypatch):
+    calls = count_draws(monkeypatch, animation)
     (gif,) = animation.write_animation(scenario, motion, tmp_path / "anim", mp4=False)
     assert calls == [len(SHAPES)]
     with Image.open(gif) as image:
@@ -347,14 +353,7 @@ def test_dynamic_view_holds_the_shapes_once_and_frames_do_not(dynamic):
 
 def test_dynamic_animation_draws_the_shapes_once(dynamic, tmp_path, monkeypatch):
     moving, shown = dynamic
-    calls = []
-    real = vs.draw_matplotlib
-
-    def counted(ax, shapes, *args, **kwargs):
-        calls.append(len(shapes))
-        return real(ax, shapes, *args, **kwargs)
-
-    monkeypatch.setattr(vs, "draw_matplotlib", counted)
+    calls = count_draws(monkeypatch, vs)
     dyn.write_animation(tmp_path / "dynamic.gif", moving, shown)
     assert calls == [len(SHAPES)]
     with Image.open(tmp_path / "dynamic.gif") as image:

@@ -72,7 +72,8 @@ def piece_distances(robot: Robot, q: ArrayLike, points: ArrayLike) -> NDArray[np
     if robot.model == "disk-chain":
         assert robot.disk_half_spacing is not None
         joint = ends_lo + robot.disk_half_spacing * lower[..., :3, 2][..., :, None, :]
-        return np.minimum(_to_segment(c, ends_lo, joint), _to_segment(c, joint, ends_hi))
+        first, second = segment_distances(c, ends_lo, joint), segment_distances(c, joint, ends_hi)
+        return np.minimum(first, second)
     angles = robot.angles(q)
     beta = np.repeat(angles[..., 0::2], k, axis=-1)  # (..., N*k)
     gamma = np.repeat(angles[..., 1::2], k, axis=-1)
@@ -97,8 +98,10 @@ def piece_distances(robot: Robot, q: ArrayLike, points: ArrayLike) -> NDArray[np
     return np.where(inside, np.hypot(v, e), np.minimum(to_lo, to_hi))
 
 
-def _to_segment(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
-    """Distance from points c (M, 3) to segments a-b (..., 1, 3), shape (..., M)."""
+def segment_distances(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
+    """Distance [mm] from points c to segments a-b, broadcast over the leading axes: points
+    (M, 3) and segments (..., 1, 3) give shape (..., M); points and segments (n, 3) give each
+    point's distance to its own segment, shape (n,)."""
     ab = b - a
     length2 = np.maximum(np.sum(ab * ab, axis=-1), 1e-300)
     s = np.clip(np.sum((c - a) * ab, axis=-1) / length2, 0.0, 1.0)

@@ -22,12 +22,12 @@ import numpy as np
 
 from contiplan import audit
 from contiplan.deploy_suites import DEPLOY_SUITES, deploy_suite
-from contiplan.deviation import path_deviation, trajectory_deviation
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
 from contiplan.pipeline import plan_scenario
 from contiplan.planners import get_planner
 from contiplan.records import (
     TIMING_FIELDS,
+    deviation_fields,
     joint_path_length,
     tip_path_length,
     trajectory_tip_path,
@@ -124,11 +124,9 @@ def run_one(task: Task) -> dict[str, Any]:
             verified=verified,
             wrong_answer=not verified,
         )
-    if problem.robot.stage:  # SPEC §14: how far the body strays from the tip's trace
-        robot = problem.robot
-        found = (trajectory_deviation(robot, outcome.trajectory) if reached
-                 else path_deviation(robot, result.waypoints))  # fmt: skip
-        fields.update(shape_deviation_mm=found.to_json(), robot_length_mm=robot.total_length)
+    staged = deviation_fields(outcome)  # SPEC §14: how far the body strays from the trace
+    if staged:
+        fields.update(staged, robot_length_mm=problem.robot.total_length)
     reason = result.reason
     if result.reached and not outcome.trajectory_clear:
         reason = "the smoothed trajectory could not be verified collision-free"

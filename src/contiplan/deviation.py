@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from contiplan.audit import JOINT_STEP, dense_path, dense_times
-from contiplan.backbone import backbone_samples
+from contiplan.backbone import backbone_samples, segment_distances
 from contiplan.robot import Robot
 from contiplan.stage import shaft_points
 from contiplan.trajectory import joint_units
@@ -116,12 +116,6 @@ def _farthest(body: NDArray, points: NDArray, traced: NDArray, tree: cKDTree, i:
         b = a + 1
         ok = (a >= 0) & (b < known)
         if np.any(ok):
-            best[ok] = np.minimum(best[ok], _to_segments(body[ok], points[a[ok]], points[b[ok]]))
+            pieces = segment_distances(body[ok], points[a[ok]], points[b[ok]])
+            best[ok] = np.minimum(best[ok], pieces)
     return float(best.max())
-
-
-def _to_segments(p: NDArray, a: NDArray, b: NDArray) -> NDArray:
-    """Distances [mm] from points p (n, 3) to the segments a-b (n, 3)."""
-    ab = b - a
-    t = np.clip(np.sum((p - a) * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-300), 0, 1)
-    return np.linalg.norm(a + t[:, None] * ab - p, axis=1)

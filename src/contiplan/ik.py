@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from contiplan.errors import InputError
 from contiplan.kernels import disk_centers_into
 from contiplan.problem import Problem
+from contiplan.trajectory import joint_units
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
@@ -181,9 +182,8 @@ def solve_ik(
     # The descent works in units where every coordinate moves the tip alike: the stage's s
     # [mm] divided by the robot's length, so that its trust region and damping match the
     # angles' (a rad of bend moves the tip by up to that length).
-    scale = np.ones(robot.dof)
-    if robot.stage:
-        scale[0] = reach
+    units = joint_units(robot)
+    scale = np.ones(robot.dof) if units is None else units
     lower, upper = lower / scale, upper / scale
 
     found: list[tuple[float, NDArray[np.float64]]] = []  # free solutions: (clearance, q)

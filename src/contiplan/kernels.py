@@ -313,14 +313,20 @@ def _piece_gaps(work, i, j, k, chain, body, shapes, point):
     return to_shapes, to_self, which
 
 
+@_inline
+def has_shapes(shapes: tuple) -> bool:
+    """True when the packed shapes hold a shape or ask for self-collision: else the shape
+    code has nothing to do, and its callers skip the call (and the passing of its tuple)."""
+    return shapes[0].shape[0] > 0 or shapes[6] > 0.0
+
+
 @_jit
 def shape_clearances_into(work, k, chain, body, shapes, out):
     """Lower each segment's clearance in out (N,) [mm] by its gap to the shapes and, with
     self-collision, to the non-adjacent segments: a pair's gap closes at most at the sum
     of both segments' motion rates, at most twice the outer one's (rates grow outwards),
-    so half the gap goes to the outer segment (see :mod:`contiplan.shape_kernels`)."""
-    if shapes[0].shape[0] == 0 and shapes[6] <= 0.0:
-        return
+    so half the gap goes to the outer segment (see :mod:`contiplan.shape_kernels`). Call
+    it when :func:`has_shapes`."""
     n = work[1].shape[0]
     point = np.empty(3)
     for i in range(n):
@@ -336,9 +342,7 @@ def shape_clearances_into(work, k, chain, body, shapes, out):
 def shape_potential(work, k, chain, body, shapes, gains, u, clear):
     """(U, clearance) with the shapes' and self-collision's repulsion added: each piece
     repelled as by a sphere touching the shape where its gap is (distance ``gap + d +
-    margin`` from the body axis, eq. 11)."""
-    if shapes[0].shape[0] == 0 and shapes[6] <= 0.0:
-        return u, clear
+    margin`` from the body axis, eq. 11). Call it when :func:`has_shapes`."""
     kr, d_0 = gains[1], gains[3]
     n = work[1].shape[0]
     point = np.empty(3)
@@ -440,7 +444,7 @@ def evaluate(q: NDArray, model: tuple, target: NDArray, work: tuple) -> tuple[fl
     lengths, k, chain, half, centers, limits, _, gains, body, shapes = model
     frames_into(q, lengths, k, chain, half, work)
     u, rho, clear = potential_of(work, k, lengths, centers, limits, target, gains, chain, body)
-    if shapes[0].shape[0] > 0 or shapes[6] > 0.0:  # no call (and its tuple) without shapes
+    if has_shapes(shapes):
         u, clear = shape_potential(work, k, chain, body, shapes, gains, u, clear)
     return u, rho, clear
 
@@ -452,7 +456,7 @@ def segment_clearances_at(q: NDArray, model: tuple, work: tuple, out: NDArray) -
     lengths, k, chain, half, centers, limits, _, _, body, shapes = model
     frames_into(q, lengths, k, chain, half, work)
     segment_clearances_into(work, k, lengths, centers, limits, chain, body, out)
-    if shapes[0].shape[0] > 0 or shapes[6] > 0.0:  # as in evaluate
+    if has_shapes(shapes):
         shape_clearances_into(work, k, chain, body, shapes, out)
     return out.min()
 

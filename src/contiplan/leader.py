@@ -15,7 +15,7 @@ polyline; :func:`leader_curve` finds it for a problem:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,6 +32,8 @@ class Curve:
     """A polyline through ``points`` (n, 3) [mm], parametrised by arc length sigma [mm]."""
 
     points: NDArray[np.float64]
+    #: Arc length [mm] at each point, shape (n,), from 0.
+    sigma: NDArray[np.float64] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         p = np.asarray(self.points, dtype=float)
@@ -40,12 +42,8 @@ class Curve:
         if len(p) < 2:
             raise InputError("leader path", p.tolist(), "needs two distinct points")
         object.__setattr__(self, "points", p)
-
-    @property
-    def sigma(self) -> NDArray[np.float64]:
-        """Arc length [mm] at each point, shape (n,), from 0."""
-        steps = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
-        return np.concatenate([[0.0], np.cumsum(steps)])
+        steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        object.__setattr__(self, "sigma", np.concatenate([[0.0], np.cumsum(steps)]))
 
     @property
     def length(self) -> float:

@@ -105,13 +105,14 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
             "duration_s": trajectory.duration,
         },
         "history": {k: v.tolist() for k, v in result.history.items()},
-        **_deviation(outcome),
+        **deviation_fields(outcome),
     }
 
 
-def _deviation(outcome: PlanOutcome) -> dict[str, Any]:
-    """``shape_deviation_mm`` (SPEC §14) of a robot on a stage: of the trajectory the user
-    gets, or of the planner's path when it did not reach the goal."""
+def deviation_fields(outcome: PlanOutcome) -> dict[str, Any]:
+    """``{"shape_deviation_mm": {mean, max}}`` (SPEC §14) of a robot on a stage, for the
+    plan record and the benchmark's runs: of the trajectory the user gets, or of the
+    planner's path when it did not reach the goal; ``{}`` without a stage."""
     robot = outcome.problem.robot
     if not robot.stage:
         return {}

@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from contiplan.backbone import segment_distances
 from contiplan.errors import InputError
 from contiplan.validate import positive, vector
 
@@ -220,9 +221,7 @@ class Tube(Shape):
         _, j = tree.query(p)
         best = np.linalg.norm(line[j] - p, axis=1)
         for a in (np.maximum(j - 1, 0), np.minimum(j, len(line) - 2)):
-            ab = line[a + 1] - line[a]
-            t = np.clip(np.sum((p - line[a]) * ab, axis=1) / np.sum(ab * ab, axis=1), 0.0, 1.0)
-            best = np.minimum(best, np.linalg.norm(line[a] + t[:, None] * ab - p, axis=1))
+            best = np.minimum(best, segment_distances(p, line[a], line[a + 1]))
         return self.radius - best
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

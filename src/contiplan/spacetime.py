@@ -31,6 +31,7 @@ from contiplan.errors import InputError
 from contiplan.kernels import (
     _jit,
     frames_into,
+    has_shapes,
     new_work,
     pack_shapes,
     segment_clearances_into,
@@ -101,7 +102,8 @@ def timed_check(qa, qb, t0, t1, resolution, model, still, moving, track, speed, 
         place_into(times, points, counts, before, after, tau, m_centers)
         frames_into(q, lengths, k, chain, half, work)
         segment_clearances_into(work, k, lengths, s_centers, s_limits, chain, body, cs)
-        shape_clearances_into(work, k, chain, body, shapes, cs)
+        if has_shapes(shapes):
+            shape_clearances_into(work, k, chain, body, shapes, cs)
         segment_clearances_into(work, k, lengths, m_centers, m_limits, chain, body, cm)
         c = min(cs.min(), cm.min())
         if c < lowest:

@@ -31,9 +31,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from contiplan.audit import dense_path
 from contiplan.robot import Robot, disk_centers, disk_frames, tip
 from contiplan.scene import Scene
-from contiplan.trajectory import Trajectory
+from contiplan.trajectory import Trajectory, joint_units
 
 #: Points per segment of the drawn backbone curve of a fixed-arc robot.
 BACKBONE_POINTS = 24
@@ -145,15 +146,7 @@ def edge_tip_path(robot: Robot, waypoints: ArrayLike, step: float = 0.01) -> NDA
     path = np.atleast_2d(np.asarray(waypoints, dtype=float))
     if len(path) < 2:
         return tip(robot, path)
-    pieces = []
-    scale = np.ones(path.shape[-1])
-    if robot.stage:
-        scale[0] = 1.0 / robot.total_length  # mm of s: as far as a radian turns the tip
-    for a, b in zip(path[:-1], path[1:], strict=True):
-        count = max(1, int(np.ceil((np.abs(b - a) * scale).max() / step)))
-        pieces.append(a + np.linspace(0.0, 1.0, count + 1)[:-1, None] * (b - a))
-    pieces.append(path[-1:])
-    return tip(robot, np.concatenate(pieces))
+    return tip(robot, dense_path(path, step, joint_units(robot)))
 
 
 @dataclass(frozen=True)
