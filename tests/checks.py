@@ -12,6 +12,7 @@ from contiplan.audit import sampled_clearance
 __all__ = [
     "assert_path_free",
     "assert_reaches",
+    "assert_same_data",
     "insertion_demo",
     "path_min_clearance",
     "sampled_clearance",
@@ -27,6 +28,28 @@ def assert_path_free(robot: Robot, scene: Scene, path: np.ndarray) -> None:
 
 def assert_reaches(robot: Robot, goal: np.ndarray, q: np.ndarray, tolerance: float) -> None:
     assert np.linalg.norm(tip(robot, q) - goal) <= tolerance
+
+
+def assert_same_data(made: object, shipped: object, atol: float, where: str = "") -> None:
+    """``made`` and ``shipped`` (JSON-like: dicts, lists, strings, numbers) have the same
+    structure, the same strings and integers, and floats within ``atol``.
+
+    Shipped data is checked against a fresh draw of its definition this way, not byte for
+    byte: numpy's results may differ in the last bits from one CPU (its SIMD paths) or build
+    to another, and what must hold is that the draw is the same one, not the same bits.
+    """
+    if isinstance(made, dict) and isinstance(shipped, dict):
+        assert made.keys() == shipped.keys(), (where, sorted(made), sorted(shipped))
+        for key in made:
+            assert_same_data(made[key], shipped[key], atol, f"{where}.{key}")
+    elif isinstance(made, list | tuple) and isinstance(shipped, list | tuple):
+        assert len(made) == len(shipped), (where, len(made), len(shipped))
+        for i, (a, b) in enumerate(zip(made, shipped, strict=True)):
+            assert_same_data(a, b, atol, f"{where}[{i}]")
+    elif isinstance(made, float) or isinstance(shipped, float):
+        assert abs(float(made) - float(shipped)) <= atol, (where, made, shipped)
+    else:
+        assert made == shipped, (where, made, shipped)
 
 
 def insertion_demo(low: float = 0.0) -> str:

@@ -21,6 +21,7 @@ from contiplan.motion import Waypoints
 from contiplan.replanner import Action, Replanner, ReplannerOptions
 from contiplan.scenario import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.scene import Scene
+from tests.checks import assert_same_data
 
 
 def _scenario(obstacles: list[dict], name: str = "moving") -> dict:
@@ -231,9 +232,11 @@ def test_the_shipped_dynamic_suite_is_its_definition_and_solvable():
     shipped = load_dynamic_suite("dynamic-100")
     spec, count, _ = DYNAMIC_SUITES["dynamic-100"]
     assert len(shipped) == count
-    assert [scenario_to_dict(s) for s in draw_dynamic("dynamic-100", 2)] == [
-        scenario_to_dict(s) for s in shipped[:2]
-    ]
+    # The moving spheres are placed where the static plan passes, which compiled code and
+    # numpy compute with last bits that vary by CPU: the same draw within 10 nm.
+    for made, kept in zip(draw_dynamic("dynamic-100", 2), shipped[:2], strict=True):
+        assert_same_data(scenario_to_dict(made), scenario_to_dict(kept), atol=1e-5,
+                         where=made.name)  # fmt: skip
     for s in shipped:
         moving = [o for o in s.scene.obstacles if o.moving]
         assert 1 <= len(moving) <= 8

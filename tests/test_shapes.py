@@ -289,6 +289,15 @@ def test_shapes_round_trip_through_a_scenario_file(tmp_path):
     assert isinstance(mesh, Mesh) and len(mesh.faces) == len(_tube_mesh().faces)
 
 
+def _stl_triangles(path) -> np.ndarray:
+    """The triangles (m, 3, 3) of a binary STL file, read by its layout: an 80-byte header,
+    a count, then per triangle a normal, three corners (float32) and two spare bytes."""
+    data = path.read_bytes()
+    count = int(np.frombuffer(data, "<u4", 1, 80)[0])
+    record = np.dtype([("normal", "<f4", 3), ("corners", "<f4", (3, 3)), ("spare", "<u2")])
+    return np.frombuffer(data, record, count, 84)["corners"]
+
+
 def test_the_shipped_example_files_are_what_the_code_makes(tmp_path):
     """vessel.stl and vessel-cloud.npy beside the built-in scenarios are made by
     contiplan.example_scenes (no download), and the scenarios using them load."""
@@ -299,8 +308,18 @@ def test_the_shipped_example_files_are_what_the_code_makes(tmp_path):
 
     write_examples(tmp_path)
     shipped = Path(contiplan.__file__).parent / "scenarios"
-    for name in ("vessel.stl", "vessel-cloud.npy"):
-        assert (tmp_path / name).read_bytes() == (shipped / name).read_bytes(), name
+    # The same geometry within 1 um (float32 storage rounds to 0.06 um here), not the same
+    # bytes: numpy's last bits vary by CPU.
+    np.testing.assert_allclose(
+        _stl_triangles(tmp_path / "vessel.stl"),
+        _stl_triangles(shipped / "vessel.stl"),
+        rtol=0,
+        atol=1e-3,
+    )
+    made_cloud = np.load(tmp_path / "vessel-cloud.npy")
+    kept_cloud = np.load(shipped / "vessel-cloud.npy")
+    assert made_cloud.dtype == kept_cloud.dtype and made_cloud.shape == kept_cloud.shape
+    np.testing.assert_allclose(made_cloud, kept_cloud, rtol=0, atol=1e-3)
     vessel = load_scenario("vessel").scene.shapes[0]
     assert isinstance(vessel, Mesh) and len(vessel.faces) >= 20_000
     cloud = load_scenario("vessel-cloud").scene.shapes[0]

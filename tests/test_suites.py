@@ -10,7 +10,7 @@ from contiplan.planners import get_planner
 from contiplan.problem import Problem
 from contiplan.scenario import scenario_to_dict
 from contiplan.suites import SuiteSpec, generate, read_jsonl, write_jsonl
-from tests.checks import assert_path_free, path_min_clearance
+from tests.checks import assert_path_free, assert_same_data, path_min_clearance
 
 
 @pytest.fixture(scope="module")
@@ -65,14 +65,15 @@ def test_bas_apf_succeeds_on_95_percent_and_never_collides(suite):
 @pytest.mark.parametrize("name", ["cluttered-200", "long-100"])
 def test_shipped_suites_are_what_their_definitions_draw(name):
     """The shipped files are the generator's output for the definition's seed (the first
-    scenarios drawn again here) and are as described: segment and obstacle counts."""
+    scenarios drawn again here, the same within 1e-6 mm: last bits vary by CPU) and are as
+    described: segment and obstacle counts, start and goal clear by the margin."""
     from contiplan.suites import BUILTIN_SUITES, builtin_suite, draw_builtin
 
     shipped = builtin_suite(name)
     spec, count, _ = BUILTIN_SUITES[name]
     assert len(shipped) == count
     for a, b in zip(draw_builtin(name, 2), shipped[:2], strict=True):
-        assert scenario_to_dict(a) == scenario_to_dict(b)
+        assert_same_data(scenario_to_dict(a), scenario_to_dict(b), atol=1e-6, where=a.name)
     for s in shipped:
         assert s.robot.n_segments in spec.segments
         assert spec.obstacles[0] <= len(s.scene.obstacles) <= spec.obstacles[1]

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.shapes import Box, Mesh, PointCloud, surface_samples, tube_surface
+from contiplan.shapes import Box, Mesh, PointCloud, tube_surface
 
 
 def vessel_mesh(around: int = 64, along: int = 171, radius: float = 22.0) -> Mesh:
@@ -54,11 +54,25 @@ def shelf_boxes() -> list[Box]:
 
 
 def vessel_cloud(count: int = 100_000, noise: float = 0.5, seed: int = 0) -> NDArray:
-    """``count`` points [mm] on the vessel's surface with Gaussian noise of ``noise`` mm."""
+    """``count`` points [mm] uniform on the vessel's surface, with Gaussian noise of ``noise``
+    mm: each on a triangle drawn with a probability in proportion to its area, at a uniform
+    point of it.
+
+    The draw depends on the mesh's coordinates only through sums and comparisons that a
+    last-bit difference (numpy's results vary by CPU) moves by as little: the same seed
+    gives the same cloud, to float precision, on any machine.
+    """
     rng = np.random.default_rng(seed)
-    samples = surface_samples(vessel_mesh().triangles, 2.0)
-    chosen = samples[rng.choice(len(samples), count, replace=len(samples) < count)]
-    return chosen + rng.normal(scale=noise, size=chosen.shape)
+    triangles = vessel_mesh().triangles
+    a = triangles[:, 0]
+    ab, ac = triangles[:, 1] - a, triangles[:, 2] - a
+    area = np.linalg.norm(np.cross(ab, ac), axis=1)
+    chosen = rng.choice(len(triangles), count, p=area / area.sum())
+    u, v = rng.random((2, count))
+    outside = u + v > 1.0  # folded back into the triangle: uniform on it
+    u[outside], v[outside] = 1.0 - u[outside], 1.0 - v[outside]
+    points = a[chosen] + u[:, None] * ab[chosen] + v[:, None] * ac[chosen]
+    return points + rng.normal(scale=noise, size=points.shape)
 
 
 def cloud_shape(points: NDArray, source: str = "vessel-cloud.npy") -> PointCloud:
