@@ -17,7 +17,7 @@ import statistics
 import sys
 
 from contiplan import load_scenario
-from contiplan.bench import load_suite
+from contiplan.bench.runs import load_suite
 from contiplan.pipeline import plan_scenario
 from contiplan.sim import simulate_trajectory
 

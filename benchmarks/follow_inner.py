@@ -20,10 +20,10 @@ import json
 
 import numpy as np
 
-from contiplan.deploy_suites import deploy_suite
-from contiplan.leader import leader_curve
+from contiplan.bench.deploy_suites import deploy_suite
 from contiplan.pipeline import plan_scenario
-from contiplan.planners.follow_the_leader import BodyFit, FollowOptions
+from contiplan.planning.planners.follow_the_leader import BodyFit, FollowOptions
+from contiplan.planning.planners.leader_curve import leader_curve
 
 #: BAS's first step [rad of bending vector]: each station takes the best of these.
 DELTAS = (0.0005, 0.002, 0.01)

@@ -5,7 +5,7 @@ configuration, both clear by 5 mm), BAS-APF through the whole pipeline (plan, sm
 verify). Reported: success, median planning and total time, the cost of one clearance
 evaluation per disk (the compiled kernel, against the same robot among spheres), the grids'
 memory and build time, and the lowest clearance of every returned trajectory re-checked by
-``contiplan.audit`` (numpy, the shapes' own exact or bounded distances, 200 samples a
+``contiplan.planning.dense_check`` (numpy, the shapes' own exact or bounded distances, 200 samples a
 trajectory).
 
     python3 benchmarks/shapes.py [--pairs 50] [--json]
@@ -20,12 +20,12 @@ import time
 
 import numpy as np
 
-from contiplan.audit import sampled_clearance
+from contiplan.io.scenario import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.pipeline import plan_scenario
-from contiplan.problem import Problem
-from contiplan.robot import tip
-from contiplan.scenario import load_scenario, scenario_from_dict, scenario_to_dict
-from contiplan.scene import Obstacle, Scene
+from contiplan.planning.dense_check import sampled_clearance
+from contiplan.planning.problem import Problem
+from contiplan.robot.kinematics import tip
+from contiplan.scene.obstacles import Obstacle, Scene
 
 
 def pairs(scenario, count: int, seed: int = 0):

@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contiplan.kernels import Kernel
-from contiplan.perf import paper_kernel
-from contiplan.planners import get_planner
-from contiplan.problem import Problem
-from contiplan.scenario import load_scenario
+from contiplan.bench.kernel_timing import paper_kernel
+from contiplan.io.scenario import load_scenario
+from contiplan.kernels.model import Kernel
+from contiplan.planning.planners import get_planner
+from contiplan.planning.problem import Problem
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,7 @@ def test_plan_smooth_and_verify_through_the_pipeline(benchmark):
 
 
 def test_inverse_kinematics(benchmark):
-    from contiplan.ik import solve_ik
+    from contiplan.planning.ik import solve_ik
 
     problem = Problem.from_scenario(load_scenario("paper-double"))
     seeds = iter(range(10**6))

@@ -2,8 +2,8 @@
 
     python3 examples/benchmark_two_planners.py [COUNT]
 
-Draws COUNT (default 8) solvable scenarios, runs BAS-APF and RRT-Connect on each (plan,
-smooth, verify; every reached run re-checked densely by contiplan.audit), and prints the
+Draws COUNT (default 8) solvable scenarios, runs BAS-APF and RRT-Connect on each (plan, smooth,
+verify; every reached run re-checked densely by contiplan.planning.dense_check), and prints the
 summary a `contiplan bench` table shows.
 """
 
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import sys
 
-from contiplan.bench import bench_record, run_tasks, tasks
-from contiplan.suites import SuiteSpec, generate
+from contiplan.bench.runs import bench_record, run_tasks, tasks
+from contiplan.bench.suites import SuiteSpec, generate
 
 PLANNERS = ["bas-apf", "rrt-connect"]
 

@@ -19,10 +19,8 @@ from pathlib import Path
 import serial
 
 from contiplan import load_scenario
-from contiplan.export import CableLimits, command_trajectory, render
-from contiplan.files import write_text
-from contiplan.pipeline import plan_scenario
-from contiplan.stream import (
+from contiplan.control.commands import CableLimits, command_trajectory, render
+from contiplan.control.stream import (
     ActuatorModel,
     LineChannel,
     SimulatedController,
@@ -30,6 +28,8 @@ from contiplan.stream import (
     command_lines,
     greeting,
 )
+from contiplan.io.outputs import write_text
+from contiplan.pipeline import plan_scenario
 
 RATE = 50.0  # [Hz]
 

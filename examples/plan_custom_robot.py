@@ -14,10 +14,10 @@ import sys
 import numpy as np
 
 from contiplan import Robot, tip
+from contiplan.io.records import plan_record
+from contiplan.io.scenario import scenario_from_dict
 from contiplan.pipeline import plan_scenario
-from contiplan.records import plan_record
-from contiplan.report import write_plan_report
-from contiplan.scenario import scenario_from_dict
+from contiplan.viz.report import write_plan_report
 
 LENGTHS = [180.0, 160.0, 140.0]  # [mm]
 GOAL_ANGLES = [0.5, 0.3, 0.6, 1.2, 0.4, -0.8]  # [rad]: the goal is this configuration's tip

@@ -1,13 +1,14 @@
 """Independent checks of planner output: numpy FK, dense sampling, no compiled kernels and no
-closed-form distances (:mod:`contiplan.audit`: the body sampled along its axis, SPEC §11)."""
+closed-form distances (:mod:`contiplan.planning.dense_check`: the body sampled along its axis, SPEC
+§11)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from contiplan import Robot, Scene, tip
-from contiplan.audit import path_clearance as path_min_clearance
-from contiplan.audit import sampled_clearance
+from contiplan.planning.dense_check import path_clearance as path_min_clearance
+from contiplan.planning.dense_check import sampled_clearance
 
 __all__ = [
     "assert_path_free",

@@ -13,9 +13,9 @@ from hypothesis import settings
 from hypothesis import strategies as st
 
 from contiplan import Obstacle, PotentialField, Robot, Scene, disk_centers, tip
-from contiplan.problem import Problem
+from contiplan.planning.problem import Problem
 
-# Signed-distance grids of shapes are cached on disk (contiplan.shapes.cached_grids): a
+# Signed-distance grids of shapes are cached on disk (contiplan.scene.shapes.cached_grids): a
 # session starts with an empty cache of its own, so that every test builds what it checks.
 os.environ["CONTIPLAN_CACHE"] = tempfile.mkdtemp(prefix="contiplan-cache-")
 
@@ -39,8 +39,8 @@ def paper_robot() -> Robot:
 def plan_path(tmp_path_factory):
     """A reached paper-single plan, saved as `contiplan plan --json` saves it."""
     from contiplan import load_scenario
+    from contiplan.io.records import plan_record
     from contiplan.pipeline import plan_scenario
-    from contiplan.records import plan_record
 
     record = plan_record(plan_scenario(load_scenario("paper-single"), seed=0))
     assert record["status"] == "reached"

@@ -11,9 +11,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from contiplan import Obstacle, PotentialField, Robot, Scene
-from contiplan.backbone import backbone_samples, piece_distances
-from contiplan.kernels import Kernel
-from contiplan.robot import disk_centers, motion_bound
+from contiplan.kernels.model import Kernel
+from contiplan.robot.backbone import backbone_samples, piece_distances
+from contiplan.robot.kinematics import disk_centers, motion_bound
 from tests.conftest import configurations, robots
 
 #: Samples per piece of the dense, independent backbone.

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from contiplan.scenario import load_scenario, scenario_to_dict, to_toml
+from contiplan.io.scenario import load_scenario, scenario_to_dict, to_toml
 
 GOOD = scenario_to_dict(load_scenario("paper-single"))
 

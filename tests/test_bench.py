@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from contiplan import bench as lib
-from contiplan.suites import SuiteSpec, generate, write_jsonl
+from contiplan.bench import runs as lib
+from contiplan.bench.suites import SuiteSpec, generate, write_jsonl
 from tests.checks import assert_path_free
 from tests.test_cli import invoke
 
@@ -53,8 +53,8 @@ def test_every_reached_run_is_free_and_at_the_goal(small_suite):
 
 def test_a_wrong_answer_is_caught(monkeypatch):
     """A planner that claims to have reached the goal with a colliding path is counted."""
-    from contiplan.planners import get_planner
-    from contiplan.problem import PlanResult, Status
+    from contiplan.planning.planners import get_planner
+    from contiplan.planning.problem import PlanResult, Status
 
     spec = get_planner("bas-apf")
 
@@ -62,7 +62,7 @@ def test_a_wrong_answer_is_caught(monkeypatch):
         path = np.array([problem.start, [0.4, 0.0, 0.6, 0.0]])  # straight through the obstacle
         return PlanResult(Status.REACHED, "", path, 1, 0.0, 0.03, 1.0, "bas-apf")
 
-    from contiplan.planners import PLANNERS
+    from contiplan.planning.planners import PLANNERS
 
     monkeypatch.setitem(PLANNERS, "bas-apf", type(spec)(spec.name, spec.summary, spec.options,
                                                         liar))  # fmt: skip

@@ -11,18 +11,18 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from contiplan import Robot, cable_length_changes, hole_positions, load_scenario
-from contiplan.cables import cable_angles, straight_cable_lengths
 from contiplan.cli import main
 from contiplan.errors import InputError
-from contiplan.robot import disk_frames
-from contiplan.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.robot.cables import cable_angles, straight_cable_lengths
+from contiplan.robot.kinematics import disk_frames
 from tests.conftest import configurations
 
 LAYOUTS = {3: (0.0, 120.0, 240.0), 4: (0.0, 90.0, 180.0, 270.0), 6: (10, 70, 130, 190, 250, 310)}
 
 
 def lengths_between_holes(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """Each cable's length, independently of contiplan.cables: the straight distances between
+    """Each cable's length, independently of contiplan.robot.cables: the straight distances between
     its holes (radius r, angle psi in the disk frames of §2) on consecutive disks, base = 0."""
     frames = disk_frames(robot, q)  # (N*k, 4, 4)
     frames = np.concatenate([np.eye(4)[None], frames])
@@ -172,7 +172,7 @@ def test_mujoco_model_of_a_three_cable_robot_has_3n_tendons():
 
 
 def test_the_greeting_says_the_cables_per_segment_only_when_not_four():
-    from contiplan.stream.protocol import greeting
+    from contiplan.control.stream.protocol import greeting
 
     assert "PER_SEGMENT" not in greeting(8, 100.0, 10)
     assert greeting(6, 100.0, 10, per_segment=3).endswith(" PER_SEGMENT 3")

@@ -7,7 +7,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from contiplan import Robot, cable_length_changes, hole_positions
-from contiplan.cables import cable_angles, straight_cable_lengths
+from contiplan.robot.cables import cable_angles, straight_cable_lengths
 from tests.conftest import PAPER_ROBOT, configurations, robots
 
 

@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from contiplan.backbone import backbone_samples
-from contiplan.cables import cable_length_changes
 from contiplan.cli import main
 from contiplan.cli.common import echo_json
-from contiplan.records import jsonable
-from contiplan.robot import disk_centers
-from contiplan.scenario import load_scenario, scenario_to_dict, to_toml
+from contiplan.io.records import jsonable
+from contiplan.io.scenario import load_scenario, scenario_to_dict, to_toml
+from contiplan.robot.backbone import backbone_samples
+from contiplan.robot.cables import cable_length_changes
+from contiplan.robot.kinematics import disk_centers
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

@@ -127,7 +127,7 @@ def test_track_json_follows_the_line():
 
 
 def test_a_saved_plan_rebuilds_its_trajectory_exactly(tmp_path, plan_json):
-    from contiplan.records import read_plan
+    from contiplan.io.records import read_plan
 
     path = tmp_path / "plan.json"
     path.write_text(json.dumps(plan_json))
@@ -140,7 +140,7 @@ def test_a_saved_plan_rebuilds_its_trajectory_exactly(tmp_path, plan_json):
 @pytest.mark.parametrize("text", ["", "{", "[1, 2]", '{"status": "reached"}'])
 def test_reading_a_bad_plan_names_the_file(tmp_path, text):
     from contiplan.errors import InputError
-    from contiplan.records import read_plan
+    from contiplan.io.records import read_plan
 
     path = tmp_path / "bad.json"
     path.write_text(text)

@@ -12,9 +12,9 @@ from click.testing import CliRunner
 
 from contiplan import load_scenario
 from contiplan.cli import main
-from contiplan.export import read_csv
+from contiplan.control.commands import read_csv
+from contiplan.io.records import plan_record
 from contiplan.pipeline import plan_scenario
-from contiplan.records import plan_record
 
 mujoco = pytest.importorskip("mujoco")
 

@@ -1,6 +1,7 @@
 """Closed loop among moving obstacles (SPEC §12): the replanner, safe stops, observations from
 outside, the command, and the dynamic-100 suite. Every executed motion is re-checked by
-``contiplan.audit.timed_clearance`` (numpy, dense in time, obstacles where they truly were)."""
+``contiplan.planning.dense_check.timed_clearance`` (numpy, dense in time, obstacles where they truly
+were)."""
 
 from __future__ import annotations
 
@@ -14,13 +15,13 @@ import time
 import numpy as np
 import pytest
 
-from contiplan.audit import timed_clearance
-from contiplan.closed_loop import run_dynamic
-from contiplan.dynamic_suites import static_plan
-from contiplan.motion import Waypoints
-from contiplan.replanner import Action, Replanner, ReplannerOptions
-from contiplan.scenario import load_scenario, scenario_from_dict, scenario_to_dict
-from contiplan.scene import Scene
+from contiplan.bench.dynamic_suites import static_plan
+from contiplan.dynamic.closed_loop import run_dynamic
+from contiplan.dynamic.replanner import Action, Replanner, ReplannerOptions
+from contiplan.io.scenario import load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.planning.dense_check import timed_clearance
+from contiplan.scene.obstacle_motion import Waypoints
+from contiplan.scene.obstacles import Scene
 from tests.checks import assert_same_data
 
 
@@ -86,7 +87,7 @@ def test_stale_observations_end_in_a_safe_stop(tmp_path):
              for t in np.arange(0.0, 1.0, 0.01)]  # fmt: skip
     recording = tmp_path / "seen.jsonl"
     recording.write_text("\n".join(lines) + "\n")
-    from contiplan.observation import open_feed
+    from contiplan.dynamic.observation import open_feed
 
     with open_feed(str(recording), 1) as feed:
         result = run_dynamic(scenario, feed=feed, stale_after=0.25)
@@ -222,7 +223,7 @@ def test_a_stopped_run_exits_1_with_its_json(tmp_path):
 
 
 def test_the_shipped_dynamic_suite_is_its_definition_and_solvable():
-    from contiplan.dynamic_suites import (
+    from contiplan.bench.dynamic_suites import (
         DYNAMIC_SUITES,
         certified_delay,
         draw_dynamic,
@@ -246,7 +247,7 @@ def test_the_shipped_dynamic_suite_is_its_definition_and_solvable():
 
 
 def test_a_slice_of_dynamic_100_is_reached_without_a_collision():
-    from contiplan.dynamic_suites import load_dynamic_suite
+    from contiplan.bench.dynamic_suites import load_dynamic_suite
 
     reached = 0
     for scenario in load_dynamic_suite("dynamic-100")[:8]:

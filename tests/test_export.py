@@ -11,9 +11,7 @@ import numpy as np
 import pytest
 
 from contiplan import cable_length_changes
-from contiplan.cables import straight_cable_lengths
-from contiplan.errors import InputError
-from contiplan.export import (
+from contiplan.control.commands import (
     CableLimits,
     cable_rates,
     command_trajectory,
@@ -21,8 +19,10 @@ from contiplan.export import (
     meta_from_comment,
     read_csv,
 )
-from contiplan.files import write_text
-from contiplan.records import read_plan
+from contiplan.errors import InputError
+from contiplan.io.outputs import write_text
+from contiplan.io.records import read_plan
+from contiplan.robot.cables import straight_cable_lengths
 from tests.test_cli import invoke
 
 RATE = 100.0
@@ -254,7 +254,7 @@ def test_atomic_write_leaves_the_old_file_when_interrupted(tmp_path, monkeypatch
     def interrupted(*_):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("contiplan.files.os.replace", interrupted)
+    monkeypatch.setattr("contiplan.io.outputs.os.replace", interrupted)
     with pytest.raises(KeyboardInterrupt):
         write_text(target, "# contiplan new\n" * 1000)
     assert target.read_text() == "# contiplan-cable-commands old\n"

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from contiplan import files
+from contiplan.io import outputs as files
 from tests.test_cli import invoke
 
 PRECIOUS = "my thesis, not a contiplan output\n"

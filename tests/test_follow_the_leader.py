@@ -7,15 +7,15 @@ import json
 import numpy as np
 import pytest
 
-from contiplan import audit
-from contiplan.backbone import backbone_samples
-from contiplan.deploy_suites import CLASSES, deploy_suite, scenario_class
-from contiplan.deviation import path_deviation, shape_deviation
-from contiplan.leader import Curve
+from contiplan.bench.deploy_suites import CLASSES, deploy_suite, scenario_class
+from contiplan.io.scenario import save_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.pipeline import plan_scenario
-from contiplan.robot import Robot, tip
-from contiplan.scenario import save_scenario, scenario_from_dict, scenario_to_dict
-from contiplan.shapes import Tube
+from contiplan.planning import dense_check as audit
+from contiplan.planning.planners.leader_curve import Curve
+from contiplan.planning.shape_deviation import path_deviation, shape_deviation
+from contiplan.robot.backbone import backbone_samples
+from contiplan.robot.kinematics import Robot, tip
+from contiplan.scene.shapes import Tube
 from tests.test_cli import invoke
 
 

@@ -18,9 +18,9 @@ from contiplan import (
     load_scenario,
     tip,
 )
-from contiplan.ik import IKOptions, _jacobian, _tip, solve_ik, twins
-from contiplan.problem import Problem
-from contiplan.suites import SuiteSpec, generate
+from contiplan.bench.suites import SuiteSpec, generate
+from contiplan.planning.ik import IKOptions, _jacobian, _tip, solve_ik, twins
+from contiplan.planning.problem import Problem
 from tests.conftest import PAPER_ROBOT
 from tests.test_cli import invoke, run, write_scenario
 

@@ -10,19 +10,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from contiplan import audit
-from contiplan.backbone import backbone_samples
 from contiplan.errors import InputError
-from contiplan.ik import solve_ik
-from contiplan.kernels import Kernel
-from contiplan.motion import ConstantVelocity
-from contiplan.potential import PotentialField
-from contiplan.problem import Problem, Status
-from contiplan.robot import Robot, disk_centers, motion_bound, tip
-from contiplan.scenario import scenario_from_dict, scenario_to_dict
-from contiplan.scene import Obstacle, Scene
-from contiplan.shapes import Tube
-from contiplan.stage import segment_distance, shaft_limit
+from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.kernels.model import Kernel
+from contiplan.planning import dense_check as audit
+from contiplan.planning.ik import solve_ik
+from contiplan.planning.potential import PotentialField
+from contiplan.planning.problem import Problem, Status
+from contiplan.planning.stage_limit import shaft_limit
+from contiplan.robot.backbone import backbone_samples
+from contiplan.robot.kinematics import Robot, disk_centers, motion_bound, tip
+from contiplan.robot.shaft import segment_distance
+from contiplan.scene.obstacle_motion import ConstantVelocity
+from contiplan.scene.obstacles import Obstacle, Scene
+from contiplan.scene.shapes import Tube
 from tests.checks import insertion_demo
 
 LENGTHS = (100.0, 80.0)
@@ -175,7 +176,7 @@ def test_planners_use_the_stage_and_the_audit_agrees(demo, planner):
 
     if planner.startswith("ompl-"):
         pytest.importorskip("ompl")
-    from contiplan.scenario import load_scenario
+    from contiplan.io.scenario import load_scenario
 
     outcome = plan_scenario(load_scenario(demo), planner)
     assert outcome.reached, outcome.result.reason
@@ -188,10 +189,10 @@ def test_planners_use_the_stage_and_the_audit_agrees(demo, planner):
 def test_the_report_csv_has_the_stage_column(demo, tmp_path):
     import csv
 
+    from contiplan.io.records import plan_record
+    from contiplan.io.scenario import load_scenario
     from contiplan.pipeline import plan_scenario
-    from contiplan.records import plan_record
-    from contiplan.report import write_trajectory_csv
-    from contiplan.scenario import load_scenario
+    from contiplan.viz.report import write_trajectory_csv
 
     scenario = load_scenario(demo)
     record = plan_record(plan_scenario(scenario))
@@ -228,8 +229,8 @@ motion = { velocity = [0.0, 40.0, 0.0] }
 def test_a_stage_among_moving_obstacles_reaches_and_the_audit_agrees(tmp_path):
     """The closed loop with a stage: the goal needs it, a sphere crosses near the goal; the
     executed motion, shaft included, re-checked against the true motion."""
-    from contiplan.closed_loop import run_dynamic
-    from contiplan.scenario import load_scenario
+    from contiplan.dynamic.closed_loop import run_dynamic
+    from contiplan.io.scenario import load_scenario
 
     path = tmp_path / "staged-dynamic.toml"
     path.write_text(insertion_demo() + MOVING)
@@ -245,8 +246,8 @@ def test_the_shaft_is_certified_against_moving_obstacles():
     """A sphere predicted to cross the stage's axis at z = 40 (radius 10, d 5): a window
     reaching s = 100 puts the shaft in its way, one that stays below s = 20 does not; the
     audit sees the collision of the first at the crossing."""
-    from contiplan.replanner import Replanner
-    from contiplan.timed_path import TimedPath
+    from contiplan.dynamic.replanner import Replanner
+    from contiplan.dynamic.timed_path import TimedPath
 
     robot = staged()
     sphere = Obstacle((-30.0, 0.0, 40.0), 10.0, ConstantVelocity((30.0, 0.0, 0.0)))

@@ -13,10 +13,8 @@ import pytest
 import serial
 from click.testing import CliRunner
 
-from contiplan.cables import cable_angles, cable_length_changes, straight_cable_lengths
 from contiplan.cli import main
-from contiplan.errors import InputError
-from contiplan.export import (
+from contiplan.control.commands import (
     cable_rates,
     column_names,
     commands_from_plan,
@@ -25,9 +23,7 @@ from contiplan.export import (
     render,
     to_json,
 )
-from contiplan.records import read_plan
-from contiplan.robot import disk_frames
-from contiplan.stream import (
+from contiplan.control.stream import (
     DEFAULT_STAGE_TEMPLATE,
     ActuatorModel,
     LineChannel,
@@ -35,7 +31,11 @@ from contiplan.stream import (
     command_lines,
     greeting,
 )
-from contiplan.trajectory import fit_blend, fit_spline, joint_units, rebuild
+from contiplan.errors import InputError
+from contiplan.io.records import read_plan
+from contiplan.planning.trajectory import fit_blend, fit_spline, joint_units, rebuild
+from contiplan.robot.cables import cable_angles, cable_length_changes, straight_cable_lengths
+from contiplan.robot.kinematics import disk_frames
 from tests.checks import insertion_demo
 from tests.test_stream import SimThread, pty_pair
 
@@ -69,7 +69,7 @@ def stage_commands(stage_plan):
 
 def plan_motion(path):
     """(robot, configurations at the commands' times) of a saved plan, rebuilt from its
-    record's spline on its own (not through contiplan.export)."""
+    record's spline on its own (not through contiplan.control.commands)."""
     record = json.loads(path.read_text())
     scenario = read_plan(path)[0]
     spline = record["spline"]

@@ -18,13 +18,13 @@ import pytest
 from click.testing import CliRunner
 
 from contiplan.cli import main
-from contiplan.robot import disk_frames
-from contiplan.scenario import load_scenario
+from contiplan.io.scenario import load_scenario
+from contiplan.robot.kinematics import disk_frames
 from contiplan.sim import geometry
 
 mujoco = pytest.importorskip("mujoco")
 
-from contiplan.records import read_plan  # noqa: E402
+from contiplan.io.records import read_plan  # noqa: E402
 from contiplan.sim import simulate_trajectory  # noqa: E402
 from contiplan.sim.model import build_model, sliding_mass, step_growth  # noqa: E402
 from tests.checks import insertion_demo  # noqa: E402

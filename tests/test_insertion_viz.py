@@ -18,8 +18,8 @@ from click.testing import CliRunner
 matplotlib.use("Agg")
 
 from contiplan.cli import main  # noqa: E402
-from contiplan.records import read_plan  # noqa: E402
-from contiplan.robot import Robot  # noqa: E402
+from contiplan.io.records import read_plan  # noqa: E402
+from contiplan.robot.kinematics import Robot  # noqa: E402
 from contiplan.viz import (  # noqa: E402
     RING_POINTS,
     SHAFT_LINES,
@@ -163,14 +163,14 @@ def test_plot_command_redraws_a_stage_plan(stage_plan, tmp_path):
 
 
 def test_a_robot_without_a_stage_draws_as_before():
-    from contiplan.scenario import load_scenario
+    from contiplan.io.scenario import load_scenario
     from contiplan.viz.viewer import scene_view
 
     scenario = load_scenario("paper-single")
     q = np.asarray(scenario.start, dtype=float)
     assert len(backbone(scenario.robot, q)) == 2 * 24 + 1
     record = {"planner": "bas-apf", "status": "reached", "waypoints": [q.tolist()]}
-    from contiplan.trajectory import rebuild
+    from contiplan.planning.trajectory import rebuild
 
     motion = motion_samples(rebuild([0.0, 1.0], np.array([q, q]), "quintic-blend"), None, 3)
     fig = scene_view(scenario, [record], motion)

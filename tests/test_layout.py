@@ -95,24 +95,77 @@ def test_no_two_modules_import_each_other_even_through_others():
     assert cycles == []
 
 
-def test_leaf_modules_stay_leaves():
-    """Records, files, validation and errors need no planner, kernel, figure or CLI."""
-    graph = imports()
-    heavy = {"contiplan.kernels", "contiplan.pipeline", "contiplan.planners", "contiplan.viz",
-             "contiplan.cli", "contiplan.sim", "contiplan.problem"}  # fmt: skip
-
-    def reach(name: str, seen: set[str]) -> set[str]:
-        for dep in graph[name]:
+def _reach(graph: dict[str, set[str]], name: str) -> set[str]:
+    seen: set[str] = set()
+    stack = [name]
+    while stack:
+        for dep in graph[stack.pop()]:
             if dep not in seen:
                 seen.add(dep)
-                reach(dep, seen)
-        return seen
+                stack.append(dep)
+    return seen
 
-    for leaf in ("contiplan.records", "contiplan.files", "contiplan.validate",
-                 "contiplan.errors", "contiplan.trajectory"):  # fmt: skip
-        pulled = {m for m in reach(leaf, set()) if any(m == h or m.startswith(h + ".")
-                                                       for h in heavy)}  # fmt: skip
+
+def test_leaf_modules_stay_leaves():
+    """Records, output files, validation, errors and trajectories need no planner, kernel,
+    figure or command line."""
+    graph = imports()
+    heavy = ("contiplan.kernels", "contiplan.pipeline", "contiplan.planning.planners",
+             "contiplan.viz", "contiplan.cli", "contiplan.sim",
+             "contiplan.planning.problem")  # fmt: skip
+    for leaf in ("contiplan.io.records", "contiplan.io.outputs", "contiplan.validate",
+                 "contiplan.errors", "contiplan.planning.trajectory"):  # fmt: skip
+        pulled = {m for m in _reach(graph, leaf) if any(m == h or m.startswith(h + ".")
+                                                        for h in heavy)}  # fmt: skip
         assert pulled == set(), (leaf, pulled)
+
+
+#: The top-level packages and modules, lowest first: each may import only those before it.
+LAYERS = ("errors", "validate", "robot", "scene", "kernels", "planning", "io", "pipeline",
+          "control", "dynamic", "sim", "bench", "viz", "cli")  # fmt: skip
+
+
+def _top(name: str) -> str:
+    parts = name.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def test_packages_depend_one_way():
+    """A package imports only packages below it in LAYERS (the package's own ``__init__``
+    and ``__main__`` are the front doors, above everything)."""
+    against = [
+        f"{name} -> {dep}"
+        for name, deps in imports().items()
+        if _top(name) not in ("", "__main__")
+        for dep in deps
+        if _top(dep) != _top(name)
+        and (_top(dep) not in LAYERS or LAYERS.index(_top(dep)) > LAYERS.index(_top(name)))
+    ]
+    assert against == []
+
+
+def test_the_top_level_is_a_short_list_of_concerns():
+    """At most a dozen concerns at the top (besides the front doors ``__init__`` and
+    ``__main__``), every one of them in LAYERS; data folders hold no code."""
+    package = SOURCE / "contiplan"
+    entries = {p.stem for p in package.iterdir()
+               if (p.suffix == ".py" or (p / "__init__.py").exists())
+               and p.stem not in ("__init__", "__main__")}  # fmt: skip
+    assert entries == set(LAYERS)
+    assert len(entries) <= 14
+    plain = {p.stem for p in package.glob("*.py")} - {"__init__", "__main__"}
+    assert plain == {"errors", "validate", "pipeline"}
+
+
+#: The longest a module may be [lines]: past it, a module has more than one job.
+MODULE_LINES = 600
+
+
+def test_no_module_is_over_the_line_limit():
+    lines = {name: len(path.read_text(encoding="utf-8").splitlines())
+             for name, path in modules().items()}  # fmt: skip
+    long = {name: n for name, n in lines.items() if n > MODULE_LINES}
+    assert long == {}
 
 
 def test_drawing_a_saved_plan_imports_no_planner_and_no_numba():
@@ -121,9 +174,9 @@ def test_drawing_a_saved_plan_imports_no_planner_and_no_numba():
 
     code = (
         "import sys\n"
-        "import contiplan.records, contiplan.viz.figures, contiplan.report\n"
+        "import contiplan.io.records, contiplan.viz.figures, contiplan.viz.report\n"
         "assert 'numba' not in sys.modules, 'numba'\n"
-        "assert 'contiplan.planners' not in sys.modules, 'planners'\n"
+        "assert 'contiplan.planning.planners' not in sys.modules, 'planners'\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)  # fmt: skip

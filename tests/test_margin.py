@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from contiplan import load_scenario
+from contiplan.io.records import plan_record
 from contiplan.pipeline import plan_scenario
-from contiplan.planners.ompl_adapter import available as ompl_available
-from contiplan.records import plan_record
+from contiplan.planning.planners.ompl_adapter import available as ompl_available
 from tests.checks import path_min_clearance, sampled_clearance
 from tests.test_cli import invoke, write_scenario
 

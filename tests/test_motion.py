@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from contiplan.errors import InputError
-from contiplan.motion import ConstantVelocity, Waypoints, motion_from_dict
-from contiplan.scenario import load_scenario, scenario_from_dict, scenario_to_dict
-from contiplan.scene import Obstacle, Scene
+from contiplan.io.scenario import load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.scene.obstacle_motion import ConstantVelocity, Waypoints, motion_from_dict
+from contiplan.scene.obstacles import Obstacle, Scene
 
 
 def _scenario(motion: object) -> dict:

@@ -19,8 +19,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from contiplan.errors import InputError
-from contiplan.observation import (
+from contiplan.dynamic.observation import (
     _LONG,
     KINDS,
     MALFORMED,
@@ -39,6 +38,7 @@ from contiplan.observation import (
     open_feed,
     parse_observation,
 )
+from contiplan.errors import InputError
 
 M = 3  # obstacles in the scenario of these tests
 DEADLINE = 2.0  # [s] the longest a test waits for asynchronous delivery

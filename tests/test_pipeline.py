@@ -1,4 +1,4 @@
-"""Scenario in, verified results out (contiplan.pipeline) and its records (contiplan.records)."""
+"""Scenario in, verified results out (contiplan.pipeline) and its records (contiplan.io.records)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from contiplan import InputError, load_scenario, tip
+from contiplan.io.records import plan_record, read_plan, record_json, saved, trajectory_of
+from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
 from contiplan.pipeline import plan_scenario, track_scenario
-from contiplan.records import plan_record, read_plan, record_json, saved, trajectory_of
-from contiplan.scenario import scenario_from_dict, scenario_to_dict
 
 
 def with_planner_table(**table):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from contiplan import InputError, Obstacle, PotentialField, Scene, load_scenario
-from contiplan.problem import PlanResult, Problem, Status, finish
+from contiplan.planning.problem import PlanResult, Problem, Status, finish
 from tests.conftest import PAPER_ROBOT
 
 GOAL = np.array([207.96, 0.0, 431.75])

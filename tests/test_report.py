@@ -22,13 +22,13 @@ from PIL import Image
 
 from contiplan import load_scenario, tip
 from contiplan.cli import main
-from contiplan.files import MANIFEST
+from contiplan.io.outputs import MANIFEST
+from contiplan.io.records import TIMING_FIELDS, plan_record, record_json, trajectory_of
 from contiplan.pipeline import plan_scenario
-from contiplan.records import TIMING_FIELDS, plan_record, record_json, trajectory_of
-from contiplan.report import ScenarioRun, trajectory_columns, write_scenario_report
 from contiplan.viz import backbone, motion_samples
 from contiplan.viz import figures as figs
 from contiplan.viz.animation import FRAME_DPI, FRAME_SIZE, has_ffmpeg
+from contiplan.viz.report import ScenarioRun, trajectory_columns, write_scenario_report
 from contiplan.viz.viewer import frame_name, frames_in
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -141,7 +141,7 @@ def test_demo_results(demo):
 
 
 def test_demo_prints_where_the_report_is_and_a_table(tmp_path, monkeypatch):
-    monkeypatch.setattr("contiplan.demo.DEMO_SCENARIOS", ("paper-single",))
+    monkeypatch.setattr("contiplan.cli.demo.DEMO_SCENARIOS", ("paper-single",))
     monkeypatch.setattr("contiplan.cli.report.DEMO_SCENARIOS", ("paper-single",))
     out = tmp_path / "d"
     result = invoke("demo", "--out", str(out), "--frames", "2")
@@ -294,7 +294,7 @@ def test_pages_are_self_contained(demo):
 
 @pytest.fixture
 def few_frames(monkeypatch):
-    monkeypatch.setattr("contiplan.report.PLAN_FRAMES", 3)
+    monkeypatch.setattr("contiplan.viz.report.PLAN_FRAMES", 3)
 
 
 def test_plan_out_writes_the_report_and_keeps_the_json(tmp_path, few_frames):
@@ -355,7 +355,7 @@ def test_an_existing_report_is_replaced_only_when_the_new_one_is_complete(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
 
     monkeypatch.undo()
-    monkeypatch.setattr("contiplan.report.PLAN_FRAMES", 3)
+    monkeypatch.setattr("contiplan.viz.report.PLAN_FRAMES", 3)
     assert invoke("plan", "paper-single", "--seed", "5", "--out", str(out)).exit_code == 0
     assert not (out / "stale.txt").exists()
     assert json.loads((out / "plan.json").read_text())["seed"] == 5

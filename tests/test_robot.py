@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from contiplan import InputError, Robot, disk_centers, disk_frames, tip
-from contiplan.robot import motion_bound, segment_end_frames, segment_transform
+from contiplan.robot.kinematics import motion_bound, segment_end_frames, segment_transform
 from tests.conftest import PAPER_ROBOT, configurations, robots
 
 

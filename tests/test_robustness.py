@@ -15,10 +15,10 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from contiplan import ContiplanError, Obstacle, PotentialField, Robot, Scene, load_scenario, tip
-from contiplan.planners import get_planner
-from contiplan.problem import Problem, Status
-from contiplan.records import TIMING_FIELDS
-from contiplan.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.io.records import TIMING_FIELDS
+from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.planning.planners import get_planner
+from contiplan.planning.problem import Problem, Status
 from tests.checks import assert_path_free
 from tests.conftest import configurations, robots
 from tests.test_scene import scenes

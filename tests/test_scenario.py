@@ -19,8 +19,7 @@ from hypothesis import strategies as st
 
 import contiplan
 from contiplan.errors import FileFormatError, InputError, MissingField, ScenarioNotFound
-from contiplan.robot import Robot, tip
-from contiplan.scenario import (
+from contiplan.io.scenario import (
     Goal,
     Scenario,
     Tracking,
@@ -31,6 +30,7 @@ from contiplan.scenario import (
     scenario_to_dict,
     to_toml,
 )
+from contiplan.robot.kinematics import Robot, tip
 
 PAPER_GOAL = (207.96, 0.0, 431.75)
 

@@ -10,8 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from contiplan import InputError, Obstacle, PotentialField, Robot, Scene, disk_centers
-from contiplan.backbone import backbone_samples
-from contiplan.problem import Problem
+from contiplan.planning.problem import Problem
+from contiplan.robot.backbone import backbone_samples
 from tests.conftest import PAPER_DISKS, PAPER_ROBOT, SINGLE, configurations, robots
 
 #: Points per piece of the densely sampled backbone (brute force for the body model).

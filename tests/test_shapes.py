@@ -8,14 +8,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from contiplan.audit import sampled_clearance
 from contiplan.errors import InputError
-from contiplan.potential import PotentialField
-from contiplan.problem import Problem
-from contiplan.robot import Robot
-from contiplan.scenario import load_scenario, scenario_from_dict, scenario_to_dict
-from contiplan.scene import Scene
-from contiplan.shapes import (
+from contiplan.io.scenario import load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.planning.dense_check import sampled_clearance
+from contiplan.planning.potential import PotentialField
+from contiplan.planning.problem import Problem
+from contiplan.robot.kinematics import Robot
+from contiplan.scene.obstacles import Scene
+from contiplan.scene.shapes import (
     Box,
     Capsule,
     Mesh,
@@ -84,7 +84,7 @@ def test_the_compiled_clearance_is_a_lower_bound_within_the_sampling(q):
     """The kernel samples the body every SHAPE_STEP mm and subtracts half of it: its
     clearance is below the dense numpy one and no more than that step (plus the dense
     sampling's own spacing) below it."""
-    from contiplan.kernels import SHAPE_STEP
+    from contiplan.kernels.model import SHAPE_STEP
 
     scene = _primitive_scene()
     problem = Problem(PAPER_ROBOT, scene, PotentialField(), np.zeros(4), GOAL)
@@ -112,7 +112,7 @@ def test_the_certified_check_catches_a_thin_box_and_a_single_point():
 
 
 def _tube_mesh() -> Mesh:
-    from contiplan.example_scenes import vessel_mesh
+    from contiplan.scene.examples import vessel_mesh
 
     return vessel_mesh(around=24, along=40)
 
@@ -132,8 +132,8 @@ def test_mesh_grids_bound_the_exact_signed_distance():
     near = np.abs(exact) < 4.0
     assert np.all(exact[near] - bound[near] <= 2 * grids[0].error + 1e-9)
     # the compiled lookup is the numpy one (float32 values, same interpolation)
-    from contiplan.kernels import pack_shapes
-    from contiplan.shape_kernels import shape_gap
+    from contiplan.kernels.model import pack_shapes
+    from contiplan.kernels.shapes import shape_gap
 
     packed = pack_shapes(Scene(shapes=[mesh]), Robot((250.0,), 5, 0.0, 10.0))
     compiled = np.array([shape_gap(packed, *x) for x in p])
@@ -155,9 +155,9 @@ def test_a_folding_robot_detects_and_avoids_its_own_body():
     """Four segments curled into a loop, the last bent out of the loop's plane: the straight
     joint-space motion to its mirror image swings the tip segment through the first one.
     With self_collision the motion is refused and the planner finds another way."""
-    from contiplan.audit import trajectory_clearance
     from contiplan.pipeline import plan_scenario
-    from contiplan.robot import tip
+    from contiplan.planning.dense_check import trajectory_clearance
+    from contiplan.robot.kinematics import tip
 
     robot = Robot((150.0,) * 4, 5, 10.0, 8.0, self_collision=True)
     blind = Robot((150.0,) * 4, 5, 10.0, 8.0)
@@ -246,14 +246,14 @@ def test_an_open_mesh_needs_unsigned_and_nan_points_are_refused(tmp_path):
     import json
 
     path.write_text(json.dumps(data))
-    from contiplan.scenario import load_scenario as load
+    from contiplan.io.scenario import load_scenario as load
 
     with pytest.raises(InputError, match=r"points\[1\]\[1\]"):
         load(str(path))
 
 
 def test_shapes_round_trip_through_a_scenario_file(tmp_path):
-    from contiplan.shape_files import save_mesh
+    from contiplan.scene.shape_files import save_mesh
 
     save_mesh(_tube_mesh(), tmp_path / "tube.stl")
     np.save(tmp_path / "cloud.npy", np.random.default_rng(0).uniform(-5, 5, (50, 3)))
@@ -300,11 +300,11 @@ def _stl_triangles(path) -> np.ndarray:
 
 def test_the_shipped_example_files_are_what_the_code_makes(tmp_path):
     """vessel.stl and vessel-cloud.npy beside the built-in scenarios are made by
-    contiplan.example_scenes (no download), and the scenarios using them load."""
+    contiplan.scene.examples (no download), and the scenarios using them load."""
     from pathlib import Path
 
     import contiplan
-    from contiplan.example_scenes import write_examples
+    from contiplan.scene.examples import write_examples
 
     write_examples(tmp_path)
     shipped = Path(contiplan.__file__).parent / "scenarios"
@@ -328,7 +328,7 @@ def test_the_shipped_example_files_are_what_the_code_makes(tmp_path):
 
 
 def test_cached_grids_are_the_built_ones():
-    from contiplan.shapes import cached_grids
+    from contiplan.scene.shapes import cached_grids
 
     mesh = _tube_mesh()
     built = mesh.grids()
@@ -342,7 +342,7 @@ def test_cached_grids_are_the_built_ones():
 def test_a_bad_shape_file_is_exit_2_naming_the_field(tmp_path):
     import json
 
-    from contiplan.shape_files import save_mesh
+    from contiplan.scene.shape_files import save_mesh
     from tests.test_cli import invoke
 
     mesh = _tube_mesh()
@@ -361,7 +361,7 @@ def test_a_bad_shape_file_is_exit_2_naming_the_field(tmp_path):
 
 
 def _lumen():
-    from contiplan.shapes import Tube
+    from contiplan.scene.shapes import Tube
 
     t = np.linspace(0.0, 1.0, 25)
     # up the z axis past the straight robot's tip, then bending towards +x
@@ -374,8 +374,8 @@ def test_a_tube_is_a_free_lumen_checked_like_any_shape():
     """SPEC §14's corridor: the distance is exact against a densely sampled centerline, the
     compiled gap equals the numpy one, a motion staying inside is certified, one leaving the
     lumen is refused, and the dense audit agrees."""
-    from contiplan.kernels import pack_shapes
-    from contiplan.shape_kernels import shape_gap
+    from contiplan.kernels.model import pack_shapes
+    from contiplan.kernels.shapes import shape_gap
 
     tube = _lumen()
     rng = np.random.default_rng(4)

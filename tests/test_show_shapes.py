@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from contiplan.backbone import backbone_samples
 from contiplan.cli import main
-from contiplan.example_scenes import vessel_mesh
-from contiplan.kernels import SHAPE_STEP
-from contiplan.problem import Problem
-from contiplan.robot import disk_centers
-from contiplan.scenario import load_scenario, scenario_to_dict
-from contiplan.shape_files import save_mesh
-from contiplan.shapes import COARSE, COARSE_BAND, triangle_distances
+from contiplan.io.scenario import load_scenario, scenario_to_dict
+from contiplan.kernels.model import SHAPE_STEP
+from contiplan.planning.problem import Problem
+from contiplan.robot.backbone import backbone_samples
+from contiplan.robot.kinematics import disk_centers
+from contiplan.scene.examples import vessel_mesh
+from contiplan.scene.shape_files import save_mesh
+from contiplan.scene.shapes import COARSE, COARSE_BAND, triangle_distances
 
 CAPSULE = {"shape": "capsule", "a": [100.0, -50.0, 300.0], "b": [100.0, 50.0, 300.0],
            "radius": 10.0}  # fmt: skip

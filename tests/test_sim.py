@@ -19,16 +19,16 @@ import pytest
 from click.testing import CliRunner
 
 from contiplan import Obstacle, Robot, cable_length_changes, hole_positions
-from contiplan.cables import straight_cable_lengths
 from contiplan.cli import main
 from contiplan.errors import InputError
-from contiplan.records import read_plan
-from contiplan.robot import disk_frames, tip
-from contiplan.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.io.records import read_plan
+from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.planning.trajectory import rebuild
+from contiplan.robot.cables import straight_cable_lengths
+from contiplan.robot.kinematics import disk_frames, tip
 from contiplan.sim import geometry
 from contiplan.sim.model import MISSING_MUJOCO, spec_cable_lengths
 from contiplan.sim.options import PhysicsOptions
-from contiplan.trajectory import rebuild
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -375,8 +375,8 @@ SPEC_KEYS = {"max_error_mm", "max_axis_error_mm", "relative_error", "contacts",
 def short_plan(tmp_path_factory):
     """A saved plan (``contiplan plan --json``) of a short motion of a small chain robot,
     and the same plan with an obstacle moved into its path afterwards."""
+    from contiplan.io.records import plan_record
     from contiplan.pipeline import plan_scenario
-    from contiplan.records import plan_record
 
     robot = chain()
     goal = tip(robot, [0.5, 0.0, 0.3, 0.0])
@@ -473,7 +473,7 @@ def test_simulate_out_writes_the_folder_atomically(short_plan, tmp_path):
 
 
 def test_the_commands_are_the_exports_and_cable_limits_slow_the_plan(short_plan):
-    from contiplan.export import commands_from_plan
+    from contiplan.control.commands import commands_from_plan
 
     free, _, duration = short_plan
     exported = commands_from_plan(free, 100.0)

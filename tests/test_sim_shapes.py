@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from contiplan import Obstacle, Robot, cable_length_changes
-from contiplan.example_scenes import vessel_mesh
-from contiplan.problem import Problem
-from contiplan.scenario import scenario_from_dict
-from contiplan.scene import Scene
-from contiplan.shapes import Box, Capsule, Mesh, PointCloud
+from contiplan.io.scenario import scenario_from_dict
+from contiplan.planning.problem import Problem
+from contiplan.scene.examples import vessel_mesh
+from contiplan.scene.obstacles import Scene
+from contiplan.scene.shapes import Box, Capsule, Mesh, PointCloud
 from contiplan.sim import obstacles as sim_obstacles
 from contiplan.sim.obstacles import SHELL_MM, ApproximationWarning, covering_spheres
 

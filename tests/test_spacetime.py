@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from contiplan.audit import sampled_clearance, timed_clearance
-from contiplan.motion import ConstantVelocity, Waypoints
-from contiplan.scene import Obstacle, Scene
-from contiplan.spacetime import SpaceTime
+from contiplan.dynamic.spacetime_check import SpaceTime
+from contiplan.planning.dense_check import sampled_clearance, timed_clearance
+from contiplan.scene.obstacle_motion import ConstantVelocity, Waypoints
+from contiplan.scene.obstacles import Obstacle, Scene
 from tests.conftest import PAPER_ROBOT, SINGLE
 
 STILL = np.zeros(4)
@@ -31,8 +31,8 @@ def test_a_fast_thin_obstacle_between_the_ticks_is_caught():
 
 
 def test_without_moving_obstacles_it_agrees_with_the_static_check():
-    from contiplan.potential import PotentialField
-    from contiplan.problem import Problem
+    from contiplan.planning.potential import PotentialField
+    from contiplan.planning.problem import Problem
 
     problem = Problem(PAPER_ROBOT, SINGLE, PotentialField(), STILL, np.array([207.96, 0, 431.75]))
     space = SpaceTime.from_scene(PAPER_ROBOT, SINGLE)

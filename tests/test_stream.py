@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 import serial
 
-from contiplan.export import commands_from_plan
-from contiplan.stream import (
+from contiplan.control.commands import commands_from_plan
+from contiplan.control.stream import (
     ActuatorModel,
     Faults,
     LineChannel,

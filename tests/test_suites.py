@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from contiplan import tip
-from contiplan.planners import get_planner
-from contiplan.problem import Problem
-from contiplan.scenario import scenario_to_dict
-from contiplan.suites import SuiteSpec, generate, read_jsonl, write_jsonl
+from contiplan.bench.suites import SuiteSpec, generate, read_jsonl, write_jsonl
+from contiplan.io.scenario import scenario_to_dict
+from contiplan.planning.planners import get_planner
+from contiplan.planning.problem import Problem
 from tests.checks import assert_path_free, assert_same_data, path_min_clearance
 
 
@@ -67,7 +67,7 @@ def test_shipped_suites_are_what_their_definitions_draw(name):
     """The shipped files are the generator's output for the definition's seed (the first
     scenarios drawn again here, the same within 1e-6 mm: last bits vary by CPU) and are as
     described: segment and obstacle counts, start and goal clear by the margin."""
-    from contiplan.suites import BUILTIN_SUITES, builtin_suite, draw_builtin
+    from contiplan.bench.suites import BUILTIN_SUITES, builtin_suite, draw_builtin
 
     shipped = builtin_suite(name)
     spec, count, _ = BUILTIN_SUITES[name]
@@ -85,9 +85,9 @@ def test_shipped_suites_are_what_their_definitions_draw(name):
 def test_no_answer_is_lost_after_planning(planner):
     """Issue 12: every plan the planner reaches on cluttered scenes comes back reached from
     the pipeline (a verified trajectory), and the trajectory is free when sampled densely."""
-    from contiplan.audit import trajectory_clearance
+    from contiplan.bench.suites import builtin_suite
     from contiplan.pipeline import plan_scenario
-    from contiplan.suites import builtin_suite
+    from contiplan.planning.dense_check import trajectory_clearance
 
     reached = 0
     for scenario in builtin_suite("cluttered-200")[:40]:

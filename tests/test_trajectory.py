@@ -7,9 +7,9 @@ import pytest
 
 from contiplan import load_scenario, tip
 from contiplan.pipeline import plan_scenario, track_scenario
-from contiplan.problem import Problem
-from contiplan.smoothing import shortcut, smooth
-from contiplan.trajectory import fit_blend
+from contiplan.planning.problem import Problem
+from contiplan.planning.smoothing import shortcut, smooth
+from contiplan.planning.trajectory import fit_blend
 from tests.checks import assert_path_free
 
 
@@ -103,7 +103,7 @@ def test_the_blend_fallback_of_a_certified_path_is_verified(planned, monkeypatch
     """With no spline allowed, the rest-to-rest blends through the certified waypoints are
     the answer, and they verify: their image is the certified polyline, however close it
     passes an obstacle (no widening for a curve's stray)."""
-    import contiplan.smoothing as trajectory
+    import contiplan.planning.smoothing as trajectory
 
     monkeypatch.setattr(trajectory, "MAX_REFITS", 0)
     problem, path = planned.problem, planned.result.waypoints

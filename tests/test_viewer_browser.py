@@ -17,10 +17,10 @@ import pytest
 from PIL import Image
 
 from contiplan import load_scenario
-from contiplan.files import MANIFEST
+from contiplan.io.outputs import MANIFEST
+from contiplan.io.records import plan_record, record_json, track_record
 from contiplan.pipeline import plan_scenario, track_scenario
-from contiplan.records import plan_record, record_json, track_record
-from contiplan.report import ScenarioRun, write_scenario_report
+from contiplan.viz.report import ScenarioRun, write_scenario_report
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 

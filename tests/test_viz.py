@@ -21,8 +21,8 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from PIL import Image
 
 from contiplan import Robot, cable_length_changes, disk_frames, load_scenario, tip
+from contiplan.io.records import plan_record, track_record, trajectory_of
 from contiplan.pipeline import plan_scenario, track_scenario
-from contiplan.records import plan_record, track_record, trajectory_of
 from contiplan.viz import backbone, disk_rings, edge_tip_path, figures, motion_samples, sphere
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -36,7 +36,7 @@ def colors(pixels: np.ndarray) -> int:
 
 def saved(record: dict) -> dict:
     """A record as it reads back from its JSON file (what the figures are drawn from)."""
-    from contiplan.records import record_json
+    from contiplan.io.records import record_json
 
     return json.loads(record_json(record))
 
@@ -58,7 +58,7 @@ def double():
 
 def test_plotting_is_not_imported_by_contiplan_or_viz_package():
     code = (
-        "import sys, contiplan, contiplan.viz, contiplan.report;"
+        "import sys, contiplan, contiplan.viz, contiplan.viz.report;"
         "print(sorted(m for m in ('matplotlib', 'plotly') if m in sys.modules));"
         "import contiplan.viz.figures as f, contiplan.viz.animation, contiplan.viz.viewer;"
         "f.clearance_figure(contiplan.load_scenario('paper-single'), []).canvas.draw();"

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from contiplan.backbone import backbone_samples
-from contiplan.closed_loop import run_dynamic
-from contiplan.dynamic_suites import DynamicSuiteSpec, generate_dynamic
+from contiplan.bench.dynamic_suites import DynamicSuiteSpec, generate_dynamic
+from contiplan.dynamic.closed_loop import run_dynamic
 from contiplan.errors import InputError
+from contiplan.robot.backbone import backbone_samples
 from contiplan.viz import backbone
 from contiplan.viz import dynamic as dyn
 from contiplan.viz.animation import FRAME_DPI, FRAME_SIZE

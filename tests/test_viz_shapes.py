@@ -22,11 +22,11 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from contiplan import load_scenario
-from contiplan.example_scenes import vessel_mesh
-from contiplan.motion import ConstantVelocity
-from contiplan.scene import Obstacle, Scene
-from contiplan.shapes import Box, Capsule, Shape
-from contiplan.shapes import PointCloud as Cloud
+from contiplan.scene.examples import vessel_mesh
+from contiplan.scene.obstacle_motion import ConstantVelocity
+from contiplan.scene.obstacles import Obstacle, Scene
+from contiplan.scene.shapes import Box, Capsule, Shape
+from contiplan.scene.shapes import PointCloud as Cloud
 from contiplan.viz import Motion, animation, backbone, figures, scene_bounds
 from contiplan.viz import dynamic as dyn
 from contiplan.viz import shapes as vs
@@ -361,7 +361,7 @@ def test_dynamic_animation_draws_the_shapes_once(dynamic, tmp_path, monkeypatch)
 
 
 def test_a_tube_is_drawn_as_its_wall():
-    from contiplan.shapes import Tube
+    from contiplan.scene.shapes import Tube
     from contiplan.viz.shapes import drawing
 
     t = np.linspace(0.0, 1.0, 20)

@@ -12,11 +12,8 @@ Example::
     print(contiplan.tip(scenario.robot, q), scenario.scene.clearance(scenario.robot, q))
 """
 
-from contiplan.cables import cable_length_changes, hole_positions
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
-from contiplan.potential import PotentialField
-from contiplan.robot import Robot, disk_centers, disk_frames, segment_transform, tip
-from contiplan.scenario import (
+from contiplan.io.scenario import (
     Goal,
     Scenario,
     Tracking,
@@ -25,7 +22,10 @@ from contiplan.scenario import (
     save_scenario,
     scenario_from_dict,
 )
-from contiplan.scene import Obstacle, Scene
+from contiplan.planning.potential import PotentialField
+from contiplan.robot.cables import cable_length_changes, hole_positions
+from contiplan.robot.kinematics import Robot, disk_centers, disk_frames, segment_transform, tip
+from contiplan.scene.obstacles import Obstacle, Scene
 
 __all__ = [
     "ContiplanError",

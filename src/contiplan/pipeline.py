@@ -2,7 +2,7 @@
 
 ``plan_scenario`` turns a scenario into a problem, plans with the chosen planner and seed,
 and smooths the path into a verified trajectory; ``track_scenario`` then follows the
-scenario's line with the tip. Their JSON records are :mod:`contiplan.records`'.
+scenario's line with the tip. Their JSON records are :mod:`contiplan.io.records`'.
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import InputError
-from contiplan.planners import get_planner
-from contiplan.problem import PlanResult, Problem
-from contiplan.scenario import Scenario
-from contiplan.smoothing import TrackingResult, smooth_verified, track
-from contiplan.trajectory import Trajectory
+from contiplan.io.scenario import Scenario
+from contiplan.planning.planners import get_planner
+from contiplan.planning.problem import PlanResult, Problem
+from contiplan.planning.smoothing import TrackingResult, smooth_verified, track
+from contiplan.planning.trajectory import Trajectory
 
 DEFAULT_PLANNER = "bas-apf"
 #: Joint speed limit [rad/s] of the smoothed trajectory.

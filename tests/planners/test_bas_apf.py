@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from contiplan import InputError, Obstacle, PotentialField, Scene, load_scenario
-from contiplan.planners import get_planner
-from contiplan.planners.bas_apf import BasApfOptions
-from contiplan.problem import Problem, Status
+from contiplan.planning.planners import get_planner
+from contiplan.planning.planners.bas_apf import BasApfOptions
+from contiplan.planning.problem import Problem, Status
 from tests.checks import assert_path_free, assert_reaches
 from tests.conftest import PAPER_ROBOT
 
@@ -162,7 +162,7 @@ def test_the_terminal_step_closes_the_last_centimetres_in_a_few_iterations():
 
 def _stalling_scenario():
     """The first scenario of cluttered-200 where the beetle stalls (seed 0)."""
-    from contiplan.suites import builtin_suite
+    from contiplan.bench.suites import builtin_suite
 
     for scenario in builtin_suite("cluttered-200")[:60]:
         problem = Problem.from_scenario(scenario)

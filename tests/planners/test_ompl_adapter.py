@@ -17,10 +17,10 @@ from contiplan import (
     Scene,
     load_scenario,
 )
-from contiplan.planners import PLANNERS, get_planner
-from contiplan.planners.ompl_adapter import MISSING, OPTIONS, Checks
-from contiplan.problem import Problem, Status
-from contiplan.suites import SuiteSpec, generate
+from contiplan.bench.suites import SuiteSpec, generate
+from contiplan.planning.planners import PLANNERS, get_planner
+from contiplan.planning.planners.ompl_adapter import MISSING, OPTIONS, Checks
+from contiplan.planning.problem import Problem, Status
 from tests.checks import assert_path_free, assert_reaches
 from tests.conftest import PAPER_ROBOT, caged_start_problem
 
@@ -186,8 +186,8 @@ def test_bad_options_name_the_field(name, options, field):
 RUNS = """
 import json, numpy as np
 from contiplan import load_scenario
-from contiplan.planners import get_planner
-from contiplan.problem import Problem
+from contiplan.planning.planners import get_planner
+from contiplan.planning.problem import Problem
 problem = Problem.from_scenario(load_scenario("paper-double"))
 spec = get_planner("ompl-rrtconnect")
 paths = [spec.plan(problem, spec.make_options(), np.random.default_rng(seed)).waypoints.tolist()

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from contiplan import load_scenario
-from contiplan.planners import PLANNERS, get_planner
-from contiplan.problem import Problem, Status
+from contiplan.planning.planners import PLANNERS, get_planner
+from contiplan.planning.problem import Problem, Status
 from tests.checks import assert_path_free
 from tests.conftest import caged_start_problem
 
@@ -47,9 +47,9 @@ def test_every_planner_is_listed():
 def test_rrt_connect_takes_its_goal_from_ik_when_the_scenario_gives_a_position_only():
     """Issue 12: a scenario with no goal.angles is solved (goal configurations from IK)."""
     from contiplan import load_scenario
+    from contiplan.io.records import plan_record
+    from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
     from contiplan.pipeline import plan_scenario
-    from contiplan.records import plan_record
-    from contiplan.scenario import scenario_from_dict, scenario_to_dict
 
     doc = scenario_to_dict(load_scenario("paper-double"))
     del doc["goal"]["angles"]

@@ -14,10 +14,10 @@ from typing import Any
 
 import click
 
-from contiplan import files
 from contiplan.cli.common import echo_json, force_option
 from contiplan.errors import InputError
-from contiplan.records import record_json
+from contiplan.io import outputs as files
+from contiplan.io.records import record_json
 
 
 def _int_list(flag: str, text: str) -> tuple[int, ...]:
@@ -65,8 +65,14 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
     start to goal; the goal configuration is kept as `goal.angles`; every scenario is kept
     only once RRT-Connect has solved it.
     """
-    from contiplan.deploy_suites import DEPLOY_SUITES, deploy_suite
-    from contiplan.suites import BUILTIN_SUITES, SuiteSpec, draw_builtin, generate, write_jsonl
+    from contiplan.bench.deploy_suites import DEPLOY_SUITES, deploy_suite
+    from contiplan.bench.suites import (
+        BUILTIN_SUITES,
+        SuiteSpec,
+        draw_builtin,
+        generate,
+        write_jsonl,
+    )
 
     if count < 1:
         raise InputError("--n", count, "must be >= 1")
@@ -125,8 +131,7 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
     with the certified motion check; robots on an insertion stage also get their shape
     deviation (SPEC §14).
     """
-    from contiplan import bench as lib
-
+    from contiplan.bench import runs as lib
     names = [p.strip() for p in planners.split(",") if p.strip()]
     if not names:
         raise InputError("--planners", planners, "needs at least one planner name")
@@ -145,8 +150,7 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
         work, workers or os.cpu_count() or 1, scheduler, report))  # fmt: skip
     record = lib.bench_record(runs, names, suite_name, seeds)
     if ompl_log:
-        from contiplan import ompl_log as log
-
+        from contiplan.bench import ompl_log as log
         text = log.render(record, names, [s.name for s in scenarios], files.contiplan_version(),
                           DEFAULT_TIME_LIMIT, time.perf_counter() - started)  # fmt: skip
         files.write_text(ompl_log, text, "--ompl-log", force)
@@ -254,8 +258,7 @@ def _write_report(folder: Path, record: dict[str, Any], names: list[str], force:
 def bench_kernels(repeats: int, scaling: bool, as_json: bool, out: str | None,
                   force: bool) -> None:  # fmt: skip
     """Time FK + clearance + potential and BAS-APF planning (medians, one process)."""
-    from contiplan import perf
-
+    from contiplan.bench import kernel_timing as perf
     if out:
         files.check_folder(out, "--out", force)
     timings = [*perf.kernel_timings(repeats), perf.planning_timing("paper-single"),

@@ -13,9 +13,9 @@ import click
 import numpy as np
 
 from contiplan.errors import ContiplanError, InputError
-from contiplan.records import jsonable
-from contiplan.robot import Robot
-from contiplan.scenario import Scenario, load_scenario
+from contiplan.io.records import jsonable
+from contiplan.io.scenario import Scenario, load_scenario
+from contiplan.robot.kinematics import Robot
 from contiplan.validate import positive
 
 #: Exit status for bad input (SPEC §10), the same as click's usage errors.
@@ -88,7 +88,7 @@ def configuration(robot: Robot, angles: Sequence[float], flag: str = "--angles")
 
 def echo_json(value: Any) -> None:
     """Print ``value`` as one JSON object on one line of stdout (see
-    :func:`contiplan.records.jsonable`)."""
+    :func:`contiplan.io.records.jsonable`)."""
     click.echo(json.dumps(jsonable(value), allow_nan=False))
 
 
@@ -150,8 +150,8 @@ def cable_limit_options(function: Callable) -> Callable:
 
 
 def cable_limits(max_speed: float | None, max_accel: float | None) -> Any:
-    """The :class:`contiplan.export.CableLimits` of the two options, checked."""
-    from contiplan.export import CableLimits
+    """The :class:`contiplan.control.commands.CableLimits` of the two options, checked."""
+    from contiplan.control.commands import CableLimits
 
     if max_speed is not None:
         positive("--max-cable-speed", max_speed, "mm/s")
@@ -170,7 +170,7 @@ def physics_option(function: Callable) -> Callable:
 
 
 def force_option(function: Callable) -> Callable:
-    """--force: replace an output that contiplan did not write (see :mod:`contiplan.files`)."""
+    """--force: replace an output that contiplan did not write (see :mod:`contiplan.io.outputs`)."""
     return click.option(
         "--force", is_flag=True,
         help="Replace the output file or folder even if contiplan did not write it.",

@@ -1,9 +1,9 @@
 """``contiplan export``, ``contiplan stream`` and ``contiplan controller-sim``: driving a robot.
 
 ``export`` writes a plan's cable-length commands at a control rate, slowed down to respect
-cable speed and acceleration limits (:mod:`contiplan.export`); ``stream`` sends them to a
+cable speed and acceleration limits (:mod:`contiplan.control.commands`); ``stream`` sends them to a
 controller over a serial port with the line protocol of ``docs/protocol.md``
-(:mod:`contiplan.stream`); ``controller-sim`` is a simulated controller to stream to.
+(:mod:`contiplan.control.stream`); ``controller-sim`` is a simulated controller to stream to.
 
 Exit statuses: 0 success; 2 bad arguments, an unreadable plan or a port that cannot be
 opened (nothing was sent); 3 a stream that stopped safely (``stream``), or a simulated
@@ -21,7 +21,6 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from contiplan import files
 from contiplan.cli.common import (
     cable_limit_options,
     cable_limits,
@@ -30,10 +29,11 @@ from contiplan.cli.common import (
     key_values,
 )
 from contiplan.errors import InputError
+from contiplan.io import outputs as files
 from contiplan.validate import positive
 
 if TYPE_CHECKING:
-    from contiplan.stream import ControllerReport
+    from contiplan.control.stream import ControllerReport
 
 #: Exit status of a stream that stopped before its end (safely: nothing more was sent).
 EXIT_STOPPED = 3
@@ -52,7 +52,7 @@ def _whole(flag: str, value: int | None) -> None:
 
 
 def _rate(rate: float) -> float:
-    from contiplan.export import MAX_RATE_HZ
+    from contiplan.control.commands import MAX_RATE_HZ
 
     positive("--rate", rate, "Hz")
     if rate > MAX_RATE_HZ:
@@ -133,7 +133,7 @@ def export(
     lengths [mm], the insertion stage's position insertion_mm [mm] (only for a robot on
     one), the attitude angles [rad]. See docs/protocol.md.
     """
-    from contiplan.export import commands_from_plan, render
+    from contiplan.control.commands import commands_from_plan, render
 
     limits = cable_limits(max_cable_speed, max_cable_accel)
     if physics and not compensate:
@@ -146,7 +146,7 @@ def export(
         files.check_file(out, "--out", force)  # before the work, not after
     commands = commands_from_plan(plan, _rate(rate), limits, allow_failed)
     if compensate:
-        from contiplan.records import read_plan
+        from contiplan.io.records import read_plan
         from contiplan.sim import compensate_export
 
         scenario = read_plan(plan)[0]
@@ -222,8 +222,8 @@ def stream(
     works, and the message names the last acknowledged command (exit status 3). A port
     that cannot be opened is exit status 2.
     """
-    from contiplan.export import commands_from_plan
-    from contiplan.stream import (
+    from contiplan.control.commands import commands_from_plan
+    from contiplan.control.stream import (
         LineChannel,
         Streamer,
         check_template,
@@ -312,7 +312,7 @@ def controller_sim(
     it prints, per cable, the max and RMS of |executed - commanded| length [mm]. Exit
     status 0 when the host ended the session with END, 3 otherwise.
     """
-    from contiplan.stream import ActuatorModel, Faults, SimulatedController
+    from contiplan.control.stream import ActuatorModel, Faults, SimulatedController
 
     if (port is not None) == make_pty:
         raise InputError("--port", port, "give either --port DEVICE or --pty")

@@ -14,9 +14,9 @@ from typing import Any
 
 import click
 
-from contiplan import files
 from contiplan.cli.common import EXIT_NOT_REACHED, SCENARIO, echo_json, force_option
 from contiplan.errors import InputError
+from contiplan.io import outputs as files
 from contiplan.validate import positive
 
 
@@ -75,8 +75,8 @@ def dynamic(
     kept while it stays certified collision-free in space and time, otherwise repaired
     (waiting), replanned, or the robot stops safely with a reason.
     """
-    from contiplan.dynamic_bench import strategy_options
-    from contiplan.replanner import ReplannerOptions
+    from contiplan.bench.dynamic_runs import strategy_options
+    from contiplan.dynamic.replanner import ReplannerOptions
 
     positive("--duration", duration, "s")
     positive("--stale-after", stale_after, "s")
@@ -114,11 +114,11 @@ def _options(cls: Any, **values: Any) -> Any:
 
 
 def _single(scenario, options, seed, duration, observations, stale_after):
-    from contiplan.closed_loop import run_dynamic
+    from contiplan.dynamic.closed_loop import run_dynamic
 
     feed = None
     if observations is not None:
-        from contiplan.observation import open_feed
+        from contiplan.dynamic.observation import open_feed
 
         feed = open_feed(observations, max(1, len(scenario.scene.obstacles)))
     try:
@@ -133,7 +133,7 @@ def _single(scenario, options, seed, duration, observations, stale_after):
 
 
 def _write_run(out: Path, scenario, result, summary, force: bool) -> None:
-    from contiplan.records import record_json
+    from contiplan.io.records import record_json
 
     with files.atomic_folder(out, files.manifest("dynamic", scenario=scenario.name,
                                                  status=result.status),
@@ -162,9 +162,9 @@ def _print_run(name: str, summary: dict[str, Any]) -> None:
 
 
 def _suite(name, strategies, base, seed, duration, limit, as_json, out, force):
+    from contiplan.bench.dynamic_runs import run_suite, summarise
+    from contiplan.bench.dynamic_suites import load_dynamic_suite
     from contiplan.cli.bench import _with_progress
-    from contiplan.dynamic_bench import run_suite, summarise
-    from contiplan.dynamic_suites import load_dynamic_suite
 
     scenarios = load_dynamic_suite(name)[:limit]
     work = [None] * (len(scenarios) * len(strategies))
@@ -172,7 +172,7 @@ def _suite(name, strategies, base, seed, duration, limit, as_json, out, force):
                                                             duration, report))  # fmt: skip
     summary = {"suite": name, "rate_hz": base.rate, **summarise(results)}
     if out is not None:
-        from contiplan.records import record_json
+        from contiplan.io.records import record_json
 
         with files.atomic_folder(out, files.manifest("dynamic-suite", suite=name),
                                  force=force) as folder:  # fmt: skip

@@ -10,9 +10,9 @@ import numpy as np
 
 from contiplan.cli.common import EXIT_NOT_REACHED, SCENARIO, echo_json
 from contiplan.errors import InputError
-from contiplan.ik import IKOptions, IKResult, solve_ik
-from contiplan.problem import Problem
-from contiplan.scenario import Scenario
+from contiplan.io.scenario import Scenario
+from contiplan.planning.ik import IKOptions, IKResult, solve_ik
+from contiplan.planning.problem import Problem
 
 
 @click.command(name="ik")

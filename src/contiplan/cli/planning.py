@@ -8,7 +8,6 @@ from typing import Any
 
 import click
 
-from contiplan import files
 from contiplan.cli.common import (
     EXIT_NOT_REACHED,
     SCENARIO,
@@ -20,7 +19,8 @@ from contiplan.cli.common import (
     vec,
 )
 from contiplan.errors import InputError
-from contiplan.scenario import Scenario
+from contiplan.io import outputs as files
+from contiplan.io.scenario import Scenario
 from contiplan.validate import non_negative, positive
 
 
@@ -58,11 +58,11 @@ def plan(
     Exit status 0 when the goal is reached, 1 when it is not (the result is still printed,
     and the report written), 2 for bad input.
     """
+    from contiplan.io.records import plan_record
     from contiplan.pipeline import plan_scenario
-    from contiplan.records import plan_record
 
     if out is not None:
-        from contiplan.report import write_plan_report
+        from contiplan.viz.report import write_plan_report
 
         files.check_folder(out, "--out", force)  # before the planning, not after
     if margin is not None:
@@ -134,8 +134,8 @@ def track_command(
     as_json: bool,
 ) -> None:
     """Reach SCENARIO's goal, then follow its [tracking] line with the tip (paper eq. 21)."""
+    from contiplan.io.records import track_record
     from contiplan.pipeline import plan_scenario, track_scenario
-    from contiplan.records import track_record
 
     if scenario.tracking is None:
         raise InputError("tracking", None, f"scenario {scenario.name!r} has no [tracking] table")

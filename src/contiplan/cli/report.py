@@ -1,6 +1,6 @@
 """``contiplan demo`` and ``contiplan plot``: report folders for people to look at.
 
-Thin: parse, call :mod:`contiplan.report`, print. Progress goes to stderr (rich), the
+Thin: parse, call :mod:`contiplan.viz.report`, print. Progress goes to stderr (rich), the
 results table and the report's location to stdout.
 """
 
@@ -13,10 +13,10 @@ from typing import Any
 
 import click
 
-from contiplan import files
 from contiplan.cli.common import echo_json, force_option
-from contiplan.demo import DEMO_PLANNERS, DEMO_SCENARIOS
-from contiplan.report import FRAMES
+from contiplan.cli.demo import DEMO_PLANNERS, DEMO_SCENARIOS
+from contiplan.io import outputs as files
+from contiplan.viz.report import FRAMES
 
 
 def _cell(value: Any, fmt: str) -> str:
@@ -92,7 +92,7 @@ def demo(out: Path, frames: int, seed: int, as_json: bool, force: bool) -> None:
         TimeElapsedColumn,
     )
 
-    from contiplan.demo import demo_steps, write_demo
+    from contiplan.cli.demo import demo_steps, write_demo
 
     files.check_folder(out, "--out", force)
     total = demo_steps(DEMO_SCENARIOS, DEMO_PLANNERS)
@@ -129,7 +129,7 @@ def demo(out: Path, frames: int, seed: int, as_json: bool, force: bool) -> None:
 def plot(plan_file: Path, out: Path | None, force: bool) -> None:
     """Redraw the figures (PNG and SVG) of a plan saved by `contiplan plan --json`
     (or a report's plan.json; a track.json beside it adds the tracking figure)."""
-    from contiplan.report import redraw
+    from contiplan.viz.report import redraw
 
     folder = redraw(plan_file, out, force)
     click.echo(f"figures: {folder}")

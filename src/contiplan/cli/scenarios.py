@@ -10,7 +10,6 @@ import math
 import click
 import numpy as np
 
-from contiplan.cables import cable_angles, cable_length_changes
 from contiplan.cli.common import (
     ANGLES,
     SCENARIO,
@@ -20,11 +19,12 @@ from contiplan.cli.common import (
     num,
     vec,
 )
-from contiplan.problem import Problem
-from contiplan.robot import Robot, disk_centers, tip
-from contiplan.scenario import Scenario, builtin_names, load_scenario
-from contiplan.scene import Scene
-from contiplan.shapes import Box, Capsule, Mesh, PointCloud, Shape
+from contiplan.io.scenario import Scenario, builtin_names, load_scenario
+from contiplan.planning.problem import Problem
+from contiplan.robot.cables import cable_angles, cable_length_changes
+from contiplan.robot.kinematics import Robot, disk_centers, tip
+from contiplan.scene.obstacles import Scene
+from contiplan.scene.shapes import Box, Capsule, Mesh, PointCloud, Shape
 
 
 @click.command()
@@ -152,7 +152,7 @@ def summary(scenario: Scenario) -> list[str]:
 def shape_problem(problem: Problem, shape: Shape) -> Problem:
     """The problem with ``shape`` as its only obstacle and no self-collision: its clearance
     is the clearance to that shape (SPEC §13) as the planners bound it from below (the body
-    sampled every ``contiplan.kernels.SHAPE_STEP``, a mesh or a cloud by its grid)."""
+    sampled every ``contiplan.kernels.model.SHAPE_STEP``, a mesh or a cloud by its grid)."""
     robot = dataclasses.replace(problem.robot, self_collision=False)
     return dataclasses.replace(problem, robot=robot, scene=Scene((), (shape,)))
 

@@ -19,7 +19,6 @@ from typing import Any
 
 import click
 
-from contiplan import files
 from contiplan.cli.common import (
     cable_limit_options,
     cable_limits,
@@ -28,6 +27,7 @@ from contiplan.cli.common import (
     key_values,
     physics_option,
 )
+from contiplan.io import outputs as files
 from contiplan.validate import positive
 
 #: Exit status when the integration blew up.
@@ -76,7 +76,7 @@ def simulate(
     Exit status 0 when the simulation ran (contacts are a result, not an error), 1 when
     it became unstable, 2 for bad input or when the optional mujoco is not installed.
     """
-    from contiplan.records import read_plan
+    from contiplan.io.records import read_plan
     from contiplan.sim.model import require_mujoco
 
     require_mujoco()  # the one-line install hint before any work
@@ -120,8 +120,9 @@ def _print(summary: dict[str, Any], extra: dict[str, Any], folder: Path | None) 
     lines = [
         f"{extra['scenario']}: {summary['status']}"
         + (f" - {summary['reason']}" if summary["reason"] else "")
-        + f" (gravity {gravity}; cable commands at {summary['command_rate_hz']:g} Hz from "
-        f"contiplan.export{', compensated' if summary['compensated'] else ''}, plan time x "
+        + f" (gravity {gravity}; cable commands at {summary['command_rate_hz']:g} Hz as "
+        f"`contiplan export` makes them{', compensated' if summary['compensated'] else ''}, "
+        "plan time x "
         f"{summary['time_scale']:.4g})",
         f"  max tip error     {summary['max_error_mm']:.3f} mm at t = "
         f"{summary['max_error_time_s']:.2f} s; relative {100 * summary['relative_error']:.2f} % "

@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from contiplan.errors import InputError
-from contiplan.scenario import Scenario
+from contiplan.io.scenario import Scenario
+from contiplan.planning.trajectory import Trajectory
 from contiplan.sim.model import MISSING_MUJOCO, MujocoMissing, RobotModel, build_model
 from contiplan.sim.options import PhysicsOptions
 from contiplan.sim.run import (
@@ -38,10 +39,9 @@ from contiplan.sim.run import (
     plan_commands,
     simulate,
 )
-from contiplan.trajectory import Trajectory
 
 if TYPE_CHECKING:
-    from contiplan.export import CableLimits, CommandTrajectory
+    from contiplan.control.commands import CableLimits, CommandTrajectory
 
 
 def mujoco_available() -> bool:
@@ -73,7 +73,7 @@ def simulate_trajectory(
         rate: control rate [Hz] of the cable commands.
         physics: parameters that win over the scenario's table.
         limits: cable speed and acceleration limits of the commands (see
-            :func:`contiplan.export.command_trajectory`); default none.
+            :func:`contiplan.control.commands.command_trajectory`); default none.
         compensate: correct the commands for gravity first
             (:func:`contiplan.sim.compensation.compensate`); the result is the run of the
             corrected commands.
@@ -103,7 +103,7 @@ def compensate_export(
     times and angles, with the corrected length changes and lengths, and its peaks
     measured again on the grid.
     """
-    from contiplan.cables import straight_cable_lengths
+    from contiplan.robot.cables import straight_cable_lengths
     from contiplan.sim.compensation import compensate as correct
 
     options = _options(scenario, gravity, commands.rate_hz, physics)

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
-from contiplan.scenario import Scenario
+from contiplan.io.scenario import Scenario
 from contiplan.sim.model import RobotModel, build_model
 from contiplan.sim.options import PhysicsOptions
 from contiplan.sim.run import CableCommands, SimulationResult, simulate

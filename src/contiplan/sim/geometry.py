@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.robot import Robot
+from contiplan.robot.kinematics import Robot
 
 Joint = Literal["cv", "hooke"]
 JOINTS: tuple[str, ...] = ("cv", "hooke")
@@ -155,7 +155,7 @@ def chain_frames(
 
     What the physics model's bodies are at :func:`hinge_angles` (and its stage's slide at
     the insertion s), computed with matrices (numpy, no MuJoCo), to compare with
-    :func:`contiplan.robot.disk_frames`.
+    :func:`contiplan.robot.kinematics.disk_frames`.
     """
     q = robot.check_configuration(q)
     links = gap_links(robot, reference)[gap_segments(robot)]  # (N*k, 2)

@@ -36,11 +36,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import null_space
 
-from contiplan.cables import cable_angles, cable_length_changes, straight_cable_lengths
 from contiplan.errors import ContiplanError, InputError
-from contiplan.robot import Robot
-from contiplan.scenario import Scenario
-from contiplan.scene import Scene
+from contiplan.io.scenario import Scenario
+from contiplan.robot.cables import cable_angles, cable_length_changes, straight_cable_lengths
+from contiplan.robot.kinematics import Robot
+from contiplan.scene.obstacles import Scene
 from contiplan.sim.geometry import (
     HINGE_AXES,
     gap_links,
@@ -127,7 +127,7 @@ class RobotModel:
         stage's slide at s [m] first (stage robots), then the hinge angles [rad].
 
         The hinges bend every gap as q does, so the disks are at
-        :func:`contiplan.robot.disk_frames` (SPEC §2) up to the chain's fit
+        :func:`contiplan.robot.kinematics.disk_frames` (SPEC §2) up to the chain's fit
         (:mod:`contiplan.sim.geometry`).
         """
         q = self.robot.check_configuration(q)
@@ -203,7 +203,8 @@ class RobotModel:
         return -np.asarray(data.actuator_force)[self.actuators]
 
     def disk_frames(self, data: Any) -> NDArray[np.float64]:
-        """Disk frames [mm], shape (N*k, 4, 4), as :func:`contiplan.robot.disk_frames`."""
+        """Disk frames [mm], shape (N*k, 4, 4), as
+        :func:`contiplan.robot.kinematics.disk_frames`."""
         out = np.zeros((len(self.disk_bodies), 4, 4))
         out[:, :3, :3] = np.asarray(data.xmat)[self.disk_bodies].reshape(-1, 3, 3)
         out[:, :3, 3] = np.asarray(data.xpos)[self.disk_bodies] / M

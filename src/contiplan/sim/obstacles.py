@@ -4,11 +4,11 @@
 them into the MJCF whatever they are. Every geom stands for the obstacle's true surface, so a
 contact means the body tube touches the obstacle, as with the spheres:
 
-* a sphere (:class:`~contiplan.scene.Obstacle`): a sphere geom of its radius D;
-* a :class:`~contiplan.shapes.Capsule`: a capsule geom ``fromto`` a to b (a sphere when
+* a sphere (:class:`~contiplan.scene.obstacles.Obstacle`): a sphere geom of its radius D;
+* a :class:`~contiplan.scene.shapes.Capsule`: a capsule geom ``fromto`` a to b (a sphere when
   ``a == b``);
-* a :class:`~contiplan.shapes.Box`: a box geom of its half extents, turned by its quaternion;
-* a :class:`~contiplan.shapes.Mesh`: MuJoCo collides a mesh as its convex hull, which is the
+* a :class:`~contiplan.scene.shapes.Box`: a box geom of its half extents, turned by its quaternion;
+* a :class:`~contiplan.scene.shapes.Mesh`: MuJoCo collides a mesh as its convex hull, which is the
   mesh only when the mesh is convex. A convex closed mesh is one mesh geom (exact). Any other
   mesh is one flat pyramid per face (a convex mesh geom each, the way MuJoCo splits a height
   field into prisms): the face, and an apex under its centroid, inside a signed mesh, at the
@@ -20,7 +20,7 @@ contact means the body tube touches the obstacle, as with the spheres:
   An unsigned surface's face gets an apex on either side, ``UNSIGNED_SHELL_MM / 2`` away, so
   contacts come at most that much early. Either way the mesh is hollow: a tube wholly inside
   a signed mesh, touching no face, makes no contact.
-* a :class:`~contiplan.shapes.PointCloud`: a sphere geom per point, of the cloud's radius, up
+* a :class:`~contiplan.scene.shapes.PointCloud`: a sphere geom per point, of the cloud's radius, up
   to :data:`MAX_CLOUD_SPHERES`. A larger cloud is covered by that many larger spheres (the
   points grouped by the cells of a grid, each group's sphere centred in the box of its points
   and reaching all their balls), with an :class:`ApproximationWarning` that says how much
@@ -39,8 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.scene import Obstacle
-from contiplan.shapes import Box, Capsule, Mesh, PointCloud, Tube
+from contiplan.scene.obstacles import Obstacle
+from contiplan.scene.shapes import Box, Capsule, Mesh, PointCloud, Tube
 
 #: Metres per millimetre (MuJoCo works in SI units here).
 M = 1e-3

@@ -7,8 +7,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from contiplan import files
-from contiplan.records import jsonable
+from contiplan.io import outputs as files
+from contiplan.io.records import jsonable
 from contiplan.sim.run import SimulationResult
 
 #: The result's file in the folder (the same object as ``simulate --json``, with all series).
@@ -76,7 +76,7 @@ def write_simulation_report(
     force: bool = False,
 ) -> Path:
     """Write the files of :func:`write_simulation_files` and the manifest to the folder
-    ``out``, atomically (:func:`contiplan.files.atomic_folder`: built beside it and renamed
+    ``out``, atomically (:func:`contiplan.io.outputs.atomic_folder`: built beside it and renamed
     into place; an existing folder is replaced only if it is empty or contiplan's, or with
     ``force``).
 

@@ -1,7 +1,7 @@
 """Executing cable commands on the physics model, and what came of it.
 
 ``plan_commands`` turns a plan's trajectory into cable-length commands at the control rate
-(SPEC §3) with :func:`contiplan.export.command_trajectory`: the commands ``contiplan
+(SPEC §3) with :func:`contiplan.control.commands.command_trajectory`: the commands ``contiplan
 export`` and ``contiplan stream`` send to a real controller (resampled, and slowed down
 uniformly when cable speed or acceleration limits are given). ``simulate`` drives the model
 of :mod:`contiplan.sim.model` with them (each the setpoint for its own time, ramped to over
@@ -23,16 +23,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from contiplan.errors import InputError
-from contiplan.robot import disk_frames, tip
-from contiplan.scenario import Scenario
+from contiplan.io.scenario import Scenario
+from contiplan.planning.trajectory import Trajectory
+from contiplan.robot.kinematics import disk_frames, tip
 from contiplan.sim.geometry import body_clearance, body_polyline
 from contiplan.sim.model import M, RobotModel, build_model, require_mujoco
 from contiplan.sim.options import PhysicsOptions
 from contiplan.sim.statics import drive_targets
-from contiplan.trajectory import Trajectory
 
 if TYPE_CHECKING:
-    from contiplan.export import CableLimits
+    from contiplan.control.commands import CableLimits
 
 #: Touches of the same tube and obstacle closer in time than this [s] are one contact: a
 #: tube pressed against an obstacle bounces on and off it at every few steps.
@@ -49,7 +49,7 @@ class CableCommands:
         angles: the planned configuration at each command time, shape (n, dof): what
             the executed robot is compared with; on a robot with an insertion stage its
             first column, the insertion s [mm], is also the stage's command (SPEC §14).
-        source: where the commands come from (``"export"``: :mod:`contiplan.export`).
+        source: where the commands come from (``"export"``: :mod:`contiplan.control.commands`).
         time_scale: the slow-down of the plan, s >= 1: command time t is plan time t / s.
     """
 
@@ -81,7 +81,8 @@ def plan_commands(
     rate: float,
     limits: CableLimits | None = None,
 ) -> CableCommands:
-    """A plan's cable-length commands at ``rate`` [Hz], as :mod:`contiplan.export` makes them.
+    """A plan's cable-length commands at ``rate`` [Hz], as :mod:`contiplan.control.commands`
+    makes them.
 
     Args:
         scenario: the plan's scenario.
@@ -90,7 +91,7 @@ def plan_commands(
         limits: cable speed and acceleration limits; the plan is slowed down uniformly to
             respect them (default none: the plan's own timing, rounded up to whole periods).
     """
-    from contiplan.export import command_trajectory
+    from contiplan.control.commands import command_trajectory
 
     made = command_trajectory(scenario.robot, trajectory, rate, limits, scenario.name)
     return CableCommands(made.t, made.changes, made.angles, "export", made.time_scale)

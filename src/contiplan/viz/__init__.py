@@ -1,7 +1,7 @@
 """Figures, animation and the interactive viewer of saved results (imported lazily).
 
-Everything here draws *records*: the JSON objects of :func:`contiplan.records.plan_record`
-and :func:`contiplan.records.track_record` (or the files they were saved to) and the
+Everything here draws *records*: the JSON objects of :func:`contiplan.io.records.plan_record`
+and :func:`contiplan.io.records.track_record` (or the files they were saved to) and the
 trajectory rebuilt from them; nothing here plans. The drawing modules are
 
 * :mod:`contiplan.viz.figures` — matplotlib figures, the equivalents of the paper's
@@ -11,10 +11,10 @@ trajectory rebuilt from them; nothing here plans. The drawing modules are
 * :mod:`contiplan.viz.shapes` — how each obstacle shape beyond the sphere is drawn, for
   both matplotlib and plotly.
 
-This module holds what they share and imports neither matplotlib nor plotly: the robot's
-drawable geometry (backbone curve, spacer-disk rings, sphere meshes) computed with the
-library's own kinematics (:func:`contiplan.robot.disk_frames`), and the motion samples that
-the animation and the viewer both show.
+This module holds what they share and imports neither matplotlib nor plotly: the robot's drawable
+geometry (backbone curve, spacer-disk rings, sphere meshes) computed with the library's own
+kinematics (:func:`contiplan.robot.kinematics.disk_frames`), and the motion samples that the
+animation and the viewer both show.
 
 Configurations are the robot's own, ``(..., dof)``: on an insertion stage (SPEC §14) they
 start with s [mm], the backbone starts at the shaft's foot ``(0, 0, min)`` and the shaft is
@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contiplan.audit import dense_path
-from contiplan.robot import Robot, disk_centers, disk_frames, tip
-from contiplan.scene import Scene
-from contiplan.trajectory import Trajectory, joint_units
+from contiplan.planning.dense_check import dense_path
+from contiplan.planning.trajectory import Trajectory, joint_units
+from contiplan.robot.kinematics import Robot, disk_centers, disk_frames, tip
+from contiplan.scene.obstacles import Scene
 
 #: Points per segment of the drawn backbone curve of a fixed-arc robot.
 BACKBONE_POINTS = 24
@@ -141,7 +141,7 @@ def edge_tip_path(robot: Robot, waypoints: ArrayLike, step: float = 0.01) -> NDA
 
     Each edge (waypoints (m, dof)) is cut so no joint moves more than ``step`` [rad] (the
     insertion s, if any, no more than ``step`` times the robot's length [mm]: its tip
-    moves about as much), as :func:`contiplan.records.tip_path_length` measures it.
+    moves about as much), as :func:`contiplan.io.records.tip_path_length` measures it.
     """
     path = np.atleast_2d(np.asarray(waypoints, dtype=float))
     if len(path) < 2:

@@ -21,7 +21,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from contiplan.scenario import Scenario
+from contiplan.io.scenario import Scenario
 from contiplan.viz import (
     Motion,
     backbone,

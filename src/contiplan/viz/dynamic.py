@@ -29,13 +29,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contiplan import files
-from contiplan.audit import sampled_clearance
-from contiplan.closed_loop import DynamicResult
+from contiplan.dynamic.closed_loop import DynamicResult
 from contiplan.errors import InputError
-from contiplan.robot import Robot
-from contiplan.scenario import Scenario
-from contiplan.scene import Obstacle, Scene
+from contiplan.io import outputs as files
+from contiplan.io.scenario import Scenario
+from contiplan.planning.dense_check import sampled_clearance
+from contiplan.robot.kinematics import Robot
+from contiplan.scene.obstacles import Obstacle, Scene
 from contiplan.viz import Motion, backbone, disk_rings, scene_bounds, shaft_outline, sphere
 
 #: Frames per simulated second of the animation and the viewer (the GIF plays in real time).
@@ -87,9 +87,9 @@ def standing_and_moving(scene: Scene) -> tuple[Scene, Scene]:
 def clearance_series(
     robot: Robot, scene: Scene, times: ArrayLike, angles: ArrayLike
 ) -> NDArray[np.float64]:
-    """Clearance [mm], shape (n,), of each executed sample against the obstacles where they
-    were then: ``min |p - c(t)| - (D + d)`` over the sampled backbone points p and the
-    obstacles (:func:`contiplan.audit.sampled_clearance` on ``scene.at(t)``); +inf without
+    """Clearance [mm], shape (n,), of each executed sample against the obstacles where they were
+    then: ``min |p - c(t)| - (D + d)`` over the sampled backbone points p and the obstacles
+    (:func:`contiplan.planning.dense_check.sampled_clearance` on ``scene.at(t)``); +inf without
     obstacles.
 
     Args:
@@ -498,12 +498,12 @@ def write_dynamic_figures(
     force: bool = False,
 ) -> list[str]:
     """Write :data:`FILE_NAMES` into the existing ``folder``, each atomically
-    (:func:`contiplan.files.write_with`); their names.
+    (:func:`contiplan.io.outputs.write_with`); their names.
 
     Args:
         folder: an existing folder.
         scenario: the scenario that was run (robot, obstacles with their motions, goal).
-        result: the run (:func:`contiplan.closed_loop.run_dynamic`).
+        result: the run (:func:`contiplan.dynamic.closed_loop.run_dynamic`).
         fps: frames per simulated second of the animation and the viewer.
         frames: number of frames instead (:func:`frame_indices`).
         force: replace files of these names that contiplan did not write.

@@ -36,11 +36,11 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MultipleLocator
 from numpy.typing import NDArray
 
-from contiplan.cables import cable_length_changes
-from contiplan.records import trajectory_of
-from contiplan.robot import Robot
-from contiplan.scenario import Scenario
-from contiplan.trajectory import Trajectory
+from contiplan.io.records import trajectory_of
+from contiplan.io.scenario import Scenario
+from contiplan.planning.trajectory import Trajectory
+from contiplan.robot.cables import cable_length_changes
+from contiplan.robot.kinematics import Robot
 from contiplan.viz import (
     backbone,
     disk_rings,

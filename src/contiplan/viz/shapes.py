@@ -1,10 +1,10 @@
 """How each obstacle shape is drawn (SPEC §13): its drawable geometry, and two renderers.
 
-:func:`drawing` maps a shape of :mod:`contiplan.shapes` to a :class:`Drawing` (a surface of
+:func:`drawing` maps a shape of :mod:`contiplan.scene.shapes` to a :class:`Drawing` (a surface of
 polygons, points, or both), with one function per shape class registered by type: this is
 the one place that knows the shape classes. :func:`draw_matplotlib` (figures, animations)
 and :func:`plotly_traces` (viewer pages) render any :class:`Drawing`, so neither asks which
-shape it draws. Spheres stay :class:`contiplan.scene.Obstacle`, drawn with their ``D + d``
+shape it draws. Spheres stay :class:`contiplan.scene.obstacles.Obstacle`, drawn with their ``D + d``
 envelope by the figures themselves.
 
 Importing this module imports neither matplotlib nor plotly: each renderer imports its
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.shapes import Box, Capsule, Mesh, PointCloud, Shape, Tube, tube_surface
+from contiplan.scene.shapes import Box, Capsule, Mesh, PointCloud, Shape, Tube, tube_surface
 
 #: Most points of a point cloud drawn; larger clouds are subsampled (evenly through their
 #: stored order) and their label says so.

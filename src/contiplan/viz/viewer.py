@@ -25,7 +25,7 @@ import plotly.io as pio
 from numpy.typing import NDArray
 from plotly.offline import get_plotlyjs
 
-from contiplan.scenario import Scenario
+from contiplan.io.scenario import Scenario
 from contiplan.viz import (
     Motion,
     backbone,
@@ -271,7 +271,7 @@ def _section_html(section: Section, index: int) -> str:
 
 
 def results_table(rows: Sequence[dict[str, Any]]) -> str:
-    """An HTML table of result rows (see :func:`contiplan.report.summary_rows`)."""
+    """An HTML table of result rows (see :func:`contiplan.viz.report.summary_rows`)."""
     columns = [
         ("scenario", "scenario", None), ("planner", "planner", None),
         ("status", "status", None), ("iterations", "iterations", "{:d}"),

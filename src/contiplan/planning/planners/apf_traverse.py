@@ -1,0 +1,148 @@
+"""APF by traversal: the deterministic baseline of the paper's Fig. 6 (SPEC §6).
+
+Each iteration evaluates the potential at the 4N neighbours ``q +- step e_j`` of the current
+configuration and moves to the lowest one that is free (the straight motion certified as in
+SPEC §4). At a local minimum of that lattice the step is halved, up to ``refinements`` times,
+so the walk can settle within the tolerance; when no refinement helps the run ends as a local
+minimum. No randomness: the generator is accepted for the common interface only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from contiplan.kernels.model import evaluate, motion_check, new_work
+from contiplan.planning.planners.base import check_options, run_chunked
+from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
+
+_RUNNING, _REACHED, _LOCAL_MINIMUM, _ITERATIONS = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class TraverseOptions:
+    """Options of APF by traversal.
+
+    Attributes:
+        step: joint step ``Delta`` [rad] to each neighbour.
+        refinements: times the step is halved at a lattice minimum before giving up.
+        max_iterations: iteration budget.
+        time_limit: wall-time budget [s].
+    """
+
+    step: float = 0.01
+    refinements: int = 6
+    max_iterations: int = 20000
+    time_limit: float = 10.0
+
+    def __post_init__(self) -> None:
+        check_options(
+            self,
+            positive=("step", "time_limit"),
+            counts=("max_iterations",),
+            non_negative=("refinements",),
+        )
+
+
+def plan(problem: Problem, options: TraverseOptions, rng: np.random.Generator) -> PlanResult:
+    """Plan by coordinate traversal of the potential field."""
+    del rng  # deterministic
+    name = "apf-traverse"
+    rejected = problem.check()
+    if rejected is not None:
+        return invalid(problem, name, *rejected)
+    capacity = options.max_iterations + 1
+    path = np.empty((capacity, problem.robot.dof))
+    values = np.empty((capacity, 2))
+    stamps = np.empty(capacity, dtype=np.int64)
+    path[0] = problem.start
+    values[0] = problem.evaluate(problem.start)[:2]
+    stamps[0] = 0
+    state = np.array([1, 0, _RUNNING, 0], dtype=np.int64)  # n_path, t, status, refinements
+    bounds = (problem.lower, problem.upper)
+    # a zero-length chunk loads (or compiles) the loop, so the clock times planning alone
+    _traverse_loop(path, values, stamps, state, options.step, options.refinements,
+                   options.max_iterations, problem.tolerance, problem.resolution, bounds,
+                   problem.kernel.args, 0)  # fmt: skip
+
+    def step(chunk: int) -> bool:
+        _traverse_loop(path, values, stamps, state, options.step, options.refinements,
+                       options.max_iterations, problem.tolerance, problem.resolution, bounds,
+                       problem.kernel.args, chunk)  # fmt: skip
+        return state[2] != _RUNNING
+
+    elapsed = run_chunked(step, options.time_limit)
+    n = int(state[0])
+    rho = float(values[n - 1, 1])
+    status, reason = {
+        _REACHED: (Status.REACHED, ""),
+        _LOCAL_MINIMUM: (
+            Status.LOCAL_MINIMUM,
+            f"trapped in a local minimum of the lattice {rho:.3f} mm from the goal",
+        ),
+        _ITERATIONS: (
+            Status.ITERATION_LIMIT,
+            f"{options.max_iterations} iterations used; tip {rho:.3f} mm away",
+        ),
+        _RUNNING: (
+            Status.TIME_LIMIT,
+            f"time limit of {options.time_limit} s reached; tip {rho:.3f} mm away",
+        ),
+    }[int(state[2])]
+    history = {
+        "iteration": stamps[:n].astype(float),
+        "potential": values[:n, 0].copy(),
+        "rho": values[:n, 1].copy(),
+    }
+    return finish(problem, name, path[:n].copy(), int(state[1]), elapsed, status, reason, history)
+
+
+@numba.njit(cache=True, nogil=True)
+def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol, res, bounds,
+                   model, chunk):  # fmt: skip
+    """Run up to ``chunk`` traversal iterations, resuming from ``state`` (see plan)."""
+    target = model[6]
+    lower, upper = bounds
+    dof = lower.shape[0]
+    work = new_work(model[0], model[1])
+    n, t, halved = state[0], state[1], state[3]
+    q = path[n - 1].copy()
+    u, rho = values[n - 1, 0], values[n - 1, 1]
+    trial = np.empty(dof)
+    best_q = np.empty(dof)
+    end = t + chunk
+    while t < end:
+        if rho <= tol:
+            state[2] = _REACHED
+            break
+        if t >= budget:
+            state[2] = _ITERATIONS
+            break
+        t += 1
+        step = step0 * 0.5**halved
+        best_u, best_rho = u, rho
+        for j in range(dof):
+            for sign in (1.0, -1.0):
+                trial[:] = q
+                trial[j] = min(max(q[j] + sign * step, lower[j]), upper[j])
+                u_new, rho_new, clear = evaluate(trial, model, target, work)
+                if clear > 0.0 and u_new < best_u:
+                    free, _ = motion_check(q, trial, res, model, work, True)
+                    if free:
+                        best_u, best_rho = u_new, rho_new
+                        best_q[:] = trial
+        if best_u < u:
+            q[:] = best_q
+            u, rho = best_u, best_rho
+            path[n] = q
+            values[n, 0], values[n, 1] = u, rho
+            stamps[n] = t
+            n += 1
+        elif halved < refinements:
+            halved += 1
+        else:
+            state[2] = _LOCAL_MINIMUM
+            break
+    state[0], state[1], state[3] = n, t, halved
