@@ -132,6 +132,7 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
     deviation (SPEC §14).
     """
     from contiplan.bench import runs as lib
+
     names = [p.strip() for p in planners.split(",") if p.strip()]
     if not names:
         raise InputError("--planners", planners, "needs at least one planner name")
@@ -151,6 +152,7 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
     record = lib.bench_record(runs, names, suite_name, seeds)
     if ompl_log:
         from contiplan.bench import ompl_log as log
+
         text = log.render(record, names, [s.name for s in scenarios], files.contiplan_version(),
                           DEFAULT_TIME_LIMIT, time.perf_counter() - started)  # fmt: skip
         files.write_text(ompl_log, text, "--ompl-log", force)
@@ -259,6 +261,7 @@ def bench_kernels(repeats: int, scaling: bool, as_json: bool, out: str | None,
                   force: bool) -> None:  # fmt: skip
     """Time FK + clearance + potential and BAS-APF planning (medians, one process)."""
     from contiplan.bench import kernel_timing as perf
+
     if out:
         files.check_folder(out, "--out", force)
     timings = [*perf.kernel_timings(repeats), perf.planning_timing("paper-single"),

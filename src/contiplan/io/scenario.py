@@ -784,6 +784,7 @@ def _build_obstacle(table: _ObstacleTable, base: Path | None) -> Obstacle | Shap
         motion = None if table.motion is None else motion_from_dict(table.motion)
         return Obstacle(tuple(table.center), table.radius, motion)  # type: ignore[arg-type]
     from contiplan.scene import shape_files
+
     return shape_files.build(table.shape, table.model_dump(exclude_none=True), base)
 
 
