@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from contiplan.io.scenario import load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.pipeline import plan_scenario
 from contiplan.planning.dense_check import sampled_clearance
 from contiplan.planning.problem import Problem

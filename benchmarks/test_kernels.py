@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from contiplan.bench.kernel_timing import paper_kernel
-from contiplan.io.scenario import load_scenario
+from contiplan.io.scenario_files import load_scenario
 from contiplan.kernels.model import Kernel
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import Problem

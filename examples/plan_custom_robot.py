@@ -15,7 +15,7 @@ import numpy as np
 
 from contiplan import Robot, tip
 from contiplan.io.records import plan_record
-from contiplan.io.scenario import scenario_from_dict
+from contiplan.io.scenario_files import scenario_from_dict
 from contiplan.pipeline import plan_scenario
 from contiplan.viz.report import write_plan_report
 

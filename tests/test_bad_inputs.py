@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from contiplan.io.scenario import load_scenario, scenario_to_dict, to_toml
+from contiplan.io.scenario_files import load_scenario, scenario_to_dict
+from contiplan.io.toml_writer import to_toml
 
 GOOD = scenario_to_dict(load_scenario("paper-single"))
 

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from contiplan import Robot, cable_length_changes, hole_positions, load_scenario
 from contiplan.cli import main
 from contiplan.errors import InputError
-from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
 from contiplan.robot.cables import cable_angles, straight_cable_lengths
 from contiplan.robot.kinematics import disk_frames
 from tests.conftest import configurations

@@ -18,7 +18,8 @@ from click.testing import CliRunner
 from contiplan.cli import main
 from contiplan.cli.common import echo_json
 from contiplan.io.records import jsonable
-from contiplan.io.scenario import load_scenario, scenario_to_dict, to_toml
+from contiplan.io.scenario_files import load_scenario, scenario_to_dict
+from contiplan.io.toml_writer import to_toml
 from contiplan.robot.backbone import backbone_samples
 from contiplan.robot.cables import cable_length_changes
 from contiplan.robot.kinematics import disk_centers

@@ -18,7 +18,7 @@ import pytest
 from contiplan.bench.dynamic_suites import static_plan
 from contiplan.dynamic.closed_loop import run_dynamic
 from contiplan.dynamic.replanner import Action, Replanner, ReplannerOptions
-from contiplan.io.scenario import load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.planning.dense_check import timed_clearance
 from contiplan.scene.obstacle_motion import Waypoints
 from contiplan.scene.obstacles import Scene
@@ -119,7 +119,15 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_observations_over_udp_drive_a_live_run_end_to_end(tmp_path):
+@pytest.fixture(scope="module")
+def compiled_loop():
+    """The closed loop's compiled code, compiled (or loaded) here and cached on disk: a live
+    run in a subprocess then starts at once, whatever ran before it, instead of compiling
+    while its observations arrive."""
+    run_dynamic(scenario_from_dict(_scenario([_sweeper(2.0)], "warm-up")), duration=0.5)
+
+
+def test_observations_over_udp_drive_a_live_run_end_to_end(tmp_path, compiled_loop):
     """`contiplan dynamic --observations udp://127.0.0.1:PORT`: a tracker thread sends the
     sphere's positions at 100 Hz on the loopback, with junk among them; the run follows,
     counts and drops the junk, and arrives without touching the sphere."""

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from contiplan.bench.deploy_suites import CLASSES, deploy_suite, scenario_class
-from contiplan.io.scenario import save_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import save_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.pipeline import plan_scenario
 from contiplan.planning import dense_check as audit
 from contiplan.planning.planners.leader_curve import Curve

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from contiplan.errors import InputError
-from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
 from contiplan.kernels.model import Kernel
 from contiplan.planning import dense_check as audit
 from contiplan.planning.ik import solve_ik
@@ -176,7 +176,7 @@ def test_planners_use_the_stage_and_the_audit_agrees(demo, planner):
 
     if planner.startswith("ompl-"):
         pytest.importorskip("ompl")
-    from contiplan.io.scenario import load_scenario
+    from contiplan.io.scenario_files import load_scenario
 
     outcome = plan_scenario(load_scenario(demo), planner)
     assert outcome.reached, outcome.result.reason
@@ -190,7 +190,7 @@ def test_the_report_csv_has_the_stage_column(demo, tmp_path):
     import csv
 
     from contiplan.io.records import plan_record
-    from contiplan.io.scenario import load_scenario
+    from contiplan.io.scenario_files import load_scenario
     from contiplan.pipeline import plan_scenario
     from contiplan.viz.report import write_trajectory_csv
 
@@ -230,7 +230,7 @@ def test_a_stage_among_moving_obstacles_reaches_and_the_audit_agrees(tmp_path):
     """The closed loop with a stage: the goal needs it, a sphere crosses near the goal; the
     executed motion, shaft included, re-checked against the true motion."""
     from contiplan.dynamic.closed_loop import run_dynamic
-    from contiplan.io.scenario import load_scenario
+    from contiplan.io.scenario_files import load_scenario
 
     path = tmp_path / "staged-dynamic.toml"
     path.write_text(insertion_demo() + MOVING)

@@ -18,7 +18,7 @@ import pytest
 from click.testing import CliRunner
 
 from contiplan.cli import main
-from contiplan.io.scenario import load_scenario
+from contiplan.io.scenario_files import load_scenario
 from contiplan.robot.kinematics import disk_frames
 from contiplan.sim import geometry
 

@@ -163,7 +163,7 @@ def test_plot_command_redraws_a_stage_plan(stage_plan, tmp_path):
 
 
 def test_a_robot_without_a_stage_draws_as_before():
-    from contiplan.io.scenario import load_scenario
+    from contiplan.io.scenario_files import load_scenario
     from contiplan.viz.viewer import scene_view
 
     scenario = load_scenario("paper-single")

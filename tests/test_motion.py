@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from contiplan.errors import InputError
-from contiplan.io.scenario import load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.scene.obstacle_motion import ConstantVelocity, Waypoints, motion_from_dict
 from contiplan.scene.obstacles import Obstacle, Scene
 

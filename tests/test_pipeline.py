@@ -9,7 +9,7 @@ import pytest
 
 from contiplan import InputError, load_scenario, tip
 from contiplan.io.records import plan_record, read_plan, record_json, saved, trajectory_of
-from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
 from contiplan.pipeline import plan_scenario, track_scenario
 
 

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from contiplan import ContiplanError, Obstacle, PotentialField, Robot, Scene, load_scenario, tip
 from contiplan.io.records import TIMING_FIELDS
-from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import Problem, Status
 from tests.checks import assert_path_free

@@ -19,17 +19,15 @@ from hypothesis import strategies as st
 
 import contiplan
 from contiplan.errors import FileFormatError, InputError, MissingField, ScenarioNotFound
-from contiplan.io.scenario import (
-    Goal,
-    Scenario,
-    Tracking,
+from contiplan.io.scenario import Goal, Scenario, Tracking
+from contiplan.io.scenario_files import (
     builtin_names,
     load_scenario,
     save_scenario,
     scenario_from_dict,
     scenario_to_dict,
-    to_toml,
 )
+from contiplan.io.toml_writer import to_toml
 from contiplan.robot.kinematics import Robot, tip
 
 PAPER_GOAL = (207.96, 0.0, 431.75)

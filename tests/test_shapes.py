@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from contiplan.errors import InputError
-from contiplan.io.scenario import load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.planning.dense_check import sampled_clearance
 from contiplan.planning.potential import PotentialField
 from contiplan.planning.problem import Problem
@@ -246,7 +246,7 @@ def test_an_open_mesh_needs_unsigned_and_nan_points_are_refused(tmp_path):
     import json
 
     path.write_text(json.dumps(data))
-    from contiplan.io.scenario import load_scenario as load
+    from contiplan.io.scenario_files import load_scenario as load
 
     with pytest.raises(InputError, match=r"points\[1\]\[1\]"):
         load(str(path))

@@ -22,7 +22,7 @@ from contiplan import Obstacle, Robot, cable_length_changes, hole_positions
 from contiplan.cli import main
 from contiplan.errors import InputError
 from contiplan.io.records import read_plan
-from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
 from contiplan.planning.trajectory import rebuild
 from contiplan.robot.cables import straight_cable_lengths
 from contiplan.robot.kinematics import disk_frames, tip

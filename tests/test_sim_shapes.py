@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from contiplan import Obstacle, Robot, cable_length_changes
-from contiplan.io.scenario import scenario_from_dict
+from contiplan.io.scenario_files import scenario_from_dict
 from contiplan.planning.problem import Problem
 from contiplan.scene.examples import vessel_mesh
 from contiplan.scene.obstacles import Scene

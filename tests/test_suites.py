@@ -7,7 +7,7 @@ import pytest
 
 from contiplan import tip
 from contiplan.bench.suites import SuiteSpec, generate, read_jsonl, write_jsonl
-from contiplan.io.scenario import scenario_to_dict
+from contiplan.io.scenario_files import scenario_to_dict
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import Problem
 from tests.checks import assert_path_free, assert_same_data, path_min_clearance

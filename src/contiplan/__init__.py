@@ -13,10 +13,8 @@ Example::
 """
 
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
-from contiplan.io.scenario import (
-    Goal,
-    Scenario,
-    Tracking,
+from contiplan.io.scenario import Goal, Scenario, Tracking
+from contiplan.io.scenario_files import (
     builtin_names,
     load_scenario,
     save_scenario,

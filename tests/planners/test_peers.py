@@ -48,7 +48,7 @@ def test_rrt_connect_takes_its_goal_from_ik_when_the_scenario_gives_a_position_o
     """Issue 12: a scenario with no goal.angles is solved (goal configurations from IK)."""
     from contiplan import load_scenario
     from contiplan.io.records import plan_record
-    from contiplan.io.scenario import scenario_from_dict, scenario_to_dict
+    from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
     from contiplan.pipeline import plan_scenario
 
     doc = scenario_to_dict(load_scenario("paper-double"))

@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.io.scenario import Scenario, scenario_from_dict
+from contiplan.io.scenario import Scenario
+from contiplan.io.scenario_files import scenario_from_dict
 
 CLASSES: tuple[str, ...] = ("planar", "3d", "sbend")
 

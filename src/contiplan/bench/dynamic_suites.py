@@ -27,7 +27,8 @@ from contiplan.bench.suites import SuiteSpec, draw_scenario, read_jsonl
 from contiplan.dynamic.spacetime_check import SpaceTime
 from contiplan.dynamic.timed_path import TimedPath
 from contiplan.errors import InputError
-from contiplan.io.scenario import Scenario, obstacle_to_dict, scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario import Scenario
+from contiplan.io.scenario_files import obstacle_to_dict, scenario_from_dict, scenario_to_dict
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import Problem
 from contiplan.robot.backbone import backbone_samples

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from contiplan.io.scenario import load_scenario
+from contiplan.io.scenario_files import load_scenario
 from contiplan.kernels.model import Kernel, evaluate
 from contiplan.planning.planners import get_planner
 from contiplan.planning.potential import PotentialField

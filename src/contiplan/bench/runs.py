@@ -30,7 +30,8 @@ from contiplan.io.records import (
     tip_path_length,
     trajectory_tip_path,
 )
-from contiplan.io.scenario import Scenario, load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario import Scenario
+from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.pipeline import plan_scenario
 from contiplan.planning import dense_check as audit
 from contiplan.planning.planners import get_planner

@@ -21,7 +21,8 @@ from importlib import resources
 import numpy as np
 
 from contiplan.errors import ContiplanError, FileFormatError
-from contiplan.io.scenario import Scenario, scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario import Scenario
+from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import Problem
 from contiplan.robot.backbone import backbone_samples, piece_distances

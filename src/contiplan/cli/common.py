@@ -14,7 +14,8 @@ import numpy as np
 
 from contiplan.errors import ContiplanError, InputError
 from contiplan.io.records import jsonable
-from contiplan.io.scenario import Scenario, load_scenario
+from contiplan.io.scenario import Scenario
+from contiplan.io.scenario_files import load_scenario
 from contiplan.robot.kinematics import Robot
 from contiplan.validate import positive
 

@@ -15,7 +15,8 @@ from typing import Any
 
 from contiplan.io import outputs as files
 from contiplan.io.records import plan_record, record_json, saved, track_record, trajectory_of
-from contiplan.io.scenario import Scenario, load_scenario
+from contiplan.io.scenario import Scenario
+from contiplan.io.scenario_files import load_scenario
 from contiplan.pipeline import PlanOutcome, plan_scenario, track_scenario
 from contiplan.viz.report import (
     FRAMES,

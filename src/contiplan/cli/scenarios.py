@@ -19,7 +19,8 @@ from contiplan.cli.common import (
     num,
     vec,
 )
-from contiplan.io.scenario import Scenario, builtin_names, load_scenario
+from contiplan.io.scenario import Scenario
+from contiplan.io.scenario_files import builtin_names, load_scenario
 from contiplan.planning.problem import Problem
 from contiplan.robot.cables import cable_angles, cable_length_changes
 from contiplan.robot.kinematics import Robot, disk_centers, tip

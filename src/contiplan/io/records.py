@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from contiplan.errors import InputError
-from contiplan.io.scenario import Scenario, scenario_from_dict, scenario_to_dict
+from contiplan.io.scenario import Scenario
+from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
 from contiplan.planning.dense_check import dense_path
 from contiplan.planning.shape_deviation import path_deviation, trajectory_deviation
 from contiplan.planning.trajectory import Trajectory, joint_units, rebuild, sample
