@@ -14,17 +14,11 @@ from contiplan.planning.dense_check import sampled_clearance
 from contiplan.planning.potential import PotentialField
 from contiplan.planning.problem import Problem
 from contiplan.robot.kinematics import Robot
+from contiplan.scene.meshes import Mesh, triangle_distances
 from contiplan.scene.obstacles import Scene
-from contiplan.scene.shapes import (
-    Box,
-    Capsule,
-    Mesh,
-    PointCloud,
-    Tube,
-    lower_bound,
-    quaternion_matrix,
-    triangle_distances,
-)
+from contiplan.scene.point_clouds import PointCloud
+from contiplan.scene.sdf_grids import lower_bound
+from contiplan.scene.shapes import Box, Capsule, Tube, quaternion_matrix
 from tests.conftest import PAPER_ROBOT
 
 GOAL = np.array([207.96, 0.0, 431.75])
@@ -328,7 +322,7 @@ def test_the_shipped_example_files_are_what_the_code_makes(tmp_path):
 
 
 def test_cached_grids_are_the_built_ones():
-    from contiplan.scene.shapes import cached_grids
+    from contiplan.scene.sdf_grids import cached_grids
 
     mesh = _tube_mesh()
     built = mesh.grids()

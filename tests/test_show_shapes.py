@@ -18,8 +18,9 @@ from contiplan.planning.problem import Problem
 from contiplan.robot.backbone import backbone_samples
 from contiplan.robot.kinematics import disk_centers
 from contiplan.scene.examples import vessel_mesh
+from contiplan.scene.meshes import triangle_distances
+from contiplan.scene.sdf_grids import COARSE, COARSE_BAND
 from contiplan.scene.shape_files import save_mesh
-from contiplan.scene.shapes import COARSE, COARSE_BAND, triangle_distances
 
 CAPSULE = {"shape": "capsule", "a": [100.0, -50.0, 300.0], "b": [100.0, 50.0, 300.0],
            "radius": 10.0}  # fmt: skip

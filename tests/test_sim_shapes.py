@@ -17,8 +17,10 @@ from contiplan import Obstacle, Robot, cable_length_changes
 from contiplan.io.scenario_files import scenario_from_dict
 from contiplan.planning.problem import Problem
 from contiplan.scene.examples import vessel_mesh
+from contiplan.scene.meshes import Mesh
 from contiplan.scene.obstacles import Scene
-from contiplan.scene.shapes import Box, Capsule, Mesh, PointCloud
+from contiplan.scene.point_clouds import PointCloud
+from contiplan.scene.shapes import Box, Capsule
 from contiplan.sim import obstacles as sim_obstacles
 from contiplan.sim.obstacles import SHELL_MM, ApproximationWarning, covering_spheres
 

@@ -25,8 +25,8 @@ from contiplan import load_scenario
 from contiplan.scene.examples import vessel_mesh
 from contiplan.scene.obstacle_motion import ConstantVelocity
 from contiplan.scene.obstacles import Obstacle, Scene
+from contiplan.scene.point_clouds import PointCloud as Cloud
 from contiplan.scene.shapes import Box, Capsule, Shape
-from contiplan.scene.shapes import PointCloud as Cloud
 from contiplan.viz import Motion, animation, backbone, figures, scene_bounds
 from contiplan.viz import dynamic as dyn
 from contiplan.viz import shapes as vs

@@ -24,8 +24,10 @@ from contiplan.io.scenario_files import builtin_names, load_scenario
 from contiplan.planning.problem import Problem
 from contiplan.robot.cables import cable_angles, cable_length_changes
 from contiplan.robot.kinematics import Robot, disk_centers, tip
+from contiplan.scene.meshes import Mesh
 from contiplan.scene.obstacles import Scene
-from contiplan.scene.shapes import Box, Capsule, Mesh, PointCloud, Shape
+from contiplan.scene.point_clouds import PointCloud
+from contiplan.scene.shapes import Box, Capsule, Shape
 
 
 @click.command()

@@ -9,6 +9,7 @@ scenario by name, :func:`scenario_from_dict` validates a parsed document and
 from __future__ import annotations
 
 import copy
+import difflib
 import functools
 import json
 import math
@@ -25,18 +26,19 @@ from pydantic import ValidationError
 from contiplan.errors import FileFormatError, InputError, MissingField, ScenarioNotFound, within
 from contiplan.io.scenario import SUFFIXES, Goal, Safety, Scenario, Tracking
 from contiplan.io.schema import (
-    SHAPE_FIELDS,
     ObstacleTable,
     RobotTable,
     ScenarioDocument,
     from_pydantic,
+    obstacle_field_names,
+    shape_fields,
 )
 from contiplan.io.toml_writer import to_toml
 from contiplan.planning.potential import PotentialField
 from contiplan.robot.kinematics import COLLISIONS, MODELS, Robot
 from contiplan.scene.obstacle_motion import motion_from_dict
 from contiplan.scene.obstacles import Obstacle, Scene
-from contiplan.scene.shapes import Shape
+from contiplan.scene.shapes import SHAPES, Shape
 
 
 def builtin_names() -> list[str]:
@@ -354,23 +356,28 @@ def _build_robot(table: RobotTable) -> Robot:
 
 def _build_obstacle(table: ObstacleTable, base: Path | None) -> Obstacle | Shape:
     """A sphere (:class:`Obstacle`) or another shape (SPEC §13) from its table."""
-    given = {k for k, v in table.model_dump().items() if v is not None} - {"shape"}
-    if table.shape not in SHAPE_FIELDS:
-        raise InputError("shape", table.shape, f"must be one of {', '.join(SHAPE_FIELDS)}")
-    required, optional = SHAPE_FIELDS[table.shape]
+    fields = shape_fields()
+    values = {k: v for k, v in table.model_dump().items() if v is not None}
+    given = set(values) - {"shape"}
+    known = obstacle_field_names()
+    for name in sorted(given - set(known)):
+        close = difflib.get_close_matches(name, known, n=1)
+        hint = f"did you mean {close[0]!r}?" if close else f"known: {', '.join(known)}"
+        raise InputError(name, values[name], f"unknown field ({hint})")
+    if table.shape not in fields:
+        raise InputError("shape", table.shape, f"must be one of {', '.join(fields)}")
+    required, optional = fields[table.shape]
     for name in required:
         if name not in given:
             raise MissingField("", name)
     extra = sorted(given - set(required) - set(optional))
     if extra:
-        raise InputError(extra[0], getattr(table, extra[0]),
+        raise InputError(extra[0], values[extra[0]],
                          f"is not a field of a {table.shape} obstacle")  # fmt: skip
     if table.shape == "sphere":
         motion = None if table.motion is None else motion_from_dict(table.motion)
         return Obstacle(tuple(table.center), table.radius, motion)  # type: ignore[arg-type]
-    from contiplan.scene import shape_files
-
-    return shape_files.build(table.shape, table.model_dump(exclude_none=True), base)
+    return SHAPES[table.shape].from_table(values, base)
 
 
 def _base_dir(source: str) -> Path | None:

@@ -59,7 +59,11 @@ class GoalTable(Table):
     angles: list[Num] | None = None
 
 
-class ObstacleTable(Table):
+class ObstacleTable(BaseModel):
+    """The fields of the built-in shapes, typed; other fields are kept for a registered
+    shape class to read, and checked against its fields when the obstacle is built."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
     shape: Str = "sphere"
     center: list[Num] | None = None
     radius: Num | None = None
@@ -148,15 +152,27 @@ PROBLEMS: dict[str, str] = {
 }
 
 
-#: Per obstacle shape: (required fields, optional fields) of its table.
-SHAPE_FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "sphere": (("center", "radius"), ("motion",)),
-    "capsule": (("a", "b", "radius"), ()),
-    "box": (("center", "half_extents"), ("rotation",)),
-    "mesh": (("file",), ("scale", "position", "rotation", "sign", "resolution")),
-    "points": (("file", "radius"), ("resolution",)),
-    "tube": (("centerline", "radius"), ()),
-}
+#: The sphere's table fields: (required, optional). The other shapes' are their classes'
+#: (:data:`contiplan.scene.shapes.SHAPES`).
+SPHERE_FIELDS: tuple[tuple[str, ...], tuple[str, ...]] = (("center", "radius"), ("motion",))
+
+
+def shape_fields() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
+    """Per obstacle shape: (required fields, optional fields) of its table, the sphere's
+    and those of every registered shape class."""
+    from contiplan.scene import shape_files  # noqa: F401  (registers meshes and clouds)
+    from contiplan.scene.shapes import SHAPES
+
+    return {"sphere": SPHERE_FIELDS,
+            **{name: (cls.required, cls.optional) for name, cls in SHAPES.items()}}  # fmt: skip
+
+
+def obstacle_field_names() -> list[str]:
+    """Every field an obstacle table may have, whatever its shape, sorted."""
+    names = {"shape"}
+    for required, optional in shape_fields().values():
+        names |= set(required) | set(optional)
+    return sorted(names)
 
 
 def from_pydantic(exc: ValidationError) -> InputError:

@@ -28,10 +28,13 @@ from typing import Any
 import numba
 import numpy as np
 
+from contiplan.scene.shapes import Box, Capsule, Shape, Tube
+
 _jit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
 _inline: Any = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
-CAPSULE, BOX, GRID, TUBE = 1, 2, 3, 4
+#: The kind codes of the shapes evaluated here (each class holds its own).
+CAPSULE, BOX, GRID, TUBE = Capsule.kind, Box.kind, Shape.kind, Tube.kind
 
 
 @_inline

@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.scene.shapes import Box, Mesh, PointCloud, tube_surface
+from contiplan.scene.meshes import Mesh, tube_surface
+from contiplan.scene.point_clouds import PointCloud
+from contiplan.scene.shapes import Box
 
 
 def vessel_mesh(around: int = 64, along: int = 171, radius: float = 22.0) -> Mesh:

@@ -8,36 +8,36 @@ from __future__ import annotations
 
 import functools
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from contiplan.errors import InputError
-from contiplan.scene.shapes import Box, Capsule, Mesh, PointCloud, Shape, Tube, quaternion_matrix
+from contiplan.scene.meshes import Mesh
+from contiplan.scene.point_clouds import PointCloud
+from contiplan.scene.shapes import quaternion_matrix
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply")
 POINT_SUFFIXES = (".ply", ".xyz", ".txt", ".npy")
 
 
-def build(shape: str, table: dict[str, Any], base: Path | None) -> Shape:
-    """The shape of an ``[[obstacles]]`` table (fields checked by the scenario schema)."""
-    if shape == "capsule":
-        return Capsule(tuple(table["a"]), tuple(table["b"]), table["radius"])
-    if shape == "tube":
-        return Tube(np.asarray(table["centerline"], dtype=float), table["radius"])
-    if shape == "box":
-        return Box(tuple(table["center"]), tuple(table["half_extents"]),
-                   tuple(table.get("rotation", (1.0, 0.0, 0.0, 0.0))))  # fmt: skip
+def mesh_from_table(table: Mapping[str, Any], base: Path | None) -> Mesh:
+    """A mesh table's mesh: its file read once, the table's transform applied."""
     # kept as the absolute path: a saved plan's scenario then finds its files wherever the
     # plan is read
     path = _resolve(table["file"], base).resolve()
-    if shape == "mesh":
-        return _mesh(str(path), _stamp(path), table.get("scale", 1.0),
-                     tuple(table.get("position", (0.0, 0.0, 0.0))),
-                     tuple(table.get("rotation", (1.0, 0.0, 0.0, 0.0))),
-                     table.get("sign", "signed"), table.get("resolution", 2.0),
-                     str(path))  # fmt: skip
+    return _mesh(str(path), _stamp(path), table.get("scale", 1.0),
+                 tuple(table.get("position", (0.0, 0.0, 0.0))),
+                 tuple(table.get("rotation", (1.0, 0.0, 0.0, 0.0))),
+                 table.get("sign", "signed"), table.get("resolution", 2.0),
+                 str(path))  # fmt: skip
+
+
+def cloud_from_table(table: Mapping[str, Any], base: Path | None) -> PointCloud:
+    """A points table's cloud: its file read once."""
+    path = _resolve(table["file"], base).resolve()
     return _points(str(path), _stamp(path), table["radius"], table.get("resolution", 2.0),
                    str(path))  # fmt: skip
 

@@ -39,8 +39,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from contiplan.scene.meshes import Mesh
 from contiplan.scene.obstacles import Obstacle
-from contiplan.scene.shapes import Box, Capsule, Mesh, PointCloud, Tube
+from contiplan.scene.point_clouds import PointCloud
+from contiplan.scene.shapes import Box, Capsule, Tube
 
 #: Metres per millimetre (MuJoCo works in SI units here).
 M = 1e-3

@@ -23,7 +23,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.scene.shapes import Box, Capsule, Mesh, PointCloud, Shape, Tube, tube_surface
+from contiplan.scene.meshes import Mesh, tube_surface
+from contiplan.scene.point_clouds import PointCloud
+from contiplan.scene.shapes import Box, Capsule, Shape, Tube
 
 #: Most points of a point cloud drawn; larger clouds are subsampled (evenly through their
 #: stored order) and their label says so.

@@ -1,0 +1,85 @@
+"""Point clouds as obstacles (SPEC §13): every point a ball of one radius."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from contiplan.errors import InputError
+from contiplan.scene.sdf_grids import DEFAULT_SPACING, SdfGrid, cached_grids, distance_grids
+from contiplan.scene.shapes import Shape, as_points
+from contiplan.validate import positive
+
+
+@dataclass(frozen=True, eq=False)
+class PointCloud(Shape):
+    """Points [mm], shape (n, 3), each a ball of ``radius`` [mm]; ``source`` is its file."""
+
+    shape: ClassVar[str] = "points"
+    required: ClassVar[tuple[str, ...]] = ("file", "radius")
+    optional: ClassVar[tuple[str, ...]] = ("resolution",)
+    points: NDArray[np.float64]
+    radius: float
+    source: str = ""
+    resolution: float = DEFAULT_SPACING
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        p = np.asarray(self.points, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0:
+            raise InputError("points", list(p.shape), "must be an (n, 3) array with n >= 1")
+        bad = np.argwhere(~np.isfinite(p))
+        if len(bad):
+            i, j = bad[0]
+            raise InputError(f"points[{i}][{j}]", float(p[i, j]), "must be finite")
+        object.__setattr__(self, "points", p)
+        object.__setattr__(self, "radius", positive("radius", self.radius))
+        object.__setattr__(self, "resolution", positive("resolution", self.resolution))
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any], base: Path | None) -> PointCloud:
+        """The points of a table: its ``file`` read once (:mod:`contiplan.scene.shape_files`)."""
+        from contiplan.scene.shape_files import cloud_from_table
+
+        return cloud_from_table(table, base)
+
+    def signed_distance(self, points: ArrayLike) -> NDArray[np.float64]:
+        from scipy.spatial import cKDTree
+
+        tree = self._tree()
+        gap, _ = tree.query(as_points(points), workers=-1)
+        assert isinstance(tree, cKDTree)
+        return np.asarray(gap) - self.radius
+
+    def _tree(self) -> Any:
+        from scipy.spatial import cKDTree
+
+        # sliding-midpoint splits: a balanced tree is many times slower on surfaces
+        return self._once("tree", lambda: cKDTree(self.points, balanced_tree=False,
+                                                  compact_nodes=False))  # fmt: skip
+
+    def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return self.points.min(axis=0) - self.radius, self.points.max(axis=0) + self.radius
+
+    def grids(self) -> tuple[SdfGrid, SdfGrid]:
+        """The packed grids, built once (KD-tree distances: exact, so no value error)."""
+        tree = self._tree()
+
+        # inside a ball the grids hold 0, not the depth: max(signed distance, 0) is
+        # 1-Lipschitz too, and a lookup minus its error is then <= 0 there (a collision)
+        def distance(points: NDArray[np.float64], bound: float) -> NDArray[np.float64]:
+            gap = tree.query(points, distance_upper_bound=bound + self.radius)[0]
+            return np.maximum(gap - self.radius, 0.0)
+
+        key = (self.points, self.radius, self.resolution)
+        return self._once("grids", lambda: cached_grids("points", key, lambda: distance_grids(
+            self.bounds(), self.resolution, distance, None, 0.0)))  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"shape": "points", "file": self.source, "radius": self.radius,
+                "resolution": self.resolution}  # fmt: skip
