@@ -12,7 +12,7 @@ import pytest
 
 from contiplan.bench.kernel_timing import paper_kernel
 from contiplan.io.scenario_files import load_scenario
-from contiplan.kernels.model import Kernel
+from contiplan.kernels.kernel import Kernel
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import Problem
 

@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from contiplan import Obstacle, PotentialField, Robot, Scene
-from contiplan.kernels.model import Kernel
+from contiplan.kernels.kernel import Kernel
 from contiplan.robot.backbone import backbone_samples, piece_distances
 from contiplan.robot.kinematics import disk_centers, motion_bound
 from tests.conftest import configurations, robots

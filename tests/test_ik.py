@@ -159,9 +159,11 @@ def test_compiled_tip_and_jacobian_match_numpy_fk(chain, stage):
     for q in [*rng.uniform(robot.lower, robot.upper, (5, dof)), np.zeros(dof)]:
         u = q / units
         np.testing.assert_allclose(
-            _tip(u, units, problem.kernel.lengths, k, chain, scratch), tip(robot, q), atol=1e-9
+            _tip(u, units, problem.kernel.model.body.lengths, k, chain, scratch),
+            tip(robot, q),
+            atol=1e-9,
         )
-        jac = _jacobian(u, units, problem.kernel.lengths, k, chain, scratch)
+        jac = _jacobian(u, units, problem.kernel.model.body.lengths, k, chain, scratch)
         steps = np.eye(dof) * h
         numeric = (tip(robot, q + steps) - tip(robot, q - steps)).T / (2 * h) * units
         np.testing.assert_allclose(jac, numeric, atol=1e-4)

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from contiplan.errors import InputError
 from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
-from contiplan.kernels.model import Kernel
+from contiplan.kernels.kernel import Kernel
 from contiplan.planning import dense_check as audit
 from contiplan.planning.ik import solve_ik
 from contiplan.planning.potential import PotentialField

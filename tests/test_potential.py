@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from contiplan import PotentialField, disk_centers, tip
-from contiplan.kernels.model import Kernel
+from contiplan.kernels.kernel import Kernel
 from contiplan.robot.kinematics import motion_bound
 from tests.conftest import DOUBLE, PAPER_GOAL, PAPER_ROBOT, configurations, robots
 from tests.test_scene import scenes

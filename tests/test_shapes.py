@@ -78,7 +78,7 @@ def test_the_compiled_clearance_is_a_lower_bound_within_the_sampling(q):
     """The kernel samples the body every SHAPE_STEP mm and subtracts half of it: its
     clearance is below the dense numpy one and no more than that step (plus the dense
     sampling's own spacing) below it."""
-    from contiplan.kernels.model import SHAPE_STEP
+    from contiplan.kernels.kernel import SHAPE_STEP
 
     scene = _primitive_scene()
     problem = Problem(PAPER_ROBOT, scene, PotentialField(), np.zeros(4), GOAL)
@@ -126,7 +126,7 @@ def test_mesh_grids_bound_the_exact_signed_distance():
     near = np.abs(exact) < 4.0
     assert np.all(exact[near] - bound[near] <= 2 * grids[0].error + 1e-9)
     # the compiled lookup is the numpy one (float32 values, same interpolation)
-    from contiplan.kernels.model import pack_shapes
+    from contiplan.kernels.kernel import pack_shapes
     from contiplan.kernels.shapes import shape_gap
 
     packed = pack_shapes(Scene(shapes=[mesh]), Robot((250.0,), 5, 0.0, 10.0))
@@ -368,7 +368,7 @@ def test_a_tube_is_a_free_lumen_checked_like_any_shape():
     """SPEC §14's corridor: the distance is exact against a densely sampled centerline, the
     compiled gap equals the numpy one, a motion staying inside is certified, one leaving the
     lumen is refused, and the dense audit agrees."""
-    from contiplan.kernels.model import pack_shapes
+    from contiplan.kernels.kernel import pack_shapes
     from contiplan.kernels.shapes import shape_gap
 
     tube = _lumen()

@@ -13,7 +13,7 @@ from click.testing import CliRunner
 
 from contiplan.cli import main
 from contiplan.io.scenario_files import load_scenario, scenario_to_dict
-from contiplan.kernels.model import SHAPE_STEP
+from contiplan.kernels.kernel import SHAPE_STEP
 from contiplan.planning.problem import Problem
 from contiplan.robot.backbone import backbone_samples
 from contiplan.robot.kinematics import disk_centers

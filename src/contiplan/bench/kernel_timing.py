@@ -15,7 +15,8 @@ import numba
 import numpy as np
 
 from contiplan.io.scenario_files import load_scenario
-from contiplan.kernels.model import Kernel, evaluate
+from contiplan.kernels.kernel import Kernel
+from contiplan.kernels.potential import evaluate
 from contiplan.planning.planners import get_planner
 from contiplan.planning.potential import PotentialField
 from contiplan.planning.problem import Problem
@@ -49,7 +50,7 @@ def median_time(function: Callable[[], object], repeats: int, inner: int = 1) ->
 def _evaluate_many(qs, model, work):
     total = 0.0
     for i in range(qs.shape[0]):
-        u, rho, clear = evaluate(qs[i], model, model[6], work)
+        u, rho, clear = evaluate(qs[i], model, model.target, work)
         total += rho + clear
     return total
 
@@ -72,7 +73,7 @@ def kernel_timings(repeats: int = 15, batch: int = 100_000) -> list[Timing]:
         Timing("evaluate, one configuration, called from Python",
                median_time(lambda: kernel.evaluate(q), repeats, 2000), "s/eval", repeats),
         Timing("evaluate, inside compiled code (planner loops)",
-               median_time(lambda: _evaluate_many(inside, kernel.args, kernel.work), repeats) /
+               median_time(lambda: _evaluate_many(inside, kernel.model, kernel.work), repeats) /
                len(inside), "s/eval", repeats),
         Timing(f"compiled batch of {batch:,}, {numba.get_num_threads()} threads",
                median_time(lambda: kernel.evaluate_batch(qs), repeats) / batch, "s/eval",

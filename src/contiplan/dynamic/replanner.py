@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from contiplan.dynamic.spacetime_check import SpaceTime
 from contiplan.dynamic.timed_path import TimedPath
-from contiplan.kernels.model import Kernel
+from contiplan.kernels.kernel import Kernel
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import Problem
 from contiplan.planning.stage_limit import shaft_limit

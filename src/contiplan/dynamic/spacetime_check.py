@@ -4,7 +4,7 @@ A timed motion goes straight in joint space from ``qa`` at ``t0`` to ``qb`` at `
 (``qa == qb``: the robot holds still). It is safe when at every instant the robot's body
 (SPEC §11) clears each obstacle *where that obstacle is at that instant*. The check is §4's
 conservative advancement in time: between two samples no point of segment i moves farther
-than its motion bound B_i (:func:`contiplan.kernels.model.segment_rates_into`, per unit of the
+than its motion bound B_i (:func:`contiplan.kernels.motion.segment_rates_into`, per unit of the
 motion) divided by the duration, and no moving obstacle farther than its speed bound, so the
 gap between them shrinks at most by ``(B_i / (t1 - t0) + v_max) dt``. Standing obstacles
 shrink it only by the robot's part. Samples are placed so that this never exceeds the
@@ -23,26 +23,23 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.kernels.model import (
-    _jit,
-    frames_into,
-    has_shapes,
-    new_work,
-    pack_shapes,
-    segment_clearances_into,
-    segment_rates_into,
-    shape_clearances_into,
-)
+from contiplan.kernels.clearance import segment_clearances_into
+from contiplan.kernels.forward import frames_into
+from contiplan.kernels.kernel import pack_shapes
+from contiplan.kernels.model import Body, Shapes, Spheres, Work, jit, new_work
+from contiplan.kernels.motion import segment_rates_into
+from contiplan.kernels.shapes import has_shapes, shape_clearances_into
 from contiplan.robot.kinematics import Robot
 from contiplan.scene.obstacles import Scene
 
 
-@_jit
+@jit
 def place_into(times, points, counts, before, after, t, out):
     """Positions [mm] of M tracks at time t [s] into out (M, 3). ``times`` (M, K) [s] and
     ``points`` (M, K, 3) [mm] hold ``counts[m]`` knots of track m; ``before``/``after``
@@ -64,26 +61,39 @@ def place_into(times, points, counts, before, after, t, out):
                 out[m, a] = points[m, j, a] + w * (points[m, j + 1, a] - points[m, j, a])
 
 
-@_jit
-def timed_check(qa, qb, t0, t1, resolution, model, still, moving, track, speed, work,
+@jit
+def _parts(lengths, k, chain, half, whole, kinds, params, grid_meta, grid_start, grid_values, step,
+           self_limit, shape_limit, polylines, s_centers, s_limits, m_centers, m_limits, times,
+           points, counts, before, after):  # fmt: skip
+    """(body, shapes, still, moving, track) of their members, as :meth:`SpaceTime._build`
+    flattens them (numba types arrays from Python in C, tuples in Python, at every call)."""
+    return (Body(lengths, k, chain, half, whole),
+            Shapes(kinds, params, grid_meta, grid_start, grid_values, step, self_limit,
+                   shape_limit, polylines),
+            Spheres(s_centers, s_limits), Spheres(m_centers, m_limits),
+            Tracks(times, points, counts, before, after))  # fmt: skip
+
+
+@jit
+def timed_check(qa, qb, t0, t1, resolution, body, shapes, still, moving, track, speed, work,
                 stop_early):  # fmt: skip
     """(certified free?, lowest sampled clearance [mm], time [s] of the first failing
     sample or t1) of the timed motion qa at t0 -> qb at t1.
 
-    ``model`` = ``(lengths, k, chain, half, body, shapes)`` of the robot and the standing
-    shapes (:func:`contiplan.kernels.model.pack_shapes`); ``still`` = ``(centers
-    (S, 3), limits (S,))`` of the standing obstacles, ``moving`` = ``(centers (M, 3) work
-    space, limits (M,))`` of the moving ones, ``track`` their packed tracks
-    (:func:`place_into`) and ``speed`` [mm/s] a bound on how fast any of them moves. A sample
+    ``body`` and ``shapes`` are the robot and the standing shapes
+    (:class:`~contiplan.kernels.model.Body`, :class:`~contiplan.kernels.model.Shapes`);
+    ``still`` the standing spheres, ``moving`` the moving ones (their centres a work space
+    filled at each sample; :class:`~contiplan.kernels.model.Spheres`), ``track`` their
+    :class:`Tracks` and ``speed`` [mm/s] a bound on how fast any of them moves. A sample
     passes when it clears by more than ``resolution / 2``.
     """
-    lengths, k, chain, half, body, shapes = model
-    s_centers, s_limits = still
-    m_centers, m_limits = moving
+    lengths, k, chain, half = body.lengths, body.k, body.chain, body.half
+    s_centers, s_limits = still.centers, still.limits
+    m_centers, m_limits = moving.centers, moving.limits
     times, points, counts, before, after = track
     n = lengths.shape[0]
     rates = np.empty(n)
-    segment_rates_into(qa, qb, lengths, chain, half, body, rates)
+    segment_rates_into(qa, qb, lengths, chain, half, body.whole, rates)
     duration = t1 - t0
     if duration > 0.0:
         for i in range(n):
@@ -100,11 +110,11 @@ def timed_check(qa, qb, t0, t1, resolution, model, still, moving, track, speed, 
         for j in range(qa.shape[0]):
             q[j] = qa[j] + s * (qb[j] - qa[j])
         place_into(times, points, counts, before, after, tau, m_centers)
-        frames_into(q, lengths, k, chain, half, work)
-        segment_clearances_into(work, k, lengths, s_centers, s_limits, chain, body, cs)
+        frames_into(q, body, work)
+        segment_clearances_into(work, k, lengths, s_centers, s_limits, chain, body.whole, cs)
         if has_shapes(shapes):
-            shape_clearances_into(work, k, chain, body, shapes, cs)
-        segment_clearances_into(work, k, lengths, m_centers, m_limits, chain, body, cm)
+            shape_clearances_into(work, k, chain, body.whole, shapes, cs)
+        segment_clearances_into(work, k, lengths, m_centers, m_limits, chain, body.whole, cm)
         c = min(cs.min(), cm.min())
         if c < lowest:
             lowest = c
@@ -129,23 +139,48 @@ def timed_check(qa, qb, t0, t1, resolution, model, still, moving, track, speed, 
     return free, lowest, t1
 
 
-@_jit
-def first_unsafe(times_q, qs, resolution, model, still, moving, track, speed, work):
+@jit
+def _timed_check_py(qa, qb, t0, t1, resolution, speed, stop_early, disks, segs, joints, *members):
+    body, shapes, still, moving, track = _parts(*members)
+    return timed_check(qa, qb, t0, t1, resolution, body, shapes, still, moving, track, speed,
+                       Work(disks, segs, joints), stop_early)  # fmt: skip
+
+
+@jit
+def _first_unsafe_py(times_q, qs, resolution, speed, disks, segs, joints, *members):
+    body, shapes, still, moving, track = _parts(*members)
+    return first_unsafe(times_q, qs, resolution, body, shapes, still, moving, track, speed,
+                        Work(disks, segs, joints))  # fmt: skip
+
+
+@jit
+def first_unsafe(times_q, qs, resolution, body, shapes, still, moving, track, speed, work):
     """(index s of the first timed motion qs[s]@times_q[s] -> qs[s+1]@times_q[s+1] that is
     not certified free, or -1; the time [s] of its failing sample, or the last time)."""
     for s in range(qs.shape[0] - 1):
         free, _, when = timed_check(qs[s], qs[s + 1], times_q[s], times_q[s + 1], resolution,
-                                    model, still, moving, track, speed, work, True)  # fmt: skip
+                                    body, shapes, still, moving, track, speed, work,
+                                    True)  # fmt: skip
         if not free:
             return s, when
     return -1, times_q[-1]
 
 
-def pack_tracks(
-    tracks: Sequence[tuple[NDArray, NDArray, NDArray, NDArray]],
-) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+class Tracks(NamedTuple):
+    """M obstacles' tracks padded to one length K: ``times`` (M, K) [s] and ``points``
+    (M, K, 3) [mm] of ``counts`` (M,) knots each, and ``before``/``after`` (M, 3) [mm/s] the
+    velocities before the first knot and after the last."""
+
+    times: NDArray[np.float64]
+    points: NDArray[np.float64]
+    counts: NDArray[np.int64]
+    before: NDArray[np.float64]
+    after: NDArray[np.float64]
+
+
+def pack_tracks(tracks: Sequence[tuple[NDArray, NDArray, NDArray, NDArray]]) -> Tracks:
     """Tracks (times (K,), points (K, 3), before (3,), after (3,)) padded into
-    ``(times (M, K), points (M, K, 3), counts (M,), before (M, 3), after (M, 3))``."""
+    :class:`Tracks`."""
     m = len(tracks)
     width = max((len(t[0]) for t in tracks), default=1)
     times = np.full((m, width), np.inf)
@@ -158,7 +193,7 @@ def pack_tracks(
         points[i, : len(t)] = p
         counts[i] = len(t)
         before[i], after[i] = b, a
-    return times, points, counts, before, after
+    return Tracks(times, points, counts, before, after)
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,11 +210,8 @@ class SpaceTime:
     robot: Robot
     resolution: float
     speed: float
-    _model: tuple
-    _still: tuple
-    _moving: tuple
-    _track: tuple
-    _work: tuple
+    _members: tuple
+    _work: Work
 
     @classmethod
     def from_scene(
@@ -229,14 +261,16 @@ class SpaceTime:
             raise InputError("resolution", resolution, "must be a finite number > 0")
         lengths = np.ascontiguousarray(robot.straight_lengths, dtype=np.float64)
         k = robot.disks_per_segment
-        model = (lengths, k, robot.model == "disk-chain", float(robot.disk_half_spacing or 0.0),
-                 robot.collision == "body", pack_shapes(standing, robot, margin))  # fmt: skip
-        still = (np.ascontiguousarray(standing.centers.reshape(-1, 3)),
-                 np.ascontiguousarray(standing.radii + robot.body_radius + margin))  # fmt: skip
-        moving = (np.zeros((len(radii), 3)),
-                  np.ascontiguousarray(radii + robot.body_radius + moving_margin))  # fmt: skip
-        return cls(robot, float(resolution), float(speed), model, still, moving,
-                   pack_tracks(tracks), new_work(lengths, k))  # fmt: skip
+        body = Body(lengths, k, robot.model == "disk-chain", float(robot.disk_half_spacing or 0.0),
+                    robot.collision == "body")  # fmt: skip
+        d = robot.body_radius
+        still = Spheres(np.ascontiguousarray(standing.centers.reshape(-1, 3)),
+                        np.ascontiguousarray(standing.radii + d + margin))  # fmt: skip
+        moving = Spheres(np.zeros((len(radii), 3)),
+                         np.ascontiguousarray(radii + d + moving_margin))  # fmt: skip
+        members = (*body, *pack_shapes(standing, robot, margin), *still, *moving,
+                   *pack_tracks(tracks))  # fmt: skip
+        return cls(robot, float(resolution), float(speed), members, new_work(lengths, k))
 
     def check(
         self, qa: ArrayLike, qb: ArrayLike, t0: float, t1: float, stop_early: bool = True
@@ -247,9 +281,9 @@ class SpaceTime:
             raise InputError("t1", t1, f"must be >= t0 = {t0}")
         a = np.ascontiguousarray(qa, dtype=np.float64)
         b = np.ascontiguousarray(qb, dtype=np.float64)
-        free, lowest, when = timed_check(a, b, float(t0), float(t1), self.resolution,
-                                         self._model, self._still, self._moving, self._track,
-                                         self.speed, self._work, stop_early)  # fmt: skip
+        free, lowest, when = _timed_check_py(a, b, float(t0), float(t1), self.resolution,
+                                             self.speed, stop_early, *self._work,
+                                             *self._members)  # fmt: skip
         return bool(free), float(lowest), float(when)
 
     def first_unsafe(self, times: ArrayLike, qs: ArrayLike) -> tuple[int, float]:
@@ -257,6 +291,6 @@ class SpaceTime:
         (n, 2N), not certified free, or -1; the time [s] where it fails, or the end)."""
         t = np.ascontiguousarray(times, dtype=np.float64)
         q = np.ascontiguousarray(qs, dtype=np.float64)
-        index, when = first_unsafe(t, q, self.resolution, self._model, self._still,
-                                   self._moving, self._track, self.speed, self._work)  # fmt: skip
+        index, when = _first_unsafe_py(t, q, self.resolution, self.speed, *self._work,
+                                       *self._members)  # fmt: skip
         return int(index), float(when)

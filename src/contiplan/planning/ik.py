@@ -4,7 +4,7 @@ Levenberg–Marquardt on the tip position (3 equations, 2N unknowns), compiled w
 
 * the residual is ``e = goal - tip(q)`` [mm] and the Jacobian ``J = d tip / d q`` (3, 2N)
   [mm/rad] is taken by central finite differences of the compiled FK
-  (:func:`contiplan.kernels.model.disk_centers_into`), so it follows whatever model the robot uses;
+  (:func:`contiplan.kernels.forward.disk_centers_into`), so it follows whatever model the robot uses;
 * the step is the damped least-squares one, ``dq = J^T (J J^T + mu I)^-1 e``: with more
   unknowns than equations it is the smallest joint move that cuts the error, and the damping
   ``mu`` [mm^2] keeps it finite at singular configurations (the straight robot, where the
@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.kernels.model import disk_centers_into
+from contiplan.kernels.forward import disk_centers_into
 from contiplan.planning.problem import Problem
 from contiplan.planning.trajectory import joint_units
 
@@ -162,10 +162,10 @@ def solve_ik(
     wrap[: robot.stage] = False  # the stage's s [mm] is no angle
     # The tip depends only on the segment ends; with the fixed-arc model FK of one disk per
     # segment gives it k times faster (the disk-chain arc length depends on k: keep it).
-    chain = problem.kernel.chain
-    k = problem.kernel.k if chain else 1
+    chain = problem.kernel.model.body.chain
+    k = problem.kernel.model.body.k if chain else 1
     scratch = np.empty((robot.n_segments * k, 3))
-    lengths = problem.kernel.lengths
+    lengths = problem.kernel.model.body.lengths
     # no certified motion (SPEC §4) can end closer than this to an obstacle
     margin = problem.margin + 0.5 * problem.resolution
 

@@ -2,7 +2,7 @@
 
 A :class:`Problem` joins a robot, a scene and a potential field with a start configuration
 and a goal position. Planners ask it ``is_free``, ``clearance``, ``potential`` and ``tip`` for
-single configurations (compiled, see :mod:`contiplan.kernels.model`) and ``motion_is_free`` for the
+single configurations (compiled, see :mod:`contiplan.kernels`) and ``motion_is_free`` for the
 straight joint-space motion between two configurations (SPEC §4). A safety margin (SPEC §11)
 grows every obstacle's envelope: "free" then means clear by more than the margin, while the
 clearances reported stay those of SPEC §4 (against ``D + d``). A planner result is a
@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.kernels.model import Kernel
+from contiplan.kernels.kernel import Kernel
 from contiplan.planning.potential import PotentialField
 from contiplan.planning.stage_limit import shaft_limit
 from contiplan.robot.kinematics import Robot
@@ -250,7 +250,7 @@ class Problem:
             out.append((Status.INVALID_GOAL,
                         f"goal is {distance:.3f} mm from {where}, beyond the robot's reach "
                         f"of {reach:.3f} mm"))  # fmt: skip
-        inflated = self.kernel.limits
+        inflated = self.kernel.model.spheres.limits
         gaps = np.linalg.norm(self.scene.centers - self.goal, axis=1) - inflated
         envelope = "D + d + margin" if self.margin > 0 else "D + d"
         for m, gap in enumerate(gaps):

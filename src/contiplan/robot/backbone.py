@@ -20,7 +20,7 @@ axis). The distance to the circle is ``sqrt(v^2 + e^2)``. Along the circle the d
 monotonically from ``s0`` up to the antipode, so on a piece that does not contain ``s0`` (up
 to whole turns) the nearest point is one of the piece's ends. A link is a line segment.
 
-:mod:`contiplan.kernels.model` computes the same in compiled code for the planners; this module is
+:mod:`contiplan.kernels` computes the same in compiled code for the planners; this module is
 the batched numpy form, and :func:`backbone_samples` samples the backbone densely from the
 forward kinematics alone, for checks that share nothing with the closed form.
 """

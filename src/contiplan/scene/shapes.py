@@ -121,7 +121,7 @@ class Shape:
 
     def pack(self) -> tuple[int, NDArray[np.float64], tuple[SdfGrid, ...] | None]:
         """(kind code, parameters (PARAMS,), grids or None) for
-        :mod:`contiplan.kernels.model`: by default the grids of :meth:`grids`."""
+        :mod:`contiplan.kernels`: by default the grids of :meth:`grids`."""
         return self.kind, np.zeros(PARAMS), self.grids()
 
     def to_dict(self) -> dict[str, Any]:

@@ -14,11 +14,16 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from contiplan.kernels.model import evaluate, motion_check, new_work
+from contiplan.kernels.kernel import assemble
+from contiplan.kernels.model import new_work
+from contiplan.kernels.motion import motion_check
+from contiplan.kernels.potential import evaluate
 from contiplan.planning.planners.base import check_options, run_chunked
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
 
 _RUNNING, _REACHED, _LOCAL_MINIMUM, _ITERATIONS = 0, 1, 2, 3
+#: Slots of the search's state array: waypoints so far, iterations, status, step halvings.
+_N, _T, _STATUS, _HALVED = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -60,21 +65,21 @@ def plan(problem: Problem, options: TraverseOptions, rng: np.random.Generator) -
     path[0] = problem.start
     values[0] = problem.evaluate(problem.start)[:2]
     stamps[0] = 0
-    state = np.array([1, 0, _RUNNING, 0], dtype=np.int64)  # n_path, t, status, refinements
-    bounds = (problem.lower, problem.upper)
+    state = np.array([1, 0, _RUNNING, 0], dtype=np.int64)  # the _N ... _HALVED slots
+    lower, upper, members = problem.lower, problem.upper, problem.kernel.members
     # a zero-length chunk loads (or compiles) the loop, so the clock times planning alone
     _traverse_loop(path, values, stamps, state, options.step, options.refinements,
-                   options.max_iterations, problem.tolerance, problem.resolution, bounds,
-                   problem.kernel.args, 0)  # fmt: skip
+                   options.max_iterations, problem.tolerance, problem.resolution, lower, upper,
+                   0, *members)  # fmt: skip
 
     def step(chunk: int) -> bool:
         _traverse_loop(path, values, stamps, state, options.step, options.refinements,
-                       options.max_iterations, problem.tolerance, problem.resolution, bounds,
-                       problem.kernel.args, chunk)  # fmt: skip
-        return state[2] != _RUNNING
+                       options.max_iterations, problem.tolerance, problem.resolution, lower,
+                       upper, chunk, *members)  # fmt: skip
+        return state[_STATUS] != _RUNNING
 
     elapsed = run_chunked(step, options.time_limit)
-    n = int(state[0])
+    n = int(state[_N])
     rho = float(values[n - 1, 1])
     status, reason = {
         _REACHED: (Status.REACHED, ""),
@@ -90,24 +95,25 @@ def plan(problem: Problem, options: TraverseOptions, rng: np.random.Generator) -
             Status.TIME_LIMIT,
             f"time limit of {options.time_limit} s reached; tip {rho:.3f} mm away",
         ),
-    }[int(state[2])]
+    }[int(state[_STATUS])]
     history = {
         "iteration": stamps[:n].astype(float),
         "potential": values[:n, 0].copy(),
         "rho": values[:n, 1].copy(),
     }
-    return finish(problem, name, path[:n].copy(), int(state[1]), elapsed, status, reason, history)
+    return finish(problem, name, path[:n].copy(), int(state[_T]), elapsed, status, reason, history)
 
 
 @numba.njit(cache=True, nogil=True)
-def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol, res, bounds,
-                   model, chunk):  # fmt: skip
-    """Run up to ``chunk`` traversal iterations, resuming from ``state`` (see plan)."""
-    target = model[6]
-    lower, upper = bounds
+def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol, res, lower, upper,
+                   chunk, *members):  # fmt: skip
+    """Run up to ``chunk`` traversal iterations, resuming from ``state`` (see plan); the
+    kernel's model as its members (:func:`contiplan.kernels.kernel.flat_members`)."""
+    model = assemble(*members)
+    target = model.target
     dof = lower.shape[0]
-    work = new_work(model[0], model[1])
-    n, t, halved = state[0], state[1], state[3]
+    work = new_work(model.body.lengths, model.body.k)
+    n, t, halved = state[_N], state[_T], state[_HALVED]
     q = path[n - 1].copy()
     u, rho = values[n - 1, 0], values[n - 1, 1]
     trial = np.empty(dof)
@@ -115,10 +121,10 @@ def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol,
     end = t + chunk
     while t < end:
         if rho <= tol:
-            state[2] = _REACHED
+            state[_STATUS] = _REACHED
             break
         if t >= budget:
-            state[2] = _ITERATIONS
+            state[_STATUS] = _ITERATIONS
             break
         t += 1
         step = step0 * 0.5**halved
@@ -143,6 +149,6 @@ def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol,
         elif halved < refinements:
             halved += 1
         else:
-            state[2] = _LOCAL_MINIMUM
+            state[_STATUS] = _LOCAL_MINIMUM
             break
-    state[0], state[1], state[3] = n, t, halved
+    state[_N], state[_T], state[_HALVED] = n, t, halved

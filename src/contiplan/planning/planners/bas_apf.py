@@ -27,19 +27,48 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from contiplan.errors import InputError
-from contiplan.kernels.model import disk_centers_into, evaluate, motion_check, new_work
+from contiplan.kernels.forward import disk_centers_into
+from contiplan.kernels.kernel import assemble
+from contiplan.kernels.model import new_work
+from contiplan.kernels.motion import motion_check
+from contiplan.kernels.potential import evaluate
 from contiplan.planning.planners.base import check_options, run_chunked
 from contiplan.planning.planners.rrt_connect import RrtConnectOptions, connect, goal_configurations
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
 
 _RUNNING, _REACHED, _LOCAL_MINIMUM, _ITERATIONS = 0, 1, 2, 3
+#: Slots of the search's state array, kept between chunks: waypoints so far, iterations,
+#: status, iterations since progress, escapes made, index of the best waypoint, escape
+#: iterations left.
+_N, _T, _STATUS, _SINCE, _ESCAPES, _BEST, _ESCAPING = range(7)
+
+
+class _Search(NamedTuple):
+    """The search's parameters as the compiled loop reads them (see :class:`BasApfOptions`;
+    ``tol`` [mm] and ``res`` [mm] are the problem's goal tolerance and check resolution,
+    ``budget`` the iteration budget)."""
+
+    step0: float
+    a1: float
+    a2: float
+    tol: float
+    res: float
+    paper: bool
+    t_max: int
+    halvings: int
+    patience: int
+    escape_steps: int
+    max_escapes: int
+    budget: int
+    posture_weight: float
+    terminal_distance: float
 
 
 @dataclass(frozen=True)
@@ -114,35 +143,35 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
     values = np.empty((capacity, 2))  # potential, rho
     path[0] = problem.start
     values[0] = problem.evaluate(problem.start)[:2]  # the posture term is 0 at the start
-    state = np.zeros(7, dtype=np.int64)  # n, t, status, since, escapes, best, escaping
-    state[0] = 1
-    params = np.array([
-        options.step0, options.a1, options.a2, problem.tolerance, problem.resolution,
-        float(paper), options.t_max, options.halvings, options.patience,
-        options.escape_steps, options.max_escapes, budget, options.posture_weight,
+    state = np.zeros(7, dtype=np.int64)  # the _N ... _ESCAPING slots
+    state[_N] = 1
+    params = np.array(_Search(
+        options.step0, options.a1, options.a2, problem.tolerance, problem.resolution, paper,
+        options.t_max, options.halvings, options.patience, options.escape_steps,
+        options.max_escapes, budget, options.posture_weight,
         0.0 if paper else options.terminal_distance,
-    ], dtype=np.float64)  # fmt: skip
-    limits = (problem.lower, problem.upper)
+    ), dtype=np.float64)  # fmt: skip
+    lower, upper = problem.lower, problem.upper
     aim = problem.goal.copy()
-    model = problem.kernel.args
+    members = problem.kernel.members
     # a zero-length chunk loads (or compiles) the loop, so the clock times planning alone
-    _bas_loop(rng, path, stamps, values, state, aim, params, limits, model, 0)
+    _bas_loop(rng, path, stamps, values, state, aim, params, lower, upper, 0, *members)
 
     def step(chunk: int) -> bool:
-        _bas_loop(rng, path, stamps, values, state, aim, params, limits, model, chunk)
-        return state[2] != _RUNNING
+        _bas_loop(rng, path, stamps, values, state, aim, params, lower, upper, chunk, *members)
+        return state[_STATUS] != _RUNNING
 
     started = time.perf_counter()
     run_chunked(step, options.time_limit)
-    n = int(state[0])
-    status, reason = _outcome(int(state[2]), options, budget, float(values[n - 1, 1]))
+    n = int(state[_N])
+    status, reason = _outcome(int(state[_STATUS]), options, budget, float(values[n - 1, 1]))
     history = {
         "iteration": stamps[:n].astype(float),
         "potential": values[:n, 0].copy(),
         "rho": values[:n, 1].copy(),
     }
     waypoints = path[:n].copy()
-    iterations = int(state[1])
+    iterations = int(state[_T])
     extra: dict = {"fallback": False}
     if status is Status.LOCAL_MINIMUM and options.fallback and not paper:
         searched = time.perf_counter()
@@ -213,37 +242,49 @@ def _outcome(code: int, options: BasApfOptions, budget: int, rho: float) -> tupl
 
 
 @numba.njit(cache=True, nogil=True)
-def _bas_loop(rng, path, stamps, values, state, aim, params, bounds, model, chunk):
-    """Run up to ``chunk`` iterations of BAS-APF, resuming from ``state`` (see plan).
+def _search(p):
+    """The :class:`_Search` of its fields packed in an array (as ``plan`` packs them: numba
+    types an array from Python in C, a tuple in Python, at every call)."""
+    return _Search(p[0], p[1], p[2], p[3], p[4], p[5] > 0.5, int(p[6]), int(p[7]), int(p[8]),
+                   int(p[9]), int(p[10]), int(p[11]), p[12], p[13])  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True)
+def _bas_loop(rng, path, stamps, values, state, aim, packed, lower, upper, chunk, *members):
+    """Run up to ``chunk`` iterations of BAS-APF, resuming from ``state`` (see plan); the
+    search's parameters ``packed`` as :func:`_search` reads them, the kernel's model as its
+    members (:func:`contiplan.kernels.kernel.flat_members`).
 
     ``aim`` is the point the attraction pulls the tip to: the goal, or during an escape a
     virtual goal (the tip of a random configuration).
     """
-    lengths, k, chain, target = model[0], model[1], model[2], model[6]
-    lower, upper = bounds
-    step0, a1, a2, tol = params[0], params[1], params[2], params[3]
-    paper = params[5] > 0.5
-    t_max, patience = int(params[6]), int(params[8])
-    escape_steps, max_escapes, budget = int(params[9]), int(params[10]), int(params[11])
+    model = assemble(*members)
+    params = _search(packed)
+    bounds = (lower, upper)
+    lengths, k, chain, target = model.body.lengths, model.body.k, model.body.chain, model.target
+    step0, a1, a2, tol = params.step0, params.a1, params.a2, params.tol
+    paper = params.paper
+    t_max, patience = params.t_max, params.patience
+    escape_steps, max_escapes, budget = params.escape_steps, params.max_escapes, params.budget
     dof = lower.shape[0]
     work = new_work(lengths, k)
-    n, t, since, escapes, best, escaping = state[0], state[1], state[3], state[4], state[5], \
-        state[6]  # fmt: skip
+    n, t, since, escapes = state[_N], state[_T], state[_SINCE], state[_ESCAPES]
+    best, escaping = state[_BEST], state[_ESCAPING]
     q = path[n - 1].copy()
     rho = values[n - 1, 1]  # distance to the goal
     u, gap = _potential_at(q, aim, params, model, path[0], work)  # gap: distance to aim
     end = t + chunk
     while t < end:
         if rho <= tol:
-            state[2] = _REACHED
+            state[_STATUS] = _REACHED
             break
         if t >= budget:
-            state[2] = _ITERATIONS
+            state[_STATUS] = _ITERATIONS
             break
         t += 1
         lam = step0 * (math.exp(-a1 / gap) if paper else 1.0 - math.exp(-gap / a1))
         moved = False
-        if escaping == 0 and gap < params[13]:
+        if escaping == 0 and gap < params.terminal_distance:
             moved, u, gap = _terminal_step(q, u, gap, lam, aim, params, bounds, model, path[0],
                                            work)  # fmt: skip
         if not moved:
@@ -276,7 +317,7 @@ def _bas_loop(rng, path, stamps, values, state, aim, params, bounds, model, chun
         if since < patience:
             continue
         if escapes >= max_escapes:
-            state[2] = _LOCAL_MINIMUM
+            state[_STATUS] = _LOCAL_MINIMUM
             break
         escapes += 1
         if rho > values[best, 1]:
@@ -285,13 +326,13 @@ def _bas_loop(rng, path, stamps, values, state, aim, params, bounds, model, chun
             rho = values[best, 1]
         # escape: descend towards the tip of a random configuration for a while
         virtual = lower + (upper - lower) * rng.random(dof)
-        disks = work[0]
+        disks = work.disks
         disk_centers_into(virtual, lengths, k, chain, disks)
         aim[:] = disks[disks.shape[0] - 1]
         u, gap = _potential_at(q, aim, params, model, path[0], work)
         escaping = escape_steps
-    state[0], state[1], state[3], state[4], state[5], state[6] = n, t, since, escapes, best, \
-        escaping  # fmt: skip
+    state[_N], state[_T], state[_SINCE], state[_ESCAPES] = n, t, since, escapes
+    state[_BEST], state[_ESCAPING] = best, escaping
 
 
 @numba.njit(cache=True, nogil=True)
@@ -306,7 +347,7 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, work)
     lower, upper = bounds
     dof = q.shape[0]
     b = _unit(rng, dof)
-    lengths = model[0]
+    lengths = model.body.lengths
     if dof > 2 * lengths.shape[0]:
         # the stage's s [mm]: a mm of it moves the body as far as a rad of bend moves the tip
         # of a robot of length L by at most L, so it steps L times further
@@ -320,10 +361,10 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, work)
     u_right = raw_right if math.isfinite(raw_right) else u
     if u_left == u_right:
         return False, u, gap
-    res = params[4]
+    res = params.res
     toward_left = u_left < u_right
     step = a2 * lam * (1.0 if toward_left else -1.0)
-    for attempt in range(int(params[7]) + 1):
+    for attempt in range(params.halvings + 1):
         if attempt == 0 and a2 == 1.0:
             # the first move lands exactly on the better antenna: reuse its evaluation
             trial[:] = left if toward_left else right
@@ -350,9 +391,9 @@ def _terminal_step(q, u, gap, lam, aim, params, bounds, model, origin, work):
     """
     lower, upper = bounds
     dof = q.shape[0]
-    disks = work[0]
+    disks = work.disks
     last = disks.shape[0] - 1
-    disk_centers_into(q, model[0], model[1], model[2], disks)
+    disk_centers_into(q, model.body.lengths, model.body.k, model.body.chain, disks)
     tip = disks[last].copy()
     err = aim - tip
     jac = np.empty((3, dof))
@@ -360,7 +401,7 @@ def _terminal_step(q, u, gap, lam, aim, params, bounds, model, origin, work):
     h = 1e-7
     for j in range(dof):
         probe[j] = q[j] + h
-        disk_centers_into(probe, model[0], model[1], model[2], disks)
+        disk_centers_into(probe, model.body.lengths, model.body.k, model.body.chain, disks)
         for a in range(3):
             jac[a, j] = (disks[last, a] - tip[a]) / h
         probe[j] = q[j]
@@ -370,13 +411,13 @@ def _terminal_step(q, u, gap, lam, aim, params, bounds, model, origin, work):
         normal[a, a] += mu
     step = jac.T @ np.linalg.solve(normal, err)
     length = math.sqrt(np.sum(step * step))
-    if length > params[0]:
-        step *= params[0] / length
+    if length > params.step0:
+        step *= params.step0 / length
     trial = np.empty(dof)
     for j in range(dof):
         trial[j] = min(max(q[j] + step[j], lower[j]), upper[j])
     u_new, gap_new = _potential_at(trial, aim, params, model, origin, work)
-    if u_new < u and _motion_free(q, trial, params[4], model, work):
+    if u_new < u and _motion_free(q, trial, params.res, model, work):
         q[:] = trial
         return True, u_new, gap_new
     return False, u, gap
@@ -386,14 +427,14 @@ def _terminal_step(q, u, gap, lam, aim, params, bounds, model, origin, work):
 def _potential_at(q, aim, params, model, origin, work):
     """(U of q pulled to ``aim``, with the posture term; distance of the tip to ``aim``)."""
     u, gap, _ = evaluate(q, model, aim, work)
-    return u + _posture(q, origin, params[12], model[0]), gap
+    return u + _posture(q, origin, params.posture_weight, model.body.lengths), gap
 
 
 @numba.njit(cache=True, nogil=True)
 def _distance_to(q, point, model, work):
     """|tip(q) - point| [mm]."""
-    disks = work[0]
-    disk_centers_into(q, model[0], model[1], model[2], disks)
+    disks = work.disks
+    disk_centers_into(q, model.body.lengths, model.body.k, model.body.chain, disks)
     tip = disks[disks.shape[0] - 1]
     return math.sqrt((tip[0] - point[0]) ** 2 + (tip[1] - point[1]) ** 2
                      + (tip[2] - point[2]) ** 2)  # fmt: skip

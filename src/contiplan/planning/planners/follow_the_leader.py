@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from contiplan.errors import InputError
-from contiplan.kernels.model import disk_centers_into
+from contiplan.kernels.forward import disk_centers_into
 from contiplan.planning.planners.base import check_options
 from contiplan.planning.planners.leader_curve import Curve, leader_curve
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid

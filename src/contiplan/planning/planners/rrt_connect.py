@@ -20,13 +20,18 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.kernels.model import motion_check, new_work
+from contiplan.kernels.kernel import assemble
+from contiplan.kernels.model import new_work
+from contiplan.kernels.motion import motion_check
 from contiplan.planning.ik import IKOptions, solve_ik, twins
 from contiplan.planning.planners.base import check_options, run_chunked
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
 from contiplan.planning.trajectory import joint_units
 
 _RUNNING, _CONNECTED, _FULL, _ITERATIONS = 0, 1, 2, 3
+#: Slots of the search's state array: iterations done, status, the size of each tree (two
+#: slots), the node where the trees met in each (two slots).
+_ITERATIONS_DONE, _STATUS, _SIZE, _MET = 0, 1, 2, 4
 
 
 @dataclass(frozen=True)
@@ -156,19 +161,21 @@ def connect(
     # distances with a stage's s in robot lengths, so that a step moves the body alike
     units = joint_units(problem.robot)
     scale = np.ones(dof) if units is None else units
-    bounds = (problem.lower, problem.upper, scale)
-    model = problem.kernel.args
-    _connect_loop(rng, nodes, parents, state, params, bounds, model, 0)  # load, or compile
+    members = problem.kernel.members
+    # load (or compile) the loop
+    _connect_loop(rng, *nodes, *parents, state, params, problem.lower, problem.upper, scale, 0,
+                  *members)  # fmt: skip
 
     def step(chunk: int) -> bool:
-        _connect_loop(rng, nodes, parents, state, params, bounds, model, chunk)
-        return state[1] != _RUNNING
+        _connect_loop(rng, *nodes, *parents, state, params, problem.lower, problem.upper, scale,
+                      chunk, *members)  # fmt: skip
+        return state[_STATUS] != _RUNNING
 
     run_chunked(step, time_limit)
-    iterations, code = int(state[0]), int(state[1])
+    iterations, code = int(state[_ITERATIONS_DONE]), int(state[_STATUS])
     if code == _CONNECTED:
-        near = _branch(nodes[0], parents[0], int(state[4]))
-        far = _branch(nodes[1], parents[1], int(state[5]))[::-1]
+        near = _branch(nodes[0], parents[0], int(state[_MET]))
+        far = _branch(nodes[1], parents[1], int(state[_MET + 1]))[::-1]
         return Connection(np.concatenate([near, far]), iterations, Status.REACHED, "")
     if code == _RUNNING:
         why = f"time limit of {time_limit:.3g} s reached before the trees met"
@@ -188,39 +195,44 @@ def _branch(nodes: NDArray, parents: NDArray, index: int) -> NDArray[np.float64]
 
 
 @numba.njit(cache=True, nogil=True)
-def _connect_loop(rng, nodes, parents, state, params, bounds, model, chunk):
-    """Up to ``chunk`` rounds of RRT-Connect, resuming from ``state`` = [iterations, status,
-    size of tree 0, size of tree 1, meeting node in tree 0, meeting node in tree 1]."""
-    step, res, budget = params[0], params[1], int(params[2])
-    lower, upper, units = bounds
+def _connect_loop(rng, nodes_a, nodes_b, parents_a, parents_b, state, packed, lower, upper,
+                  units, chunk, *members):  # fmt: skip
+    """Up to ``chunk`` rounds of RRT-Connect, resuming from ``state`` (its slots: the
+    iterations done, the status, the two trees' sizes, the meeting node in each tree); the
+    trees' nodes and parents, the tree search's parameters ``packed`` as ``[step, res,
+    budget]``, the kernel's model as its members (numba types arrays from Python in C,
+    tuples in Python, at every call)."""
+    model = assemble(*members)
+    nodes, parents = (nodes_a, nodes_b), (parents_a, parents_b)
+    step, res, budget = packed[0], packed[1], int(packed[2])
     dof = lower.shape[0]
-    work = new_work(model[0], model[1])
+    work = new_work(model.body.lengths, model.body.k)
     sample = np.empty(dof)
-    end = state[0] + chunk
-    while state[0] < end:
-        if state[0] >= budget:
-            state[1] = _ITERATIONS
+    end = state[_ITERATIONS_DONE] + chunk
+    while state[_ITERATIONS_DONE] < end:
+        if state[_ITERATIONS_DONE] >= budget:
+            state[_STATUS] = _ITERATIONS
             return
-        state[0] += 1
-        grow = state[0] % 2  # alternate: tree 0 (start side) and tree 1 (goals)
+        state[_ITERATIONS_DONE] += 1
+        grow = state[_ITERATIONS_DONE] % 2  # alternate: tree 0 (start side) and tree 1 (goals)
         other = 1 - grow
         for j in range(dof):
             sample[j] = lower[j] + (upper[j] - lower[j]) * rng.random()
-        new = _extend(nodes[grow], parents[grow], state, 2 + grow, sample, step, res, model,
+        new = _extend(nodes[grow], parents[grow], state, _SIZE + grow, sample, step, res, model,
                       work, units)  # fmt: skip
         if new == -2:
-            state[1] = _FULL
+            state[_STATUS] = _FULL
             return
         if new < 0:
             continue
-        met = _reach(nodes[other], parents[other], state, 2 + other, nodes[grow][new], step,
+        met = _reach(nodes[other], parents[other], state, _SIZE + other, nodes[grow][new], step,
                      res, model, work, units)  # fmt: skip
         if met == -2:
-            state[1] = _FULL
+            state[_STATUS] = _FULL
             return
         if met >= 0:
-            state[4 + grow], state[4 + other] = new, met
-            state[1] = _CONNECTED
+            state[_MET + grow], state[_MET + other] = new, met
+            state[_STATUS] = _CONNECTED
             return
 
 
