@@ -112,7 +112,9 @@ def test_bad_scenario_file_exits_2_naming_the_field(tmp_path):
     )
     result = run("fk", str(path), "--angles", "0,0,0,0", "--json")
     assert result.returncode == 2 and result.stdout == ""
-    assert result.stderr == "contiplan: error: robot.segment_lengths[1] = -5.0: must be > 0\n"
+    assert result.stderr == (
+        "contiplan: error: robot.segment_lengths[1] = -5.0: must be a finite number > 0 [mm]\n"
+    )
 
 
 def test_usage_error_exits_2():

@@ -243,7 +243,7 @@ def test_tracking_direction_is_normalised_and_stable():
 
 
 def test_goal_dataclass_checks_its_fields():
-    with pytest.raises(InputError, match=r"^tolerance = -1.0: must be > 0$"):
+    with pytest.raises(InputError, match=r"^tolerance = -1.0: must be a finite number > 0 \[mm\]$"):
         Goal(position=(0.0, 0.0, 1.0), tolerance=-1.0)
     with pytest.raises(InputError, match=r"^position\[2\] = inf: must be finite$"):
         Goal(position=(0.0, 0.0, math.inf))
@@ -474,34 +474,54 @@ BAD = [
     (
         "negative length",
         _set("robot.segment_lengths[1]", -5.0),
-        "robot.segment_lengths[1] = -5.0: must be > 0",
+        "robot.segment_lengths[1] = -5.0: must be a finite number > 0 [mm]",
     ),
     (
         "zero length",
         _set("robot.segment_lengths[0]", 0.0),
-        "robot.segment_lengths[0] = 0.0: must be > 0",
+        "robot.segment_lengths[0] = 0.0: must be a finite number > 0 [mm]",
     ),
     (
         "zero k",
         _set("robot.disks_per_segment", 0),
         "robot.disks_per_segment = 0: must be an integer >= 1",
     ),
-    ("negative body", _set("robot.body_radius", -1.0), "robot.body_radius = -1.0: must be >= 0"),
-    ("negative cable", _set("robot.cable_radius", -2.0), "robot.cable_radius = -2.0: must be >= 0"),
+    (
+        "negative body",
+        _set("robot.body_radius", -1.0),
+        "robot.body_radius = -1.0: must be a finite number >= 0 [mm]",
+    ),
+    (
+        "negative cable",
+        _set("robot.cable_radius", -2.0),
+        "robot.cable_radius = -2.0: must be a finite number >= 0 [mm]",
+    ),
     (
         "zero obstacle",
         _set("obstacles[0].radius", 0.0),
-        "obstacles[0].radius = 0.0: must be a finite number > 0",
+        "obstacles[0].radius = 0.0: must be a finite number > 0 [mm]",
     ),
-    ("zero tolerance", _set("goal.tolerance", 0.0), "goal.tolerance = 0.0: must be > 0"),
-    ("negative tolerance", _set("goal.tolerance", -0.5), "goal.tolerance = -0.5: must be > 0"),
+    (
+        "zero tolerance",
+        _set("goal.tolerance", 0.0),
+        "goal.tolerance = 0.0: must be a finite number > 0 [mm]",
+    ),
+    (
+        "negative tolerance",
+        _set("goal.tolerance", -0.5),
+        "goal.tolerance = -0.5: must be a finite number > 0 [mm]",
+    ),
     ("zero d_0", _set("potential.d_0", 0.0), "potential.d_0 = 0.0: must be a finite number > 0"),
-    ("zero step", _set("tracking.step", 0.0), "tracking.step = 0.0: must be > 0"),
+    (
+        "zero step",
+        _set("tracking.step", 0.0),
+        "tracking.step = 0.0: must be a finite number > 0 [mm]",
+    ),
     ("zero steps", _set("tracking.steps", 0), "tracking.steps = 0: must be an integer >= 1"),
     (
         "negative step time",
         _set("tracking.step_time", -1.0),
-        "tracking.step_time = -1.0: must be > 0",
+        "tracking.step_time = -1.0: must be a finite number > 0 [s]",
     ),
     (
         "zero direction",

@@ -13,6 +13,7 @@ from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
 from contiplan.planning.ik import IKOptions, IKResult, solve_ik
 from contiplan.planning.problem import Problem
+from contiplan.validate import number
 
 
 @click.command(name="ik")
@@ -32,8 +33,7 @@ def ik(scenario: Scenario, seed: int | None, tolerance: float | None, as_json: b
     Levenberg-Marquardt with joint limits and random restarts; the solution clears every
     obstacle. Exit status 0 when one is found, 1 when not, 2 for bad input.
     """
-    if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0):
-        raise InputError("--tolerance", tolerance, "must be a finite number > 0 [mm]")
+    number("--tolerance", tolerance, "mm", 0.0, allow_none=True)
     if seed is None:
         seed = scenario.planner.get("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:

@@ -20,7 +20,6 @@ each obstacle's latest observation), which is what an online replanner certifies
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -37,6 +36,7 @@ from contiplan.kernels.motion import segment_rates_into
 from contiplan.kernels.shapes import has_shapes, shape_clearances_into
 from contiplan.robot.kinematics import Robot
 from contiplan.scene.obstacles import Scene
+from contiplan.validate import positive
 
 
 @jit
@@ -257,8 +257,7 @@ class SpaceTime:
 
     @classmethod
     def _build(cls, robot, standing, radii, tracks, speed, margin, moving_margin, resolution):
-        if not (math.isfinite(resolution) and resolution > 0):
-            raise InputError("resolution", resolution, "must be a finite number > 0")
+        positive("resolution", resolution, "mm")
         lengths = np.ascontiguousarray(robot.straight_lengths, dtype=np.float64)
         k = robot.disks_per_segment
         body = Body(lengths, k, robot.model == "disk-chain", float(robot.disk_half_spacing or 0.0),

@@ -40,7 +40,7 @@ from contiplan.errors import (
 from contiplan.planning.potential import PotentialField
 from contiplan.robot.kinematics import Robot, tip
 from contiplan.scene.obstacles import Scene
-from contiplan.validate import vector
+from contiplan.validate import positive, vector
 
 #: File suffixes a scenario can have, and so the formats :func:`save_scenario` writes.
 SUFFIXES: tuple[str, ...] = (".toml", ".json")
@@ -71,7 +71,7 @@ class Goal:
         if len(position) != 3:
             raise InputError("position", list(position), "needs 3 values [mm]")
         object.__setattr__(self, "position", position)
-        object.__setattr__(self, "tolerance", _positive("tolerance", self.tolerance))
+        object.__setattr__(self, "tolerance", positive("tolerance", self.tolerance, "mm"))
         if self.angles is not None:
             object.__setattr__(self, "angles", vector("angles", self.angles))
 
@@ -107,12 +107,12 @@ class Tracking:
         if abs(norm - 1.0) > 1e-12:
             direction = tuple(v / norm for v in direction)
         object.__setattr__(self, "direction", direction)
-        object.__setattr__(self, "step", _positive("step", self.step))
+        object.__setattr__(self, "step", positive("step", self.step, "mm"))
         steps = self.steps
         if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
             raise InputError("steps", steps, "must be an integer >= 1")
         object.__setattr__(self, "steps", int(steps))
-        object.__setattr__(self, "step_time", _positive("step_time", self.step_time))
+        object.__setattr__(self, "step_time", positive("step_time", self.step_time, "s"))
 
 
 @dataclass(frozen=True)
@@ -214,18 +214,6 @@ class Scenario:
             if not lo <= v <= hi:
                 raise InputError(f"{name}[{j}]", float(v), f"outside the limits [{lo}, {hi}]")
         return tuple(float(v) for v in q)
-
-
-def _positive(name: str, value: object) -> float:
-    """``value`` as a finite float > 0, or InputError naming ``name``."""
-    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
-        raise InputError(name, value, "must be a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise InputError(name, v, "must be finite")
-    if v <= 0:
-        raise InputError(name, v, "must be > 0")
-    return v
 
 
 def _fmt_point(p: np.ndarray) -> str:

@@ -4,7 +4,8 @@ Levenberg–Marquardt on the tip position (3 equations, 2N unknowns), compiled w
 
 * the residual is ``e = goal - tip(q)`` [mm] and the Jacobian ``J = d tip / d q`` (3, 2N)
   [mm/rad] is taken by central finite differences of the compiled FK
-  (:func:`contiplan.kernels.forward.disk_centers_into`), so it follows whatever model the robot uses;
+  (:func:`contiplan.kernels.forward.disk_centers_into`), so it follows whatever model the robot
+  uses;
 * the step is the damped least-squares one, ``dq = J^T (J J^T + mu I)^-1 e``: with more
   unknowns than equations it is the smallest joint move that cuts the error, and the damping
   ``mu`` [mm^2] keeps it finite at singular configurations (the straight robot, where the
@@ -40,6 +41,7 @@ from contiplan.errors import InputError
 from contiplan.kernels.forward import disk_centers_into
 from contiplan.planning.problem import Problem
 from contiplan.planning.trajectory import joint_units
+from contiplan.validate import number, positive
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
@@ -83,15 +85,13 @@ class IKOptions:
     time_limit: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.tolerance is not None and not _positive(self.tolerance):
-            raise InputError("ik.tolerance", self.tolerance, "must be a finite number > 0 [mm]")
+        number("ik.tolerance", self.tolerance, "mm", 0.0, allow_none=True)
         for name in ("max_iterations", "restarts", "solutions"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InputError(f"ik.{name}", value, "must be a whole number >= 1")
         for name in ("damping", "max_step", "time_limit"):
-            if not _positive(getattr(self, name)):
-                raise InputError(f"ik.{name}", getattr(self, name), "must be a finite number > 0")
+            positive(f"ik.{name}", getattr(self, name))
         value = self.clearance_goal
         if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
             raise InputError("ik.clearance_goal", value, "must be a number >= 0 [mm]")
@@ -295,15 +295,6 @@ def _result(
 
 def _distinct(a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
     return float(np.linalg.norm(a - b)) > DISTINCT
-
-
-def _positive(value: object) -> bool:
-    return (
-        isinstance(value, int | float)
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-        and value > 0
-    )
 
 
 @_jit

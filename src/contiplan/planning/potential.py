@@ -8,7 +8,6 @@ obstacle, and is summed over them.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -19,6 +18,7 @@ from contiplan.errors import InputError
 from contiplan.robot.backbone import piece_distances
 from contiplan.robot.kinematics import Robot, disk_centers
 from contiplan.scene.obstacles import Scene
+from contiplan.validate import positive
 
 Attraction = Literal["continuous", "paper"]
 
@@ -47,9 +47,7 @@ class PotentialField:
 
     def __post_init__(self) -> None:
         for name in ("k_a", "k_r", "d_att", "d_0"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise InputError(name, value, "must be a finite number > 0")
+            positive(name, getattr(self, name))
         if self.attraction not in ("continuous", "paper"):
             raise InputError("attraction", self.attraction, "must be 'continuous' or 'paper'")
 

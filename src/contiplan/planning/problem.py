@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -26,6 +25,7 @@ from contiplan.planning.potential import PotentialField
 from contiplan.planning.stage_limit import shaft_limit
 from contiplan.robot.kinematics import Robot
 from contiplan.scene.obstacles import Scene
+from contiplan.validate import non_negative, positive
 
 if TYPE_CHECKING:
     from contiplan.io.scenario import Scenario
@@ -86,11 +86,8 @@ class Problem:
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             raise InputError("goal.position", goal.tolist(), "must be 3 finite numbers [mm]")
         for name in ("tolerance", "resolution"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise InputError(name, value, "must be a finite number > 0")
-        if not (math.isfinite(self.margin) and self.margin >= 0):
-            raise InputError("safety.margin", self.margin, "must be a finite number >= 0 [mm]")
+            positive(name, getattr(self, name))
+        non_negative("safety.margin", self.margin, "mm")
         if self.goal_configuration is not None:
             hint = self.robot.check_configuration(self.goal_configuration, "goal.angles")
             object.__setattr__(self, "goal_configuration", hint.reshape(-1).copy())

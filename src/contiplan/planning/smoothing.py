@@ -12,14 +12,12 @@ back as a verified trajectory. ``track`` follows the scenario's straight line wi
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contiplan.errors import InputError
 from contiplan.planning.problem import PlanResult, Problem
 from contiplan.planning.trajectory import (
     Trajectory,
@@ -31,6 +29,7 @@ from contiplan.planning.trajectory import (
     still,
 )
 from contiplan.robot.kinematics import motion_rates, tip
+from contiplan.validate import positive
 
 #: Rounds of refitting with more waypoints before falling back to rest-to-rest blends.
 MAX_REFITS = 6
@@ -96,8 +95,7 @@ def smooth_verified(
 ) -> tuple[Trajectory, bool]:
     """:func:`smooth`, and whether the trajectory was verified by :func:`first_collision`
     (True unless the path's own edges were not certified)."""
-    if not (math.isfinite(max_speed) and max_speed > 0):
-        raise InputError("max_speed", max_speed, "must be a finite number > 0 [rad/s]")
+    positive("max_speed", max_speed, "rad/s")
     original = dedupe(np.atleast_2d(np.asarray(path, dtype=float)))
     if len(original) == 1:
         motionless = still(original[0])

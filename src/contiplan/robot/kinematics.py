@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
+from contiplan.validate import non_negative, positive
 
 Model = Literal["fixed-arc", "disk-chain"]
 MODELS: tuple[str, ...] = ("fixed-arc", "disk-chain")
@@ -91,14 +92,14 @@ class Robot:
         if not lengths:
             raise InputError("segment_lengths", list(lengths), "needs at least one segment")
         for i, length in enumerate(lengths):
-            _check_positive(f"segment_lengths[{i}]", length)
+            positive(f"segment_lengths[{i}]", length, "mm")
         object.__setattr__(self, "segment_lengths", lengths)
         k = self.disks_per_segment
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
             raise InputError("disks_per_segment", k, "must be an integer >= 1")
         object.__setattr__(self, "disks_per_segment", int(k))
-        _check_positive("body_radius", self.body_radius, allow_zero=True)
-        _check_positive("cable_radius", self.cable_radius, allow_zero=True)
+        non_negative("body_radius", self.body_radius, "mm")
+        non_negative("cable_radius", self.cable_radius, "mm")
         if self.model not in MODELS:
             raise InputError("model", self.model, f"must be one of {', '.join(MODELS)}")
         if not isinstance(self.self_collision, bool | np.bool_):
@@ -108,7 +109,7 @@ class Robot:
         if self.model == "disk-chain":
             if self.disk_half_spacing is None:
                 raise InputError("disk_half_spacing", None, "required by the disk-chain model")
-            _check_positive("disk_half_spacing", self.disk_half_spacing)
+            positive("disk_half_spacing", self.disk_half_spacing, "mm")
         n = len(lengths)
         lo = _limits("angle_min", self.angle_min, n, (-math.pi / 2, -math.pi))
         hi = _limits("angle_max", self.angle_max, n, (math.pi / 2, math.pi))
@@ -410,17 +411,6 @@ def _stage_range(values: object) -> tuple[float, float]:
     if not items[0] < items[1]:
         raise InputError("insertion", list(items), "needs min < max [mm]")
     return items[0], items[1]
-
-
-def _check_positive(name: str, value: object, allow_zero: bool = False) -> None:
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(name, value, "must be a number") from None
-    if not math.isfinite(v):
-        raise InputError(name, value, "must be finite")
-    if v < 0 or (v == 0 and not allow_zero):
-        raise InputError(name, value, "must be >= 0" if allow_zero else "must be > 0")
 
 
 def _limits(name: str, values: object, n: int, default: tuple[float, float]) -> tuple[float, ...]:

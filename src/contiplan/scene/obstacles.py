@@ -21,6 +21,7 @@ from contiplan.robot.backbone import piece_distances
 from contiplan.robot.kinematics import Robot, disk_centers, motion_bound
 from contiplan.scene.obstacle_motion import Motion, Waypoints
 from contiplan.scene.shapes import Shape
+from contiplan.validate import positive
 
 
 @dataclass(frozen=True)
@@ -42,12 +43,7 @@ class Obstacle:
         for i, v in enumerate(c):
             if not math.isfinite(v):
                 raise InputError(f"center[{i}]", v, "must be finite")
-        try:
-            r = float(self.radius)
-        except (TypeError, ValueError):
-            raise InputError("radius", self.radius, "must be a number") from None
-        if not math.isfinite(r) or r <= 0:
-            raise InputError("radius", self.radius, "must be a finite number > 0")
+        r = positive("radius", self.radius, "mm")
         object.__setattr__(self, "center", c)
         object.__setattr__(self, "radius", r)
         if self.motion is not None and not isinstance(self.motion, Motion):
@@ -163,8 +159,7 @@ class Scene:
         self, robot: Robot, q_from: ArrayLike, q_to: ArrayLike, resolution: float
     ) -> NDArray[np.float64]:
         """Clearance [mm] at the samples of the motion, shape (n,), endpoints included."""
-        if not (resolution > 0 and math.isfinite(resolution)):
-            raise InputError("resolution", resolution, "must be a finite number > 0")
+        positive("resolution", resolution, "mm")
         a = robot.check_configuration(q_from)
         b = robot.check_configuration(q_to)
         steps = max(1, math.ceil(motion_bound(robot, a, b) / resolution))

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from contiplan.control.stream.channel import LineChannel, LinkClosed
 from contiplan.control.stream.protocol import PROTOCOL_VERSION, integer
 from contiplan.errors import InputError
+from contiplan.validate import non_negative, number
 
 
 @dataclass(frozen=True)
@@ -38,12 +39,8 @@ class ActuatorModel:
     max_speed_mm_s: float | None = None
 
     def __post_init__(self) -> None:
-        tau = self.time_constant_s
-        if isinstance(tau, bool) or not (math.isfinite(tau) and tau >= 0):
-            raise InputError("time_constant_s", tau, "must be a finite number >= 0 [s]")
-        v = self.max_speed_mm_s
-        if v is not None and not (math.isfinite(v) and v > 0):
-            raise InputError("max_speed_mm_s", v, "must be a finite number > 0 [mm/s]")
+        non_negative("time_constant_s", self.time_constant_s, "s")
+        number("max_speed_mm_s", self.max_speed_mm_s, "mm/s", 0.0, allow_none=True)
 
     def advance(self, x: NDArray, u: NDArray, dt: float) -> NDArray[np.float64]:
         """Drive positions [mm] (cable lengths, and the stage's s when there is one) after

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import enum
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -13,7 +12,7 @@ from contiplan.control.stream.channel import LineChannel, LinkClosed
 from contiplan.control.stream.protocol import (
     integer,
 )
-from contiplan.errors import InputError
+from contiplan.validate import positive
 
 
 class StreamStatus(enum.Enum):
@@ -106,8 +105,7 @@ class Streamer:
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
-        if not (math.isfinite(timeout) and timeout > 0):
-            raise InputError("timeout", timeout, "must be a finite number > 0 [s]")
+        positive("timeout", timeout, "s")
         self.channel = channel
         self.timeout = timeout
         self.realtime = realtime

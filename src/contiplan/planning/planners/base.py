@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -11,6 +10,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+import contiplan.validate as validate
 from contiplan.errors import InputError
 from contiplan.planning.problem import PlanResult, Problem
 
@@ -98,9 +98,7 @@ def check_options(
 ) -> None:
     """Validate an options dataclass; raises InputError naming ``planner.<field>``."""
     for name in positive:
-        value = getattr(options, name)
-        if not (_is_number(value) and math.isfinite(value) and value > 0):
-            raise InputError(f"planner.{name}", value, "must be a finite number > 0")
+        validate.positive(f"planner.{name}", getattr(options, name))
     for name in counts:
         value = getattr(options, name)
         if not (_is_int(value) and value >= 1):
@@ -110,18 +108,12 @@ def check_options(
         if not (_is_int(value) and value >= 0):
             raise InputError(f"planner.{name}", value, "must be a whole number >= 0")
     for name in non_negative_numbers:
-        value = getattr(options, name)
-        if not (_is_number(value) and math.isfinite(value) and value >= 0):
-            raise InputError(f"planner.{name}", value, "must be a finite number >= 0")
+        validate.non_negative(f"planner.{name}", getattr(options, name))
     for name, allowed in (choices or {}).items():
         value = getattr(options, name)
         allowed = tuple(allowed)
         if value not in allowed:
             raise InputError(f"planner.{name}", value, f"must be one of {', '.join(allowed)}")
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _is_int(value: object) -> bool:

@@ -59,6 +59,7 @@ from contiplan.planning.ik import IKOptions, solve_ik, twins
 from contiplan.planning.planners.base import check_options
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
 from contiplan.planning.trajectory import joint_units
+from contiplan.validate import number
 
 #: The message of the InputError raised when the optional package is missing.
 MISSING = "needs the optional 'ompl' package: pip install 'contiplan[baselines]'"
@@ -117,13 +118,7 @@ class OmplOptions:
             if not isinstance(getattr(self, flag), bool):
                 raise InputError(f"planner.{flag}", getattr(self, flag), "must be true or false")
         tolerance = self.ik_tolerance
-        if tolerance is not None and not (
-            isinstance(tolerance, int | float)
-            and not isinstance(tolerance, bool)
-            and math.isfinite(tolerance)
-            and tolerance > 0
-        ):
-            raise InputError("planner.ik_tolerance", tolerance, "must be a finite number > 0 [mm]")
+        number("planner.ik_tolerance", tolerance, "mm", 0.0, allow_none=True)
 
     def configure(self, planner: Any) -> None:
         """Set the planner's own parameters on an ``ompl.geometric`` planner."""
