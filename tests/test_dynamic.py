@@ -87,7 +87,7 @@ def test_stale_observations_end_in_a_safe_stop(tmp_path):
              for t in np.arange(0.0, 1.0, 0.01)]  # fmt: skip
     recording = tmp_path / "seen.jsonl"
     recording.write_text("\n".join(lines) + "\n")
-    from contiplan.dynamic.observation import open_feed
+    from contiplan.dynamic.feeds import open_feed
 
     with open_feed(str(recording), 1) as feed:
         result = run_dynamic(scenario, feed=feed, stale_after=0.25)

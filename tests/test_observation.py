@@ -19,8 +19,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from contiplan.dynamic.observation import (
-    _LONG,
+from contiplan.dynamic.feeds import _LONG, LineFeed, UdpFeed, _Framer, open_feed
+from contiplan.dynamic.observations import (
     KINDS,
     MALFORMED,
     MAX_MESSAGE,
@@ -30,14 +30,10 @@ from contiplan.dynamic.observation import (
     UNKNOWN_ID,
     DropCounts,
     Dropped,
-    LineFeed,
     Observation,
-    Tracker,
-    UdpFeed,
-    _Framer,
-    open_feed,
     parse_observation,
 )
+from contiplan.dynamic.tracker import Tracker
 from contiplan.errors import InputError
 
 M = 3  # obstacles in the scenario of these tests

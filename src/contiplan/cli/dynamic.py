@@ -118,7 +118,7 @@ def _single(scenario, options, seed, duration, observations, stale_after):
 
     feed = None
     if observations is not None:
-        from contiplan.dynamic.observation import open_feed
+        from contiplan.dynamic.feeds import open_feed
 
         feed = open_feed(observations, max(1, len(scenario.scene.obstacles)))
     try:

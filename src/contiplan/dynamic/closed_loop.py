@@ -3,7 +3,7 @@
 :func:`run_dynamic` runs a kinematic robot (it follows the committed motion exactly, within
 the joint-speed limit) against a scenario's moving obstacles. Each control tick it observes
 them — from the scenario's own motions (the truth, sampled at the tick) or from a feed
-(:mod:`contiplan.dynamic.observation`: a recording replayed on the run's clock, or UDP, live, paced
+(:mod:`contiplan.dynamic.feeds`: a recording replayed on the run's clock, or UDP, live, paced
 by the wall clock) —, asks :class:`~contiplan.dynamic.replanner.Replanner` for the motion and runs
 it for one tick. The wall time of each observe-plan-command cycle is measured.
 
@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.dynamic.observation import Observation, Tracker
+from contiplan.dynamic.observations import Observation
 from contiplan.dynamic.replanner import Action, Replanner, ReplannerOptions
+from contiplan.dynamic.tracker import Tracker
 from contiplan.io.scenario import Scenario
 from contiplan.planning.dense_check import timed_clearance
 from contiplan.robot.kinematics import tip
@@ -145,7 +146,7 @@ def run_dynamic(
         seed: seed of the replanner's random generator.
         duration: simulated time [s] after which the run stops if not at the goal.
         feed: None (observe the scenario's motions), or a feed of
-            :mod:`contiplan.dynamic.observation` (``poll()``, ``live``).
+            :mod:`contiplan.dynamic.feeds` (``poll()``, ``live``).
         stale_after: age [s] of an observation beyond which the run stops safely.
         wait: wall time [s] a live feed may take to observe every moving obstacle.
         on_tick: called with the simulated time after each tick (progress).

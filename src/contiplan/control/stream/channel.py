@@ -1,4 +1,6 @@
-"""Lines over a port: framing, timed reads, a closed link (:class:`LineChannel`)."""
+"""Lines over a port: framing, timed reads, a closed link (:class:`LineChannel`); a port's file
+descriptor (:func:`fileno`) and why it failed (:func:`error_text`), which the observation feeds
+(:mod:`contiplan.dynamic.feeds`) share."""
 
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ class LineChannel:
     def __init__(self, port: Any) -> None:
         self.port = port
         self._buffer = bytearray()
-        self._fd = _fileno(port)
+        self._fd = fileno(port)
         # pyserial writes go straight to the device, and its flush() waits until the output
         # is transmitted (tcdrain), which blocks past any timeout when the far end stalls
         self._flush = None if hasattr(port, "in_waiting") else getattr(port, "flush", None)
@@ -44,7 +46,7 @@ class LineChannel:
             if self._flush is not None:
                 self._flush()
         except (OSError, ValueError) as exc:
-            raise LinkClosed(f"write failed: {_why(exc)}") from None
+            raise LinkClosed(f"write failed: {error_text(exc)}") from None
 
     def receive(self, timeout: float | None) -> str | None:
         """The next line, stripped, or None when none is complete within ``timeout`` [s]
@@ -90,7 +92,7 @@ class LineChannel:
         try:
             data = self.port.read(getattr(self.port, "in_waiting", 0) or 1)
         except (OSError, ValueError) as exc:
-            raise LinkClosed(f"read failed: {_why(exc)}") from None
+            raise LinkClosed(f"read failed: {error_text(exc)}") from None
         if data:
             return bytes(data)
         if hasattr(self.port, "in_waiting"):
@@ -107,20 +109,24 @@ class LineChannel:
         except BlockingIOError:
             return b""
         except (OSError, ValueError) as exc:
-            raise LinkClosed(f"read failed: {_why(exc)}") from None
+            raise LinkClosed(f"read failed: {error_text(exc)}") from None
         if not data:
             raise LinkClosed("end of stream")
         return data
 
 
-def _fileno(port: Any) -> int | None:
+def fileno(port: Any) -> int | None:
+    """The file descriptor of a port or stream, or None when it has none (a pyserial URL
+    handler, :class:`io.BytesIO`, a closed file)."""
     try:
         return int(port.fileno())
     except (AttributeError, OSError, ValueError, TypeError):
         return None
 
 
-def _why(exc: BaseException) -> str:
+def error_text(exc: BaseException) -> str:
+    """Why an operation on a port failed, in words: the system's message for the error's
+    ``errno`` (``"Connection refused"``), else the exception's own text."""
     errno = getattr(exc, "errno", None)
     if isinstance(errno, int) and errno > 0:
         return os.strerror(errno)
