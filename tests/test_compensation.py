@@ -19,8 +19,9 @@ from contiplan.pipeline import plan_scenario
 mujoco = pytest.importorskip("mujoco")
 
 from contiplan.sim import physics_options, simulate_trajectory  # noqa: E402
-from contiplan.sim.model import build_model, free_basis, tendon_jacobian  # noqa: E402
+from contiplan.sim.model import build_model  # noqa: E402
 from contiplan.sim.run import CableCommands, simulate  # noqa: E402
+from contiplan.sim.stability import free_basis, tendon_jacobian  # noqa: E402
 from contiplan.sim.statics import holding_tensions  # noqa: E402
 
 BEND = np.array([0.4, 0.3, 0.6, -0.2])

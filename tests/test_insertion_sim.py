@@ -26,7 +26,9 @@ mujoco = pytest.importorskip("mujoco")
 
 from contiplan.io.records import read_plan  # noqa: E402
 from contiplan.sim import simulate_trajectory  # noqa: E402
-from contiplan.sim.model import build_model, sliding_mass, step_growth  # noqa: E402
+from contiplan.sim.mjcf import sliding_mass  # noqa: E402
+from contiplan.sim.model import build_model  # noqa: E402
+from contiplan.sim.stability import step_growth  # noqa: E402
 from tests.checks import insertion_demo  # noqa: E402
 
 PHYSICS = """\

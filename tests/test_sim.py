@@ -27,14 +27,16 @@ from contiplan.planning.trajectory import rebuild
 from contiplan.robot.cables import straight_cable_lengths
 from contiplan.robot.kinematics import disk_frames, tip
 from contiplan.sim import geometry
-from contiplan.sim.model import MISSING_MUJOCO, spec_cable_lengths
+from contiplan.sim.model import spec_cable_lengths
+from contiplan.sim.mujoco_import import MISSING_MUJOCO
 from contiplan.sim.options import PhysicsOptions
 
 mujoco = pytest.importorskip("mujoco")
 
 from contiplan.sim import simulate_trajectory  # noqa: E402
-from contiplan.sim.model import build_model, step_growth  # noqa: E402
+from contiplan.sim.model import build_model  # noqa: E402
 from contiplan.sim.run import CableCommands, plan_commands, simulate  # noqa: E402
+from contiplan.sim.stability import step_growth  # noqa: E402
 
 
 def scenario_of(robot: Robot, obstacles=(), physics=None, start=None):

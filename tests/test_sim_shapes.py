@@ -24,7 +24,8 @@ from contiplan.sim.obstacles import SHELL_MM, ApproximationWarning, covering_sph
 
 mujoco = pytest.importorskip("mujoco")
 
-from contiplan.sim.model import build_model, obstacles  # noqa: E402
+from contiplan.sim.mjcf import obstacles  # noqa: E402
+from contiplan.sim.model import build_model  # noqa: E402
 from contiplan.sim.options import PhysicsOptions  # noqa: E402
 from contiplan.sim.run import CableCommands, simulate  # noqa: E402
 

@@ -139,7 +139,7 @@ def export(
     if physics and not compensate:
         raise InputError("--physics", physics[0], "only applies with --compensate")
     if compensate:
-        from contiplan.sim.model import require_mujoco
+        from contiplan.sim.mujoco_import import require_mujoco
 
         require_mujoco()  # the install hint before any work
     if out is not None:

@@ -68,7 +68,7 @@ def plan(
     if margin is not None:
         non_negative("--margin", margin, "mm")
     if verify_execution:
-        from contiplan.sim.model import require_mujoco
+        from contiplan.sim.mujoco_import import require_mujoco
 
         require_mujoco()  # the install hint before any work
     overrides = planner_overrides(options, time_limit)

@@ -77,7 +77,7 @@ def simulate(
     it became unstable, 2 for bad input or when the optional mujoco is not installed.
     """
     from contiplan.io.records import read_plan
-    from contiplan.sim.model import require_mujoco
+    from contiplan.sim.mujoco_import import require_mujoco
 
     require_mujoco()  # the one-line install hint before any work
     if rate is not None:

@@ -8,12 +8,15 @@ the scenario's obstacles:
 
 * :mod:`contiplan.sim.geometry` — the chain's links, joints and joint angles (numpy);
 * :mod:`contiplan.sim.options` — the physics parameters (the ``[physics]`` table);
-* :mod:`contiplan.sim.model` — the MJCF model and its mapping to contiplan's quantities;
+* :mod:`contiplan.sim.mjcf` — the MJCF document of the robot and its obstacles;
+* :mod:`contiplan.sim.model` — the compiled model and its mapping to contiplan's quantities;
+* :mod:`contiplan.sim.stability` — the physics step's stability, the cables' Jacobian;
+* :mod:`contiplan.sim.mujoco_import` — the optional ``mujoco`` package, or its install hint;
 * :mod:`contiplan.sim.run` — commands, the simulation loop, the results;
 * :mod:`contiplan.sim.figures`, :mod:`contiplan.sim.report` — figures and saved folders.
 
 Importing this package does not import ``mujoco`` (nor matplotlib): building a model does,
-and raises :class:`~contiplan.sim.model.MujocoMissing` with the install hint when it is
+and raises :class:`~contiplan.sim.mujoco_import.MujocoMissing` with the install hint when it is
 not installed.
 """
 
@@ -29,7 +32,8 @@ import numpy as np
 from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
 from contiplan.planning.trajectory import Trajectory
-from contiplan.sim.model import MISSING_MUJOCO, MujocoMissing, RobotModel, build_model
+from contiplan.sim.model import RobotModel, build_model
+from contiplan.sim.mujoco_import import MISSING_MUJOCO, MujocoMissing
 from contiplan.sim.options import PhysicsOptions
 from contiplan.sim.run import (
     CableCommands,

@@ -1,6 +1,6 @@
 """The scene's obstacles as MuJoCo geoms (SI units), one function per kind of obstacle.
 
-:func:`obstacle_geoms` asks each obstacle for its geoms; :mod:`contiplan.sim.model` writes
+:func:`obstacle_geoms` asks each obstacle for its geoms; :mod:`contiplan.sim.mjcf` writes
 them into the MJCF whatever they are. Every geom stands for the obstacle's true surface, so a
 contact means the body tube touches the obstacle, as with the spheres:
 

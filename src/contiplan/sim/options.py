@@ -51,7 +51,7 @@ class PhysicsOptions:
         gravity: acceleration of gravity [mm/s^2], 3 values, in the base frame.
         timestep: physics step [s]; None (the default) picks the longest step, at most
             1 ms and a whole fraction of the control period, for which the model's
-            linearised step is stable (:func:`contiplan.sim.model.step_growth`). A given
+            linearised step is stable (:func:`contiplan.sim.stability.step_growth`). A given
             step that is unstable is refused, with the automatic one suggested.
         control_rate: rate [Hz] at which cable commands are updated (held in between).
         disk_mass: mass of one spacer disk with its joint hardware [kg].

@@ -27,7 +27,8 @@ from contiplan.io.scenario import Scenario
 from contiplan.planning.trajectory import Trajectory
 from contiplan.robot.kinematics import disk_frames, tip
 from contiplan.sim.geometry import body_clearance, body_polyline
-from contiplan.sim.model import M, RobotModel, build_model, require_mujoco
+from contiplan.sim.model import M, RobotModel, build_model
+from contiplan.sim.mujoco_import import require_mujoco
 from contiplan.sim.options import PhysicsOptions
 from contiplan.sim.statics import drive_targets
 
@@ -105,7 +106,7 @@ class ContactEvent:
         disk: the disk (1..N*k) whose tube (below or above it) touched; 0 for the
             insertion stage's shaft (SPEC §14).
         obstacle: the obstacle's index (0-based): the scene's spheres in scenario order, then
-            its other shapes (:func:`contiplan.sim.model.obstacles`); a contact with any geom
+            its other shapes (:func:`contiplan.sim.mjcf.obstacles`); a contact with any geom
             of a shape is a contact with that shape.
         start_s, end_s: when it began and ended [s] (execution time; < 0 while settling).
         max_penetration_mm: deepest overlap of tube and sphere [mm].

@@ -25,7 +25,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import lsq_linear
 
-from contiplan.sim.model import M, RobotModel, free_basis, require_mujoco, tendon_jacobian
+from contiplan.sim.model import M, RobotModel
+from contiplan.sim.mujoco_import import require_mujoco
+from contiplan.sim.stability import free_basis, tendon_jacobian
 
 #: Lowest holding tension [N]: a cable must stay taut to be controlled.
 T_MIN = 1.0
