@@ -19,7 +19,8 @@ from pathlib import Path
 import serial
 
 from contiplan import load_scenario
-from contiplan.control.commands import CableLimits, command_trajectory, render
+from contiplan.control.command_files import render
+from contiplan.control.commands import CableLimits, command_trajectory
 from contiplan.control.stream import (
     ActuatorModel,
     LineChannel,

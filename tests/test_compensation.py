@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from contiplan import load_scenario
 from contiplan.cli import main
-from contiplan.control.commands import read_csv
+from contiplan.control.command_files import read_csv
 from contiplan.io.records import plan_record
 from contiplan.pipeline import plan_scenario
 

@@ -11,14 +11,8 @@ import numpy as np
 import pytest
 
 from contiplan import cable_length_changes
-from contiplan.control.commands import (
-    CableLimits,
-    cable_rates,
-    command_trajectory,
-    grid_rates,
-    meta_from_comment,
-    read_csv,
-)
+from contiplan.control.command_files import meta_from_comment, read_csv
+from contiplan.control.commands import CableLimits, cable_rates, command_trajectory, grid_rates
 from contiplan.errors import InputError
 from contiplan.io.outputs import write_text
 from contiplan.io.records import read_plan

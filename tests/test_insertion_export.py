@@ -14,15 +14,14 @@ import serial
 from click.testing import CliRunner
 
 from contiplan.cli import main
-from contiplan.control.commands import (
-    cable_rates,
+from contiplan.control.command_files import (
     column_names,
-    commands_from_plan,
     meta_from_comment,
     read_csv,
     render,
     to_json,
 )
+from contiplan.control.commands import cable_rates, commands_from_plan
 from contiplan.control.stream import (
     DEFAULT_STAGE_TEMPLATE,
     ActuatorModel,

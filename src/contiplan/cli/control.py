@@ -1,9 +1,10 @@
 """``contiplan export``, ``contiplan stream`` and ``contiplan controller-sim``: driving a robot.
 
 ``export`` writes a plan's cable-length commands at a control rate, slowed down to respect
-cable speed and acceleration limits (:mod:`contiplan.control.commands`); ``stream`` sends them to a
-controller over a serial port with the line protocol of ``docs/protocol.md``
-(:mod:`contiplan.control.stream`); ``controller-sim`` is a simulated controller to stream to.
+cable speed and acceleration limits (:mod:`contiplan.control.commands`), as a CSV or JSON file
+(:mod:`contiplan.control.command_files`); ``stream`` sends them to a controller over a serial
+port with the line protocol of ``docs/protocol.md`` (:mod:`contiplan.control.stream`);
+``controller-sim`` is a simulated controller to stream to.
 
 Exit statuses: 0 success; 2 bad arguments, an unreadable plan or a port that cannot be
 opened (nothing was sent); 3 a stream that stopped safely (``stream``), or a simulated
@@ -133,7 +134,8 @@ def export(
     lengths [mm], the insertion stage's position insertion_mm [mm] (only for a robot on
     one), the attitude angles [rad]. See docs/protocol.md.
     """
-    from contiplan.control.commands import commands_from_plan, render
+    from contiplan.control.command_files import render
+    from contiplan.control.commands import commands_from_plan
 
     limits = cable_limits(max_cable_speed, max_cable_accel)
     if physics and not compensate:
