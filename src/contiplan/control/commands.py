@@ -41,6 +41,7 @@ from contiplan.errors import InputError
 from contiplan.planning.trajectory import Trajectory
 from contiplan.robot.cables import cable_length_changes, straight_cable_lengths
 from contiplan.robot.kinematics import DEFAULT_CABLES, Robot
+from contiplan.validate import number, positive
 
 #: Finite-difference step [rad] of the directional first derivative of the cable lengths.
 FIRST_STEP = 1e-5
@@ -71,9 +72,9 @@ class CableLimits:
     max_accel: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("max_speed", "max_accel"):
+        for name, unit in (("max_speed", "mm/s"), ("max_accel", "mm/s^2")):
             value = getattr(self, name)
-            check_positive(name, value, allow_none=True)
+            number(name, value, unit, minimum=0.0, allow_none=True)
             if value is not None:
                 object.__setattr__(self, name, float(value))
 
@@ -160,19 +161,6 @@ class CommandTrajectory:
     def n_segments(self) -> int:
         """N, the number of segments."""
         return self.n_cables // self.cables_per_segment
-
-
-def check_positive(name: str, value: float | None, allow_none: bool = False) -> None:
-    """Raise InputError naming ``name`` unless ``value`` is a finite number > 0."""
-    if value is None and allow_none:
-        return
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, int | float | np.floating | np.integer)
-        or not math.isfinite(value)
-        or value <= 0
-    ):
-        raise InputError(name, value, "must be a finite number > 0")
 
 
 # --------------------------------------------------------------------------------------------
@@ -263,7 +251,7 @@ def command_trajectory(
         limits: cable speed [mm/s] and acceleration [mm/s^2] limits; default none.
         name: the scenario's name, kept for headers.
     """
-    check_positive("rate_hz", rate_hz)
+    positive("rate_hz", rate_hz, "Hz")
     if rate_hz > MAX_RATE_HZ:
         raise InputError("rate_hz", rate_hz, f"must be <= {MAX_RATE_HZ:g} Hz")
     limits = limits or CableLimits()

@@ -160,7 +160,7 @@ SPHERE_FIELDS: tuple[tuple[str, ...], tuple[str, ...]] = (("center", "radius"), 
 def shape_fields() -> dict[str, tuple[tuple[str, ...], tuple[str, ...]]]:
     """Per obstacle shape: (required fields, optional fields) of its table, the sphere's
     and those of every registered shape class."""
-    from contiplan.scene import shape_files  # noqa: F401  (registers meshes and clouds)
+    from contiplan.scene import meshes, point_clouds  # noqa: F401  (their classes register)
     from contiplan.scene.shapes import SHAPES
 
     return {"sphere": SPHERE_FIELDS,

@@ -4,6 +4,7 @@ point-to-triangle distances, inside tests by ray parity, surface samples, tube w
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,7 +15,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
 from contiplan.scene.sdf_grids import DEFAULT_SPACING, SdfGrid, cached_grids, distance_grids
-from contiplan.scene.shapes import Shape, as_points
+from contiplan.scene.shape_files import read_mesh, resolve, stamp
+from contiplan.scene.shapes import Shape, as_points, quaternion_matrix
 from contiplan.validate import positive
 
 
@@ -128,10 +130,13 @@ class Mesh(Shape):
 
     @classmethod
     def from_table(cls, table: Mapping[str, Any], base: Path | None) -> Mesh:
-        """The mesh of a table: its ``file`` read once (:mod:`contiplan.scene.shape_files`)."""
-        from contiplan.scene.shape_files import mesh_from_table
-
-        return mesh_from_table(table, base)
+        """The mesh of a table: its ``file`` read once (:mod:`contiplan.scene.shape_files`),
+        the table's transform applied."""
+        path = resolve(table["file"], base)
+        return _mesh_file(str(path), stamp(path), table.get("scale", 1.0),
+                          tuple(table.get("position", (0.0, 0.0, 0.0))),
+                          tuple(table.get("rotation", (1.0, 0.0, 0.0, 0.0))),
+                          table.get("sign", "signed"), table.get("resolution", 2.0))  # fmt: skip
 
     @property
     def triangles(self) -> NDArray[np.float64]:
@@ -319,3 +324,21 @@ def column_inside(triangles: NDArray[np.float64], axes: list[NDArray[np.float64]
             crossings = z[starts[k] : starts[k + 1]]
             inside[k] = (np.searchsorted(crossings, zs) % 2).astype(bool)
     return inside.reshape(len(xs), len(ys), len(zs))
+
+
+@functools.lru_cache(maxsize=16)
+def _mesh_file(path: str, stamp: float, scale: float, position: tuple, rotation: tuple, sign: str,
+               resolution: float) -> Mesh:  # fmt: skip
+    """The mesh of a file with a transform, built once per file version (``stamp``) and
+    parameters, so that its grids are built once too."""
+    vertices, faces = read_mesh(path, path)
+    rot = quaternion_matrix(rotation)
+    vertices = (float(scale) * vertices) @ rot.T + np.asarray(position)
+    transform: dict[str, Any] = {}
+    if scale != 1.0:
+        transform["scale"] = scale
+    if any(position):
+        transform["position"] = list(position)
+    if tuple(rotation) != (1.0, 0.0, 0.0, 0.0):
+        transform["rotation"] = list(rotation)
+    return Mesh(vertices, faces, sign, path, transform, resolution)

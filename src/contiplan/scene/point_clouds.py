@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
 from contiplan.scene.sdf_grids import DEFAULT_SPACING, SdfGrid, cached_grids, distance_grids
+from contiplan.scene.shape_files import read_points, resolve, stamp
 from contiplan.scene.shapes import Shape, as_points
 from contiplan.validate import positive
 
@@ -44,9 +46,8 @@ class PointCloud(Shape):
     @classmethod
     def from_table(cls, table: Mapping[str, Any], base: Path | None) -> PointCloud:
         """The points of a table: its ``file`` read once (:mod:`contiplan.scene.shape_files`)."""
-        from contiplan.scene.shape_files import cloud_from_table
-
-        return cloud_from_table(table, base)
+        path = resolve(table["file"], base)
+        return _cloud_file(str(path), stamp(path), table["radius"], table.get("resolution", 2.0))
 
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64]:
         from scipy.spatial import cKDTree
@@ -83,3 +84,10 @@ class PointCloud(Shape):
     def to_dict(self) -> dict[str, Any]:
         return {"shape": "points", "file": self.source, "radius": self.radius,
                 "resolution": self.resolution}  # fmt: skip
+
+
+@functools.lru_cache(maxsize=16)
+def _cloud_file(path: str, stamp: float, radius: float, resolution: float) -> PointCloud:
+    """The cloud of a file, built once per file version (``stamp``) and parameters, so that
+    its grids are built once too."""
+    return PointCloud(read_points(path, path), radius, path, resolution)

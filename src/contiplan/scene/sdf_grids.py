@@ -17,7 +17,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.scene.shapes import as_points
 
 #: Grid spacing [mm] used when a scene does not say, and the most grid points per shape.
 DEFAULT_SPACING = 2.0
@@ -63,7 +62,7 @@ class SdfGrid:
     def lookup(self, points: ArrayLike) -> NDArray[np.float64]:
         """A lower bound [mm] on the signed distance at points (n, 3): the interpolated
         value minus :attr:`error` inside the grid; the bound for outside it."""
-        p = as_points(points)
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
         shape = np.array(self.values.shape)
         x = (p - self.origin) / self.spacing
         cell = np.clip(np.floor(x).astype(int), 0, shape - 2)

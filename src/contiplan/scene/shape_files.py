@@ -1,63 +1,47 @@
-"""Obstacle shapes from scenario tables and files (SPEC §13): meshes (STL, OBJ, PLY) and
-point clouds (PLY, XYZ, .npy), read once per file and kept.
+"""Reading obstacle geometry from files (SPEC §13): meshes (STL, OBJ, PLY) and point clouds
+(PLY, XYZ, .npy); file names relative to a scenario's folder.
 
-trimesh reads the mesh formats (and PLY point clouds); nothing else of it is used.
+trimesh reads the mesh formats (and PLY point clouds); nothing else of it is used. The
+shape classes (:mod:`contiplan.scene.meshes`, :mod:`contiplan.scene.point_clouds`) build
+themselves from what these functions read, once per file.
 """
 
 from __future__ import annotations
 
-import functools
 import os
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from contiplan.errors import InputError
-from contiplan.scene.meshes import Mesh
-from contiplan.scene.point_clouds import PointCloud
-from contiplan.scene.shapes import quaternion_matrix
+
+if TYPE_CHECKING:
+    from contiplan.scene.meshes import Mesh
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply")
 POINT_SUFFIXES = (".ply", ".xyz", ".txt", ".npy")
 
 
-def mesh_from_table(table: Mapping[str, Any], base: Path | None) -> Mesh:
-    """A mesh table's mesh: its file read once, the table's transform applied."""
-    # kept as the absolute path: a saved plan's scenario then finds its files wherever the
-    # plan is read
-    path = _resolve(table["file"], base).resolve()
-    return _mesh(str(path), _stamp(path), table.get("scale", 1.0),
-                 tuple(table.get("position", (0.0, 0.0, 0.0))),
-                 tuple(table.get("rotation", (1.0, 0.0, 0.0, 0.0))),
-                 table.get("sign", "signed"), table.get("resolution", 2.0),
-                 str(path))  # fmt: skip
-
-
-def cloud_from_table(table: Mapping[str, Any], base: Path | None) -> PointCloud:
-    """A points table's cloud: its file read once."""
-    path = _resolve(table["file"], base).resolve()
-    return _points(str(path), _stamp(path), table["radius"], table.get("resolution", 2.0),
-                   str(path))  # fmt: skip
-
-
-def _resolve(name: str, base: Path | None) -> Path:
+def resolve(name: str, base: Path | None) -> Path:
+    """The absolute path of the file ``name`` (relative to ``base`` when given), kept
+    absolute so that a saved plan's scenario finds its files wherever the plan is read."""
     path = Path(name)
     if not path.is_absolute() and base is not None:
         path = base / path
     if not path.is_file():
         raise InputError("file", name, f"no such file ({path})")
-    return path
+    return path.resolve()
 
 
-def _stamp(path: Path) -> float:
+def stamp(path: Path) -> float:
+    """The file's modification time [s]: part of the key of what is built from it."""
     return os.stat(path).st_mtime
 
 
-@functools.lru_cache(maxsize=16)
-def _mesh(path: str, stamp: float, scale: float, position: tuple, rotation: tuple, sign: str,
-          resolution: float, name: str) -> Mesh:  # fmt: skip
+def read_mesh(path: str, name: str) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """(vertices (V, 3), faces (F, 3)) of a mesh file; ``name`` is how errors call it."""
     if Path(path).suffix.lower() not in MESH_SUFFIXES:
         raise InputError("file", name, f"must be a mesh file ({', '.join(MESH_SUFFIXES)})")
     import trimesh
@@ -68,20 +52,11 @@ def _mesh(path: str, stamp: float, scale: float, position: tuple, rotation: tupl
         raise InputError("file", name, f"cannot be read as a mesh ({exc})") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise InputError("file", name, "holds no triangles")
-    rot = quaternion_matrix(rotation)
-    vertices = (float(scale) * np.asarray(loaded.vertices)) @ rot.T + np.asarray(position)
-    transform: dict[str, Any] = {}
-    if scale != 1.0:
-        transform["scale"] = scale
-    if any(position):
-        transform["position"] = list(position)
-    if tuple(rotation) != (1.0, 0.0, 0.0, 0.0):
-        transform["rotation"] = list(rotation)
-    return Mesh(vertices, np.asarray(loaded.faces), sign, name, transform, resolution)
+    return np.asarray(loaded.vertices, dtype=float), np.asarray(loaded.faces)
 
 
-@functools.lru_cache(maxsize=16)
-def _points(path: str, stamp: float, radius: float, resolution: float, name: str) -> PointCloud:
+def read_points(path: str, name: str) -> NDArray[np.float64]:
+    """The points (n, 3) of a point file; ``name`` is how errors call it."""
     suffix = Path(path).suffix.lower()
     if suffix not in POINT_SUFFIXES:
         raise InputError("file", name, f"must be a point file ({', '.join(POINT_SUFFIXES)})")
@@ -96,7 +71,7 @@ def _points(path: str, stamp: float, radius: float, resolution: float, name: str
             points = np.loadtxt(path, ndmin=2)[:, :3]
     except Exception as exc:
         raise InputError("file", name, f"cannot be read as points ({exc})") from None
-    return PointCloud(np.asarray(points, dtype=float), radius, name, resolution)
+    return np.asarray(points, dtype=float)
 
 
 def save_mesh(mesh: Mesh, path: str | os.PathLike) -> None:
