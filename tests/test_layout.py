@@ -181,3 +181,61 @@ def test_drawing_a_saved_plan_imports_no_planner_and_no_numba():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)  # fmt: skip
     assert done.returncode == 0, done.stderr
+
+
+#: Names the compiled model and its parts go by in the planners and elsewhere.
+MODEL_NAMES = {"model", "shapes", "gains", "params", "work", "members", "args"}
+
+
+def test_no_index_into_the_compiled_model_outside_the_kernels():
+    """Outside ``contiplan.kernels`` the model is read by field (``model.body.lengths``),
+    never by position (``model[0]``, ``shapes[5]``)."""
+    found = []
+    for name, path in modules().items():
+        if name == "contiplan.kernels" or name.startswith("contiplan.kernels."):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not (
+                isinstance(node, ast.Subscript)
+                and isinstance(node.slice, ast.Constant)
+                and isinstance(node.ctx, ast.Load)
+            ):  # a shape's pack() writes its layout
+                continue
+            target = node.value
+            label = target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
+            if label in MODEL_NAMES and isinstance(node.slice.value, int):
+                found.append(f"{name}:{node.lineno} {label}[{node.slice.value}]")
+    assert found == []
+
+
+def test_each_shape_kind_code_is_defined_once_on_its_class():
+    """A kind code is an int given to ``kind`` in a shape's class body, nowhere else; the
+    compiled dispatch takes its codes from the classes; closed-form kinds are unique."""
+    from contiplan.scene import meshes, point_clouds  # noqa: F401  (register their classes)
+    from contiplan.scene.shapes import SHAPES, Shape
+
+    literal_kinds = []
+    for name, path in modules().items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ClassDef):
+                for item in node.body:
+                    if (
+                        isinstance(item, ast.AnnAssign)
+                        and isinstance(item.target, ast.Name)
+                        and item.target.id == "kind"
+                        and isinstance(item.value, ast.Constant)
+                    ):
+                        literal_kinds.append((item.value.value, f"{name}.{node.name}"))
+        for item in tree.body:  # no module-level int constants named like kinds
+            values = item.value.elts if isinstance(getattr(item, "value", None), ast.Tuple) else [
+                getattr(item, "value", None)]  # fmt: skip
+            if isinstance(item, ast.Assign) and all(isinstance(v, ast.Constant) for v in values):
+                names = [t.id for t in item.targets if isinstance(t, ast.Name)]
+                names += [e.id for t in item.targets if isinstance(t, ast.Tuple)
+                          for e in t.elts if isinstance(e, ast.Name)]  # fmt: skip
+                assert not {"CAPSULE", "BOX", "TUBE", "GRID"} & set(names), (name, names)
+    codes = [code for code, _ in literal_kinds]
+    assert len(codes) == len(set(codes)), literal_kinds
+    closed = [cls.kind for cls in SHAPES.values() if cls.kind != Shape.kind]
+    assert len(closed) == len(set(closed))

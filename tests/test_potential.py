@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -12,6 +13,8 @@ from hypothesis import strategies as st
 from contiplan import PotentialField, disk_centers, tip
 from contiplan.kernels.kernel import Kernel
 from contiplan.robot.kinematics import motion_bound
+from contiplan.scene.obstacles import Obstacle, Scene
+from contiplan.scene.shapes import Box, Capsule, Tube
 from tests.conftest import DOUBLE, PAPER_GOAL, PAPER_ROBOT, configurations, robots
 from tests.test_scene import scenes
 
@@ -125,3 +128,49 @@ def test_compiled_batch_equals_numpy(data):
     np.testing.assert_allclose(out[finite, 0], expected_u[finite], rtol=1e-9, atol=1e-9)
     if scene.obstacles:
         np.testing.assert_allclose(out[:, 2], scene.clearance(robot, qs), atol=1e-9)
+
+
+@st.composite
+def shape_scenes(draw) -> Scene:
+    """A few spheres and primitives (capsules, boxes; sometimes a tube around the origin's
+    z axis) within reach of the random robots."""
+    coordinate = st.floats(-300.0, 300.0)
+    point = st.tuples(coordinate, coordinate, st.floats(0.0, 600.0))
+    shapes: list = []
+    for _ in range(draw(st.integers(0, 3))):
+        kind = draw(st.sampled_from(["capsule", "box"]))
+        if kind == "capsule":
+            shapes.append(Capsule(draw(point), draw(point), draw(st.floats(1.0, 40.0))))
+        else:
+            axis = np.array([draw(st.floats(-1.0, 1.0)) for _ in range(3)]) + [0.0, 0.0, 1e-3]
+            angle = draw(st.floats(0.0, math.pi))
+            rotation = (math.cos(angle / 2), *(math.sin(angle / 2) * axis / np.linalg.norm(axis)))
+            half = tuple(draw(st.floats(1.0, 80.0)) for _ in range(3))
+            shapes.append(Box(draw(point), half, rotation))
+    if draw(st.booleans()):
+        shapes.append(Tube(np.array([[0.0, 0.0, -100.0], [0.0, 0.0, 900.0]]),
+                           draw(st.floats(60.0, 400.0))))  # fmt: skip
+    spheres = [Obstacle(draw(point), draw(st.floats(1.0, 40.0)))
+               for _ in range(draw(st.integers(0, 2)))]  # fmt: skip
+    return Scene(spheres, shapes)
+
+
+@given(st.data())
+def test_the_numpy_potential_covers_shapes_and_self_collision_as_compiled(data):
+    """Every shape the compiled potential knows, and self-collision, repel in the numpy
+    reference alike (the same samples and lower bounds, summed the same way)."""
+    robot = data.draw(robots(max_segments=4))
+    if data.draw(st.booleans()):
+        robot = dataclasses.replace(robot, self_collision=True)
+    scene = data.draw(shape_scenes())
+    field = PotentialField(d_0=data.draw(st.floats(10, 200)))
+    target = np.array([100.0, -50.0, 300.0])
+    q = data.draw(configurations(robot))
+    u, _, _ = Kernel.pack(robot, scene, field, target).evaluate(q)
+    expected = field.potential(robot, scene, target, q)
+    if math.isinf(expected):
+        assert math.isinf(u)
+    else:
+        # the two compute the samples' positions by different FK, equal but for the last
+        # bits, which a repulsion 1/gap amplifies near contact
+        assert u == pytest.approx(expected, rel=1e-6, abs=1e-9)

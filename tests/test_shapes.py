@@ -78,7 +78,7 @@ def test_the_compiled_clearance_is_a_lower_bound_within_the_sampling(q):
     """The kernel samples the body every SHAPE_STEP mm and subtracts half of it: its
     clearance is below the dense numpy one and no more than that step (plus the dense
     sampling's own spacing) below it."""
-    from contiplan.kernels.kernel import SHAPE_STEP
+    from contiplan.scene.shapes import SHAPE_STEP
 
     scene = _primitive_scene()
     problem = Problem(PAPER_ROBOT, scene, PotentialField(), np.zeros(4), GOAL)

@@ -13,7 +13,6 @@ from click.testing import CliRunner
 
 from contiplan.cli import main
 from contiplan.io.scenario_files import load_scenario, scenario_to_dict
-from contiplan.kernels.kernel import SHAPE_STEP
 from contiplan.planning.problem import Problem
 from contiplan.robot.backbone import backbone_samples
 from contiplan.robot.kinematics import disk_centers
@@ -21,6 +20,7 @@ from contiplan.scene.examples import vessel_mesh
 from contiplan.scene.meshes import triangle_distances
 from contiplan.scene.sdf_grids import COARSE, COARSE_BAND
 from contiplan.scene.shape_files import save_mesh
+from contiplan.scene.shapes import SHAPE_STEP
 
 CAPSULE = {"shape": "capsule", "a": [100.0, -50.0, 300.0], "b": [100.0, 50.0, 300.0],
            "radius": 10.0}  # fmt: skip

@@ -155,7 +155,7 @@ def summary(scenario: Scenario) -> list[str]:
 def shape_problem(problem: Problem, shape: Shape) -> Problem:
     """The problem with ``shape`` as its only obstacle and no self-collision: its clearance
     is the clearance to that shape (SPEC §13) as the planners bound it from below (the body
-    sampled every ``contiplan.kernels.kernel.SHAPE_STEP``, a mesh or a cloud by its grid)."""
+    sampled every ``contiplan.scene.shapes.SHAPE_STEP``, a mesh or a cloud by its grid)."""
     robot = dataclasses.replace(problem.robot, self_collision=False)
     return dataclasses.replace(problem, robot=robot, scene=Scene((), (shape,)))
 

@@ -31,16 +31,10 @@ from contiplan.kernels.potential import evaluate
 from contiplan.kernels.shapes import COUNT, FIRST, LIMIT
 from contiplan.robot.kinematics import Robot
 from contiplan.scene.obstacles import Scene
+from contiplan.scene.shapes import SHAPE_STEP, TUBE_STEP
 
 if TYPE_CHECKING:  # its gains are read by attribute: the kernels need no planning code
     from contiplan.planning.potential import PotentialField
-
-#: Sampling step [mm] of the body axis against shapes other than spheres (and against the
-#: robot's own segments): every point of the axis is within half of it of a sample.
-SHAPE_STEP = 5.0
-#: The step [mm] in a scene with a tube: a lumen leaves the body a few mm of play, of which
-#: the sampling would otherwise take up to half of SHAPE_STEP.
-TUBE_STEP = 1.0
 
 
 @jit
@@ -108,13 +102,6 @@ def _evaluate_batch(qs, out, *members):
 
 #: Set once the Python entry points are loaded in this process (:meth:`Kernel.warm`).
 _WARM = False
-
-
-#: robot's own segments): every point of the axis is within half of it of a sample.
-SHAPE_STEP = 5.0
-#: The step [mm] in a scene with a tube: a lumen leaves the body a few mm of play, of which
-#: the sampling would otherwise take up to half of SHAPE_STEP.
-TUBE_STEP = 1.0
 
 
 def pack_shapes(scene: Scene, robot: Robot, margin: float = 0.0) -> Shapes:

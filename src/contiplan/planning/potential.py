@@ -4,10 +4,20 @@
 repulsion acts on every spacer disk (``robot.collision = "disks"``, eq. 11) or on the nearest
 point of every piece of the body axis between two disks (``"body"``, SPEC §11), and every
 obstacle, and is summed over them.
+
+A shape other than a sphere, and with self-collision a non-adjacent segment, repels each
+piece as a sphere would that touched it where the piece comes closest: the piece's gap to it
+(the lowest over samples of the piece, spaced as the compiled kernels sample them, less
+their half spacing) is turned into a distance ``gap + d`` from the body's axis (``gap + 2 d``
+for a segment) and repels by eq. 11. This module is the numpy reference of
+:mod:`contiplan.kernels.potential` and :mod:`contiplan.kernels.shapes`, held to them by the
+tests.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Literal
 
@@ -15,9 +25,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.robot.backbone import piece_distances
-from contiplan.robot.kinematics import Robot, disk_centers
+from contiplan.robot.backbone import piece_distances, segment_bases
+from contiplan.robot.kinematics import Robot, disk_centers, disk_frames, segment_transform
 from contiplan.scene.obstacles import Scene
+from contiplan.scene.sdf_grids import lower_bound
+from contiplan.scene.shapes import SHAPE_STEP, TUBE_STEP, Shape, Tube
 from contiplan.validate import positive
 
 Attraction = Literal["continuous", "paper"]
@@ -87,4 +99,73 @@ class PotentialField:
                 gap = piece_distances(robot, q, scene.centers)
             rep = self.repulsive(gap, scene.radii + robot.body_radius)
             total = total + rep.sum(axis=(-2, -1))
+        if scene.shapes or robot.self_collision:
+            flat = q.reshape(-1, q.shape[-1])
+            extra = np.array([self._shape_repulsion(robot, scene, one) for one in flat])
+            total = total + extra.reshape(q.shape[:-1])
         return float(total) if np.ndim(total) == 0 else total
+
+    def _shape_repulsion(self, robot: Robot, scene: Scene, q: NDArray[np.float64]) -> float:
+        """The shapes' and the self-collision's repulsion of one configuration q (dof,)."""
+        d = robot.body_radius
+        total = 0.0
+        for i, points, slack in piece_samples(robot, scene, q):
+            terms = []
+            if scene.shapes:
+                gaps = [shape_lower_distance(shape, points) for shape in scene.shapes]
+                terms.append((float(np.min(gaps)) - d - slack, d))
+            if robot.self_collision and i + 2 < robot.n_segments:
+                k = robot.disks_per_segment
+                outer = piece_distances(robot, q, points)[(i + 2) * k :]
+                terms.append((float(outer.min()) - 2.0 * d - slack, 2.0 * d))
+            for gap, limit in terms:
+                if gap <= 0.0:
+                    return np.inf
+                if gap + limit <= self.d_0:
+                    total += self.k_r * (1.0 / (gap + limit) - 1.0 / self.d_0)
+        return total
+
+
+def shape_lower_distance(shape: Shape, points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The lower bound [mm] of a shape's signed distance at points (n, 3) that the compiled
+    kernels use: its grids' for a shape packed as grids, else its exact signed distance."""
+    grids = shape.pack()[2]
+    if grids:
+        return lower_bound(grids, points)
+    return shape.signed_distance(points)
+
+
+def piece_samples(
+    robot: Robot, scene: Scene, q: NDArray[np.float64]
+) -> Iterator[tuple[int, NDArray[np.float64], float]]:
+    """(segment i, the sample points (m, 3) [mm] of one of its pieces, their half spacing
+    [mm]) for every piece of configuration q (dof,), as the compiled kernels sample the body
+    against shapes: midpoints of m equal parts of the piece's arc (or of each of its two
+    links), or the disk centre alone with ``collision = "disks"``."""
+    step = TUBE_STEP if any(isinstance(s, Tube) for s in scene.shapes) else SHAPE_STEP
+    k = robot.disks_per_segment
+    frames = disk_frames(robot, q)
+    bases = segment_bases(robot, q)
+    angles = robot.angles(q)
+    arcs = robot.arc_lengths(q)
+    for i in range(robot.n_segments):
+        for j in range(k):
+            row = i * k + j
+            if robot.collision == "disks":
+                yield i, frames[row, :3, 3][None, :], 0.0
+                continue
+            if robot.model == "disk-chain":
+                assert robot.disk_half_spacing is not None
+                half = max(1, math.ceil(arcs[i] / (2.0 * k * step)))
+                lower = bases[i] if j == 0 else frames[row - 1]
+                a, b = lower[:3, 3], frames[row, :3, 3]
+                joint = a + robot.disk_half_spacing * lower[:3, 2]
+                f = ((np.arange(half) + 0.5) / half)[:, None]
+                points = np.concatenate([a + f * (joint - a), joint + f * (b - joint)])
+                yield i, points, 0.5 * step
+                continue
+            piece = arcs[i] / k
+            m = max(1, math.ceil(piece / step))
+            t = (j + (np.arange(m) + 0.5) / m) / k  # fractions of the segment's arc
+            local = segment_transform(angles[2 * i] * t, angles[2 * i + 1], arcs[i] * t)
+            yield i, (bases[i] @ local)[:, :3, 3], 0.5 * piece / m

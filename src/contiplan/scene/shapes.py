@@ -33,6 +33,12 @@ if TYPE_CHECKING:
 
 #: Floats per shape in the packed parameter table.
 PARAMS = 16
+#: Sampling step [mm] of the body axis against shapes other than spheres (and against the
+#: robot's own segments): every point of the axis is within half of it of a sample.
+SHAPE_STEP = 5.0
+#: The step [mm] in a scene with a tube: a lumen leaves the body a few mm of play, of which
+#: the sampling would otherwise take up to half of SHAPE_STEP.
+TUBE_STEP = 1.0
 #: Every shape class by its table name, filled as the classes are defined (a class of a
 #: program's own registers the same way: subclass :class:`Shape` and name it).
 SHAPES: dict[str, type[Shape]] = {}
