@@ -108,6 +108,34 @@ def segment_distances(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
     return np.linalg.norm(a + s[..., None] * ab - c, axis=-1)
 
 
+def segment_pair_distances(
+    p0: NDArray, p1: NDArray, q0: NDArray, q1: NDArray
+) -> NDArray[np.float64]:
+    """Distance [mm] between segments p0-p1 and q0-q1 (a segment may be a point), broadcast
+    over the leading axes of the (..., 3) arrays: the closest points by the clamped closed
+    form (Ericson, Real-Time Collision Detection, 5.1.9)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a = np.sum(d1 * d1, axis=-1)
+    e = np.sum(d2 * d2, axis=-1)
+    f = np.sum(d2 * r, axis=-1)
+    c = np.sum(d1 * r, axis=-1)
+    b = np.sum(d1 * d2, axis=-1)
+    tiny = 1e-18
+    safe_a, safe_e = np.where(a > tiny, a, 1.0), np.where(e > tiny, e, 1.0)
+    denom = a * e - b * b
+    s = np.where(denom > tiny, np.clip((b * f - c * e) / np.where(denom > tiny, denom, 1.0),
+                                       0.0, 1.0), 0.0)  # fmt: skip
+    t = (b * s + f) / safe_e
+    # t outside [0, 1]: clamp it and take the closest s for it
+    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0), np.where(
+        t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))  # fmt: skip
+    t = np.clip(t, 0.0, 1.0)
+    # degenerate segments: a point against the other segment
+    s = np.where(a <= tiny, 0.0, np.where(e <= tiny, np.clip(-c / safe_a, 0.0, 1.0), s))
+    t = np.where(e <= tiny, 0.0, np.where(a <= tiny, np.clip(f / safe_e, 0.0, 1.0), t))
+    return np.linalg.norm(p0 + s[..., None] * d1 - (q0 + t[..., None] * d2), axis=-1)
+
+
 def backbone_samples(robot: Robot, q: ArrayLike, per_piece: int = 30) -> NDArray[np.float64]:
     """Points [mm] along the segments' backbone, shape (..., N*k*per_piece + 1, 3), the
     segments' base first (the insertion stage's shaft below it is not sampled).

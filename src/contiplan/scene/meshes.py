@@ -14,7 +14,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.scene.sdf_grids import DEFAULT_SPACING, SdfGrid, cached_grids, distance_grids
+from contiplan.robot.backbone import segment_pair_distances
+from contiplan.scene.sdf_grids import (
+    DEFAULT_SPACING,
+    SdfGrid,
+    cached_grids,
+    distance_grids,
+    lower_bound,
+)
 from contiplan.scene.shape_files import read_mesh, resolve, stamp
 from contiplan.scene.shapes import Shape, as_points, quaternion_matrix
 from contiplan.validate import positive
@@ -58,6 +65,79 @@ def triangle_distances(points: ArrayLike, triangles: NDArray[np.float64]) -> NDA
     return best
 
 
+#: Distance [mm] to a mesh's surface within which its signed distance is exact (beyond it,
+#: the grids' lower bound), and the most triangles searched whole.
+EXACT_WITHIN = 10.0
+FEW_TRIANGLES = 2048
+#: Cover [mm] of the surface samples that bound a mesh's distance far from it.
+FAR_COVER = 1.0
+#: Half the longest segment whose lowest distance to a mesh or a cloud is searched exactly
+#: [mm] (longer ones get the grids' bound; the exact clearance splits them first).
+CHORD_HALF = 4.0
+
+
+def _nearest_of(
+    p: NDArray[np.float64], lists: Any, triangles: NDArray[np.float64], fallback: NDArray
+) -> NDArray[np.float64]:
+    """Per point (n, 3), the distance to the nearest of its candidate triangles (``lists``,
+    one list of indices a point), or ``fallback`` (n,) when it has none nearer."""
+    counts = np.array([len(c) for c in lists])
+    out = np.asarray(fallback, dtype=float).copy()
+    if counts.sum() == 0:
+        return out
+    owner = np.repeat(np.arange(len(p)), counts)
+    index = np.concatenate([np.asarray(c, dtype=np.int64) for c in lists if len(c)])
+    tri = triangles[index]
+    x = p[owner]
+    gap = np.linalg.norm(x - _closest_on_triangles(x, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
+    np.minimum.at(out, owner, gap)
+    return out
+
+
+def _segment_nearest_of(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    lists: Any,
+    triangles: NDArray[np.float64],
+    fallback: NDArray,
+) -> NDArray[np.float64]:
+    """Per segment a-b (m, 3), the distance to the nearest of its candidate triangles (0 for
+    one it crosses), or ``fallback`` (m,) when none is nearer."""
+    counts = np.array([len(c) for c in lists])
+    out = np.asarray(fallback, dtype=float).copy()
+    if counts.sum() == 0:
+        return out
+    owner = np.repeat(np.arange(len(a)), counts)
+    index = np.concatenate([np.asarray(c, dtype=np.int64) for c in lists if len(c)])
+    tri = triangles[index]
+    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
+    pa, pb = a[owner], b[owner]
+    gap = np.minimum(
+        np.linalg.norm(pa - _closest_on_triangles(pa, v0, v1, v2), axis=1),
+        np.linalg.norm(pb - _closest_on_triangles(pb, v0, v1, v2), axis=1),
+    )
+    for e0, e1 in ((v0, v1), (v1, v2), (v2, v0)):
+        gap = np.minimum(gap, segment_pair_distances(pa, pb, e0, e1))
+    gap = np.where(_crosses(pa, pb, v0, v1, v2), 0.0, gap)
+    np.minimum.at(out, owner, gap)
+    return out
+
+
+def _crosses(a, b, v0, v1, v2) -> NDArray[np.bool_]:
+    """True where segment a-b passes through the triangle v0 v1 v2 (all (n, 3))."""
+    e1, e2, d = v1 - v0, v2 - v0, b - a
+    h = np.cross(d, e2)
+    det = np.sum(e1 * h, axis=1)
+    ok = np.abs(det) > 1e-12
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = a - v0
+    u = inv * np.sum(s * h, axis=1)
+    qv = np.cross(s, e1)
+    v = inv * np.sum(d * qv, axis=1)
+    t = inv * np.sum(e2 * qv, axis=1)
+    return ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
+
+
 def _closest_on_triangles(p: NDArray, a: NDArray, b: NDArray, c: NDArray) -> NDArray:
     """Closest points of triangles abc to points p (broadcast, (..., 3))."""
     ab, ac, ap = b - a, c - a, p - a
@@ -99,6 +179,7 @@ class Mesh(Shape):
     """
 
     shape: ClassVar[str] = "mesh"
+    far_accuracy: ClassVar[float] = FAR_COVER
     required: ClassVar[tuple[str, ...]] = ("file",)
     optional: ClassVar[tuple[str, ...]] = ("scale", "position", "rotation", "sign", "resolution")
     vertices: NDArray[np.float64]
@@ -144,12 +225,104 @@ class Mesh(Shape):
         return self.vertices[self.faces]
 
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64]:
-        """Exact signed distance [mm] (brute force over the triangles: for checks)."""
+        """Signed distance [mm], the sign by ray parity: exact for points within
+        ``EXACT_WITHIN`` of the surface (the nearest of the triangles whose centroid is near
+        enough), beyond it the distance to the nearest surface sample less their cover
+        (``FAR_COVER``: a lower bound at most that below the truth). A mesh of few
+        triangles is searched whole."""
         p = as_points(points)
-        gap = triangle_distances(p, self.triangles)
+        tri = self.triangles
+        if len(tri) <= FEW_TRIANGLES:
+            gap = triangle_distances(p, tri)
+            return gap if self.sign == "unsigned" else np.where(self.contains(p), -gap, gap)
+        samples, cover = self._samples()
+        upper = np.asarray(samples.query(p)[0], dtype=float)  # at most cover above the truth
+        gap = upper - cover
+        near = np.flatnonzero(gap <= EXACT_WITHIN)
+        if len(near):
+            centroids, reach = self._faces()
+            lists = centroids.query_ball_point(p[near], upper[near] + reach)
+            gap[near] = _nearest_of(p[near], lists, tri, upper[near])
         if self.sign == "unsigned":
             return gap
-        return np.where(self.contains(p), -gap, gap)
+        return np.where(self._inside(p), -gap, gap)
+
+    def _inside(self, p: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """:meth:`contains`, skipping the points the grids already show outside."""
+        inside = np.zeros(len(p), dtype=bool)
+        unsure = np.flatnonzero(lower_bound(self.grids(), p) <= 0.0)
+        if len(unsure):
+            inside[unsure] = self.contains(p[unsure])
+        return inside
+
+    def segment_lower(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], bound: float
+    ) -> NDArray[np.float64]:
+        """A lower bound of the signed distance over each segment a-b (m, 3): the midpoint's
+        distance to the surface samples less their cover and half its length (negated for
+        a midpoint inside); and, for a segment of at most
+        ``2 CHORD_HALF`` whose bound is below ``bound``, the exact lowest value: the distance
+        from the segment to the triangles near it when both ends are outside and it crosses
+        none, ``-(the deeper end's depth + half the length)`` when an end is inside,
+        ``-(half its length)`` when it crosses the surface (the signed distance is
+        1-Lipschitz)."""
+        mid, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+        if len(self.faces) <= FEW_TRIANGLES:
+            out = np.full(len(a), -np.inf)
+        else:
+            samples, cover = self._samples()
+            out = np.asarray(samples.query(mid)[0], dtype=float) - cover - half
+            if self.sign == "signed":
+                out = np.where(self._inside(mid), -(out + 2.0 * cover + 2.0 * half), out)
+        todo = np.flatnonzero((out < bound) & (half <= CHORD_HALF))
+        if len(todo):
+            out[todo] = self._segment_exact(a[todo], b[todo], half[todo], bound)
+        return out
+
+    def _segment_exact(self, a, b, half, bound) -> NDArray[np.float64]:
+        """The exact lowest signed distance over short segments (see segment_lower)."""
+        tri = self.triangles
+        if len(tri) <= FEW_TRIANGLES:
+            lists = [np.arange(len(tri))] * len(a)
+            lower = _segment_nearest_of(a, b, lists, tri, np.full(len(a), np.inf))
+        else:
+            centroids, reach = self._faces()
+            radius = half + min(max(bound, 0.0), EXACT_WITHIN) + reach + 1e-6
+            lists = centroids.query_ball_point(0.5 * (a + b), radius)
+            lower = _segment_nearest_of(a, b, lists, tri, radius - half - reach)
+        if self.sign == "unsigned":
+            return lower
+        ends = np.concatenate([a, b])
+        inside = self.contains(ends)
+        depth = np.abs(self.signed_distance(ends))
+        m = len(a)
+        deep = -(np.maximum(depth[:m], depth[m:]) + half)
+        crossing = np.where(lower <= 0.0, -half, lower)
+        return np.where(inside[:m] | inside[m:], deep, crossing)
+
+    def _samples(self) -> tuple:
+        """(KD-tree of surface samples, their cover ``FAR_COVER`` [mm]): every surface
+        point is within the cover of a sample."""
+        from scipy.spatial import cKDTree
+
+        def build() -> tuple:
+            samples = surface_samples(self.triangles, FAR_COVER)
+            return cKDTree(samples, balanced_tree=False, compact_nodes=False), FAR_COVER
+
+        return self._once("samples", build)
+
+    def _faces(self) -> tuple:
+        """(KD-tree of the triangles' centroids, the largest centroid-to-corner distance
+        [mm]): a triangle is within that of its centroid."""
+        from scipy.spatial import cKDTree
+
+        def build() -> tuple:
+            tri = self.triangles
+            centroid = tri.mean(axis=1)
+            reach = float(np.linalg.norm(tri - centroid[:, None, :], axis=2).max())
+            return cKDTree(centroid), reach
+
+        return self._once("faces", build)
 
     def lower_distance(self, points: ArrayLike) -> NDArray[np.float64]:
         """A lower bound [mm] on the signed distance, within ``resolution / 8`` of it: the
@@ -164,14 +337,13 @@ class Mesh(Shape):
         return np.where(inside, -(gap + 2.0 * cover), gap)
 
     def _index(self) -> tuple:
-        """(KD-tree of the surface samples, their cover [mm], xy buckets of the faces)."""
+        """(KD-tree of the surface samples, their cover [mm]): for :meth:`lower_distance`."""
         from scipy.spatial import cKDTree
 
         def build() -> tuple:
             cover = self.resolution / 8.0
             samples = surface_samples(self.triangles, cover)
-            tree = cKDTree(samples, balanced_tree=False, compact_nodes=False)
-            return tree, cover, _xy_buckets(self.triangles)
+            return cKDTree(samples, balanced_tree=False, compact_nodes=False), cover
 
         return self._once("index", build)
 
@@ -180,7 +352,7 @@ class Mesh(Shape):
         a +z ray from the point crosses (the ray nudged so that it meets no edge exactly;
         candidates from the triangles over the point's xy bucket)."""
         p = as_points(points)
-        origin, size, table = self._index()[2]
+        origin, size, table = self._once("buckets", lambda: _xy_buckets(self.triangles))
         tri = self.triangles
         nudge = np.array([1.3e-7, 2.9e-7]) * max(1.0, float(np.ptp(tri)))
         xy = p[:, :2] + nudge

@@ -117,9 +117,20 @@ class Scene:
         return piece_distances(robot, q, self.centers) - (self.radii + robot.body_radius)
 
     def clearance(self, robot: Robot, q: ArrayLike) -> NDArray[np.float64] | float:
-        """Clearance [mm], shape (...,), for configurations q (..., 2N); +inf with no obstacle."""
+        """Clearance [mm], shape (...,), for configurations q (..., 2N); +inf with no obstacle.
+
+        The true distance of the body to the obstacles (negative inside one): in closed form
+        for spheres alone; with other shapes, self-collision or an insertion stage's shaft,
+        minimised along the backbone within 0.001 mm
+        (:func:`contiplan.scene.body_clearance.body_clearance`)."""
         q = robot.check_configuration(q)
-        if not self.obstacles:
+        if self.shapes or robot.self_collision or robot.stage:
+            from contiplan.scene.body_clearance import body_clearance
+
+            flat = q.reshape(-1, q.shape[-1])
+            out = np.array([body_clearance(robot, self, one) for one in flat]).reshape(
+                q.shape[:-1])  # fmt: skip
+        elif not self.obstacles:
             out = np.full(q.shape[:-1], np.inf)
         else:
             out = self.distances(robot, q).min(axis=(-2, -1))

@@ -12,6 +12,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
+from contiplan.robot.backbone import segment_distances
+from contiplan.scene.meshes import CHORD_HALF, EXACT_WITHIN
 from contiplan.scene.sdf_grids import DEFAULT_SPACING, SdfGrid, cached_grids, distance_grids
 from contiplan.scene.shape_files import read_points, resolve, stamp
 from contiplan.scene.shapes import Shape, as_points
@@ -56,6 +58,31 @@ class PointCloud(Shape):
         gap, _ = tree.query(as_points(points), workers=-1)
         assert isinstance(tree, cKDTree)
         return np.asarray(gap) - self.radius
+
+    def segment_lower(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], bound: float
+    ) -> NDArray[np.float64]:
+        """A lower bound of the signed distance over each segment a-b (m, 3): the nearest
+        point's distance to its midpoint less half its length and the radius; and, for a
+        segment of at most ``2 CHORD_HALF`` whose bound is below ``bound``, the exact
+        distance from the segment to the points near it, less the radius."""
+        tree = self._tree()
+        mid, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+        out = np.asarray(tree.query(mid)[0], dtype=float) - half - self.radius
+        todo = np.flatnonzero((out < bound) & (half <= CHORD_HALF))
+        if len(todo):
+            reach = min(max(bound, 0.0), EXACT_WITHIN) + self.radius + 1e-6
+            radius = half[todo] + reach
+            lists = tree.query_ball_point(mid[todo], radius)
+            exact = radius - half[todo] - self.radius  # none nearer when none is listed
+            counts = np.array([len(c) for c in lists])
+            if counts.sum():
+                owner = np.repeat(np.arange(len(todo)), counts)
+                index = np.concatenate([np.asarray(c, dtype=np.int64) for c in lists if len(c)])
+                gap = segment_distances(self.points[index], a[todo][owner], b[todo][owner])
+                np.minimum.at(exact, owner, gap - self.radius)
+            out[todo] = exact
+        return out
 
     def _tree(self) -> Any:
         from scipy.spatial import cKDTree

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.robot.backbone import segment_distances
+from contiplan.robot.backbone import segment_distances, segment_pair_distances
 from contiplan.validate import positive, vector
 
 if TYPE_CHECKING:
@@ -68,10 +68,13 @@ class Shape:
             (box) and 4 (tube) in closed form; 3, the default, is any shape packed as
             signed-distance grids.
         required, optional: the fields of its ``[[obstacles]]`` table.
+        far_accuracy: how far below the truth [mm] :meth:`signed_distance` may be at
+            points beyond ``EXACT_WITHIN`` of the shape (0: exact everywhere).
     """
 
     shape: ClassVar[str]
     kind: ClassVar[int] = 3
+    far_accuracy: ClassVar[float] = 0.0
     required: ClassVar[tuple[str, ...]] = ()
     optional: ClassVar[tuple[str, ...]] = ()
 
@@ -105,6 +108,16 @@ class Shape:
         """A lower bound [mm] on the signed distance at points (n, 3), exact near the
         surface (what independent re-checks use); the exact distance by default."""
         return self.signed_distance(points)
+
+    def segment_lower(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], bound: float
+    ) -> NDArray[np.float64]:
+        """A lower bound [mm] of the signed distance over each straight segment a-b (both
+        (m, 3)), shape (m,): the lowest value along it where the shape knows it, -inf where
+        it does not (the exact clearance then bounds the distance by its Lipschitz
+        constant alone). ``bound`` [mm]: values above it need not be exact (a shape may
+        return anything between the true value and ``bound`` there)."""
+        return np.full(len(a), -np.inf)
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Lower and upper corners [mm] of an axis-aligned box holding the shape."""
@@ -163,6 +176,13 @@ class Capsule(Shape):
         s = np.zeros(len(p)) if length2 == 0 else np.clip((p - a) @ ab / length2, 0.0, 1.0)
         return np.linalg.norm(p - (a + s[:, None] * ab), axis=1) - self.radius
 
+    def segment_lower(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], bound: float
+    ) -> NDArray[np.float64]:
+        """Exact: the distance between the two segments, less the radius."""
+        a_c, b_c = np.asarray(self.a), np.asarray(self.b)
+        return segment_pair_distances(a, b, a_c, b_c) - self.radius
+
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         ends = np.array([self.a, self.b])
         return ends.min(axis=0) - self.radius, ends.max(axis=0) + self.radius
@@ -214,6 +234,13 @@ class Box(Shape):
         q = np.abs(local) - np.asarray(self.half_extents)
         outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
         return outside + np.minimum(q.max(axis=1), 0.0)
+
+    def segment_lower(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], bound: float
+    ) -> NDArray[np.float64]:
+        """The lowest signed distance along each segment: a box's signed distance is convex,
+        so golden-section search along the segment finds it (to 1e-9 of its length)."""
+        return convex_segment_minimum(self.signed_distance, a, b)
 
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         reach = np.abs(self.matrix) @ np.asarray(self.half_extents)
@@ -291,6 +318,18 @@ class Tube(Shape):
             best = np.minimum(best, segment_distances(p, line[a], line[a + 1]))
         return self.radius - best
 
+    def segment_lower(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], bound: float
+    ) -> NDArray[np.float64]:
+        """Every point of a segment is at most max(dist(a, sigma), dist(b, sigma)) from any
+        piece sigma of the centerline (a distance to a segment is convex), so the signed
+        distance ``radius - dist(p, centerline)`` is at least the radius less the lowest
+        such maximum: exact on a segment that runs along a straight stretch of the lumen."""
+        line = self.centerline
+        reach_a = segment_distances(a[:, None, :], line[None, :-1], line[None, 1:])
+        reach_b = segment_distances(b[:, None, :], line[None, :-1], line[None, 1:])
+        return self.radius - np.maximum(reach_a, reach_b).min(axis=1)
+
     def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         return self.centerline.min(axis=0) - self.radius, self.centerline.max(axis=0) + self.radius
 
@@ -306,3 +345,33 @@ class Tube(Shape):
 def as_points(points: ArrayLike) -> NDArray[np.float64]:
     """Points as a float array of shape (n, 3) [mm]."""
     return np.asarray(points, dtype=float).reshape(-1, 3)
+
+
+def convex_segment_minimum(
+    function: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    rounds: int = 48,
+) -> NDArray[np.float64]:
+    """The lowest value of a convex function of points along each segment a-b (both (m, 3)),
+    shape (m,), by golden-section search on every segment at once (the bracket shrinks to
+    0.618^rounds of the segment), less 1e-9 mm for what the search leaves."""
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    lo, hi = np.zeros(len(a)), np.ones(len(a))
+    d = b - a
+
+    def value(t: NDArray[np.float64]) -> NDArray[np.float64]:
+        return function(a + t[:, None] * d)
+
+    x1, x2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+    f1, f2 = value(x1), value(x2)
+    for _ in range(rounds):
+        left = f1 <= f2  # the minimum is in [lo, x2]
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x_new = np.where(left, hi - ratio * (hi - lo), lo + ratio * (hi - lo))
+        f_new = value(x_new)
+        x1, x2 = np.where(left, x_new, x2), np.where(left, x1, x_new)
+        f1, f2 = np.where(left, f_new, f2), np.where(left, f1, f_new)
+    ends = np.minimum(value(np.zeros(len(a))), value(np.ones(len(a))))
+    return np.minimum(np.minimum(f1, f2), ends) - 1e-9
