@@ -130,3 +130,87 @@ def test_the_disk_chain_and_the_disks_model_are_exact_too(data):
     dense, spacing = _dense(robot, scene, q, 400)
     assert dense >= reported - TOLERANCE - 1e-9
     assert dense <= reported + spacing + 1e-9
+
+
+def _problem(robot: Robot, scene: Scene, margin: float = 0.0):
+    from contiplan.planning.potential import PotentialField
+    from contiplan.planning.problem import Problem
+
+    return Problem(robot, scene, PotentialField(), np.zeros(robot.dof), np.zeros(3),
+                   margin=margin)  # fmt: skip
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_the_compiled_clearance_is_the_exact_one_less_its_tolerance(data):
+    """The planners' compiled clearance of one configuration, every shape gap refined,
+    agrees with the numpy one, which agrees with dense sampling (test above)."""
+    robot = data.draw(robots(max_segments=3, collision="body"))
+    scene = data.draw(primitive_scenes())
+    q = data.draw(configurations(robot))
+    compiled = _problem(robot, scene).kernel.clearance(q)
+    exact = body_clearance(robot, scene, q)
+    assert exact - 3 * TOLERANCE - 1e-9 <= compiled <= exact + 1e-9
+
+
+def _wall(gap: float) -> Box:
+    """A wall parallel to the y-z plane, ``gap`` [mm] beyond x = 10 (the body's radius)."""
+    return Box((10.0 + gap + 5.0, 0.0, 100.0), (5.0, 400.0, 400.0))
+
+
+BENDING = Robot((200.0,), 5, 10.0, 5.0)
+
+
+@pytest.mark.parametrize("gap", [0.2, 0.5, 2.0])
+def test_a_motion_along_a_wall_at_its_true_clearance_is_certified(gap):
+    """The segment bends in the y-z plane, its body always ``gap`` from the wall: the cheap
+    bound is inconclusive all along, and the refined check proves the motion free."""
+    for obstacle in (_wall(gap), Capsule((10.0 + gap + 3.0, -300.0, 50.0),
+                                         (10.0 + gap + 3.0, 300.0, 50.0), 3.0)):  # fmt: skip
+        problem = _problem(BENDING, Scene([], [obstacle]))
+        start, end = np.array([0.0, math.pi / 2]), np.array([1.2, math.pi / 2])
+        assert problem.motion_is_free(start, end)
+        assert abs(problem.motion_clearance(start, end) - gap) <= 0.01
+        assert problem.path_is_free(np.stack([start, end]))
+
+
+def test_a_motion_that_touches_by_a_twentieth_of_a_millimetre_is_refused():
+    problem = _problem(BENDING, Scene([], [_wall(1.0)]))
+    # bending towards the wall: the tip's side reaches 1.05 mm further than at the start
+    ends = []
+    for beta in np.linspace(0.0, 0.3, 3001):
+        ends.append(body_clearance(BENDING, Scene([], [_wall(1.0)]), np.array([beta, 0.0])))
+    touching = float(np.linspace(0.0, 0.3, 3001)[int(np.argmax(np.array(ends) <= -0.05))])
+    assert body_clearance(BENDING, Scene([], [_wall(1.0)]), np.array([touching, 0.0])) <= -0.05
+    assert not problem.motion_is_free(np.zeros(2), np.array([touching, 0.0]))
+    assert problem.motion_is_free(np.zeros(2), np.array([0.5 * touching, 0.0])) == (
+        body_clearance(BENDING, Scene([], [_wall(1.0)]), np.array([0.5 * touching, 0.0])) > 0.05
+    )
+
+
+def test_fk_reports_the_true_clearance_of_a_robot_beside_a_wall(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from contiplan.io.scenario_files import load_scenario, scenario_to_dict
+
+    data = scenario_to_dict(load_scenario("paper-single"))
+    data.pop("tracking", None)
+    data["robot"].update(segment_lengths=[120.0, 120.0], body_radius=10.0, cable_radius=5.0)
+    data["goal"] = {"position": [0.0, 0.0, 240.0]}
+    for gap, wall in ((0.5, _wall(0.5)), (1.0, _box_mesh((16.0, 0.0, 100.0), (5.0, 300.0, 300.0)))):
+        data["obstacles"] = [wall.to_dict()] if isinstance(wall, Box) else []
+        path = tmp_path / "wall.json"
+        if not isinstance(wall, Box):
+            from contiplan.scene.shape_files import save_mesh
+
+            save_mesh(wall, tmp_path / "wall.stl")
+            data["obstacles"] = [{"shape": "mesh", "file": str(tmp_path / "wall.stl")}]
+        path.write_text(json.dumps(data))
+        command = [sys.executable, "-m", "contiplan", "fk", str(path), "--angles", "0,0,0,0"]
+        done = subprocess.run([*command, "--json"], capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        out = json.loads(done.stdout)
+        assert abs(out["clearance_mm"] - gap) <= (0.01 if isinstance(wall, Box) else 0.05)
+        assert out["free"] is True

@@ -32,8 +32,8 @@ from contiplan.kernels.clearance import segment_clearances_into
 from contiplan.kernels.forward import frames_into
 from contiplan.kernels.kernel import pack_shapes
 from contiplan.kernels.model import Body, Shapes, Spheres, Work, jit, new_work
-from contiplan.kernels.motion import segment_rates_into
-from contiplan.kernels.shapes import has_shapes, shape_clearances_into
+from contiplan.kernels.motion import CERTIFY_FLOOR, segment_rates_into
+from contiplan.kernels.shape_clearance import has_shapes, shape_clearances_into
 from contiplan.robot.kinematics import Robot
 from contiplan.scene.obstacles import Scene
 from contiplan.validate import positive
@@ -59,6 +59,19 @@ def place_into(times, points, counts, before, after, t, out):
             w = (t - times[m, j]) / (times[m, j + 1] - times[m, j])
             for a in range(3):
                 out[m, a] = points[m, j, a] + w * (points[m, j + 1, a] - points[m, j, a])
+
+
+@jit
+def _step(clear, margin, lowest, stop_early):
+    """How far [mm] a segment clearing by ``clear`` may move before the next sample (as
+    :func:`contiplan.kernels.motion.motion_check` steps): beyond the margin, what it clears
+    beyond it and at least the margin; within it (refined, and above CERTIFY_FLOOR), half
+    of what it clears; without ``stop_early``, no farther than ``clear - lowest``."""
+    if not stop_early:
+        return max(min(clear - margin, clear - lowest), margin)
+    if clear > margin:
+        return max(clear - margin, margin)
+    return 0.5 * clear
 
 
 @jit
@@ -113,12 +126,12 @@ def timed_check(qa, qb, t0, t1, resolution, body, shapes, still, moving, track, 
         frames_into(q, body, work)
         segment_clearances_into(work, k, lengths, s_centers, s_limits, chain, body.whole, cs)
         if has_shapes(shapes):
-            shape_clearances_into(work, k, chain, body.whole, shapes, cs)
+            shape_clearances_into(work, k, chain, body.whole, shapes, cs, margin)
         segment_clearances_into(work, k, lengths, m_centers, m_limits, chain, body.whole, cm)
         c = min(cs.min(), cm.min())
         if c < lowest:
             lowest = c
-        if c <= margin:
+        if c <= (CERTIFY_FLOOR if stop_early else margin):
             free = False
             if stop_early:
                 return free, lowest, tau
@@ -127,12 +140,10 @@ def timed_check(qa, qb, t0, t1, resolution, body, shapes, still, moving, track, 
         dt = np.inf
         for i in range(n):
             if rates[i] > 0.0:
-                gap = cs[i] - margin if stop_early else min(cs[i] - margin, cs[i] - lowest)
-                dt = min(dt, max(gap, margin) / rates[i])
+                dt = min(dt, _step(cs[i], margin, lowest, stop_early) / rates[i])
             rate = rates[i] + speed
             if rate > 0.0:
-                gap = cm[i] - margin if stop_early else min(cm[i] - margin, cm[i] - lowest)
-                dt = min(dt, max(gap, margin) / rate)
+                dt = min(dt, _step(cm[i], margin, lowest, stop_early) / rate)
         if dt == np.inf:
             break  # nothing moves: one sample holds for the whole motion
         s = min(1.0, s + dt / duration)

@@ -26,7 +26,12 @@ from contiplan.kernels.model import (
     jit,
     new_work,
 )
-from contiplan.kernels.motion import first_failing_chord, motion_check
+from contiplan.kernels.motion import (
+    first_failing_chord,
+    motion_check,
+    path_lowest,
+    segment_clearances_at,
+)
 from contiplan.kernels.potential import evaluate
 from contiplan.kernels.shapes import COUNT, FIRST, LIMIT
 from contiplan.robot.kinematics import Robot
@@ -72,6 +77,18 @@ def _evaluate_py(q, disks, segs, joints, *members):
 def _motion_check_py(qa, qb, resolution, stop_early, extra_margin, disks, segs, joints, *members):
     return motion_check(qa, qb, resolution, assemble(*members), Work(disks, segs, joints),
                         stop_early, extra_margin)  # fmt: skip
+
+
+@jit
+def _clearance_py(q, disks, segs, joints, *members):
+    model = assemble(*members)
+    clear = np.empty(model.body.lengths.shape[0])
+    return segment_clearances_at(q, model, Work(disks, segs, joints), clear, np.inf)
+
+
+@jit
+def _path_lowest_py(qs, resolution, disks, segs, joints, *members):
+    return path_lowest(qs, resolution, assemble(*members), Work(disks, segs, joints))
 
 
 @jit
@@ -203,13 +220,22 @@ class Kernel:
             return
         q = np.zeros(self.model.body.lengths.shape[0] * 2)
         self.evaluate(q)
+        self.clearance(q)
         self.motion_check(q, q, 1.0)
+        self.motion_check(q, q, 1.0, stop_early=False)
+        self.path_lowest(np.stack([q, q]), 1.0)
         self.first_failing_chord(np.stack([q, q]), np.zeros(1), 1.0)
         _WARM = True
 
     def evaluate(self, q: NDArray[np.float64]) -> tuple[float, float, float]:
         """(U, rho [mm], clearance [mm]) of one configuration q (2N,)."""
         return _evaluate_py(q, *self.work, *self.members)
+
+    def clearance(self, q: NDArray[np.float64]) -> float:
+        """The clearance [mm] of one configuration q (2N,), beyond the margin: every gap to
+        a shape refined (within 0.001 mm of the true one for closed-form shapes, within a
+        grid's error for shapes packed as grids)."""
+        return float(_clearance_py(q, *self.work, *self.members))
 
     def evaluate_batch(self, qs: NDArray[np.float64]) -> NDArray[np.float64]:
         """(U, rho [mm], clearance [mm]) of configurations qs (n, 2N), shape (n, 3)."""
@@ -236,6 +262,12 @@ class Kernel:
         """(certified free?, lowest sampled clearance [mm]) of the motion qa -> qb."""
         return _motion_check_py(qa, qb, resolution, stop_early, extra_margin, *self.work,
                                 *self.members)  # fmt: skip
+
+    def path_lowest(self, qs: NDArray, resolution: float) -> float:
+        """The lowest clearance [mm] beyond the margin along the path qs (n, 2N) (see
+        :func:`contiplan.kernels.motion.path_lowest`)."""
+        qs = np.ascontiguousarray(qs, dtype=np.float64)
+        return float(_path_lowest_py(qs, resolution, *self.work, *self.members))
 
     def first_failing_chord(self, qs: NDArray, extras: NDArray, resolution: float) -> int:
         """Index of the first motion qs[s] -> qs[s+1] (qs (n, 2N)) not certified free with

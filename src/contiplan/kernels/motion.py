@@ -17,20 +17,33 @@ from numpy.typing import NDArray
 from contiplan.kernels.clearance import segment_clearances_into
 from contiplan.kernels.forward import frames_into
 from contiplan.kernels.model import Model, Work, inline, jit
-from contiplan.kernels.shapes import has_shapes, shape_clearances_into
+from contiplan.kernels.shape_clearance import has_shapes, shape_clearances_into
+
+#: The least clearance [mm] beyond the extra margin that a certified motion keeps at its
+#: samples: a motion that clears by more everywhere is certified.
+CERTIFY_FLOOR = 0.05
+#: How far above the lowest clearance so far [mm] a gap is refined when a path is scanned
+#: for its lowest clearance (beyond the largest a cheap shape bound can be below the
+#: truth), and the golden-section rounds that then refine the lowest sample (the bracket
+#: shrinks to 0.618^rounds of two steps).
+REFINE_SPAN = 5.0
+GOLDEN_ROUNDS = 30
 
 
 @inline
-def segment_clearances_at(q: NDArray, model: Model, work: Work, out: NDArray) -> float:
+def segment_clearances_at(
+    q: NDArray, model: Model, work: Work, out: NDArray, refine_below: float
+) -> float:
     """Per-segment clearances [mm] of configuration q (2N,) into out (N,) (see
     :func:`~contiplan.kernels.clearance.segment_clearances_into`); returns their minimum,
-    the clearance."""
+    the clearance. Shape gaps below ``refine_below`` [mm] are refined to their true value
+    (:func:`~contiplan.kernels.shape_clearance.shape_clearances_into`)."""
     body, spheres, shapes = model.body, model.spheres, model.shapes
     frames_into(q, body, work)
     segment_clearances_into(work, body.k, body.lengths, spheres.centers, spheres.limits,
                             body.chain, body.whole, out)  # fmt: skip
     if has_shapes(shapes):
-        shape_clearances_into(work, body.k, body.chain, body.whole, shapes, out)
+        shape_clearances_into(work, body.k, body.chain, body.whole, shapes, out, refine_below)
     return out.min()
 
 
@@ -70,25 +83,28 @@ def motion_check(
 ) -> tuple[bool, float]:
     """(certified free?, lowest sampled clearance [mm]) of the straight motion qa -> qb.
 
-    Conservative advancement, segment by segment: along the motion no point of segment i
-    moves faster than the bound B_i of :func:`segment_rates_into` (mm per unit of the motion
-    parameter), so from a sample where segment i clears by c_i the next sample is placed
-    ``min_i max(c_i - margin, resolution / 2) / B_i`` further, with ``margin = resolution /
-    2 + extra_margin``. Everything in between then clears by more than ``extra_margin`` as
-    long as every sample clears by more than ``margin``: the motion is certified free,
-    however thin the obstacle. ``extra_margin`` [mm] is for callers whose true motion
-    strays that far from the straight one. Far from obstacles the samples are sparse; close
-    to them they are ``resolution / 2`` of travel apart; segments near the base move slower
-    than the tip, which the per-segment bounds exploit.
+    Conservative advancement, segment by segment: along the motion no point of segment i moves
+    faster than the bound B_i of :func:`segment_rates_into` (mm per unit of the motion parameter),
+    so from a sample where segment i clears by c_i the next sample may be placed ``s_i / B_i``
+    further as long as ``c_i - s_i`` stays above ``extra_margin``: everything in between then clears
+    by more than ``extra_margin``, however thin the obstacle. With ``margin = resolution / 2 +
+    extra_margin``, a segment clearing by more than the margin steps ``max(c_i - margin, resolution
+    / 2)``: far from obstacles the samples are sparse, close to them ``resolution / 2`` of travel
+    apart. A segment clearing by less (but by more than ``extra_margin + CERTIFY_FLOOR``) is not
+    given up on: its gap to the shapes is refined to the true one (:mod:`contiplan.kernels.refine`)
+    and it steps what it clears beyond ``extra_margin + CERTIFY_FLOOR / 2``, so a motion that clears
+    by CERTIFY_FLOOR everywhere is certified, in more samples where it passes close.
+    ``extra_margin`` [mm] is for callers whose true motion strays that far from the straight one.
 
     With ``stop_early`` the scan ends at the first sample that fails and the clearance
     returned is the lowest seen so far; without it, steps are also kept below
     ``(c_i - lowest) / B_i``, so the true minimum is at least the returned one minus
-    ``resolution / 2``.
+    ``resolution / 2`` (:func:`path_lowest` refines it).
     """
     clear = np.empty(model.body.lengths.shape[0])
-    start = segment_clearances_at(qa, model, work, clear)
-    return _advance(qa, qb, resolution, model, work, stop_early, extra_margin, clear, start)
+    start = segment_clearances_at(qa, model, work, clear, 0.5 * resolution + extra_margin)
+    return _advance(qa, qb, resolution, model, work, stop_early, extra_margin, clear, start,
+                    np.empty(3))  # fmt: skip
 
 
 @jit
@@ -102,10 +118,13 @@ def _advance(
     extra_margin: float,
     clear: NDArray,
     start: float,
+    bracket: NDArray,
 ) -> tuple[bool, float]:
     """:func:`motion_check` from its first sample: ``clear`` (N,) holds the segments'
     clearances at qa on entry (``start`` their minimum), and at the last sample on return
-    (qb's when the motion is free), so that a chain of motions evaluates each joint once."""
+    (qb's when the motion is free), so that a chain of motions evaluates each joint once.
+    ``bracket`` (3,) receives the motion parameters of the samples before, at and after the
+    lowest one."""
     body = model.body
     n = body.lengths.shape[0]
     rates = np.empty(n)
@@ -113,14 +132,22 @@ def _advance(
     q = np.empty_like(qa)
     lowest = np.inf
     margin = 0.5 * resolution + extra_margin
+    floor = extra_margin + CERTIFY_FLOOR
     moving = rates.max() > 0.0
     free = True
     t = 0.0
+    previous = 0.0
     c = start
+    if c <= margin:  # a chained first sample may not have been refined for this margin
+        c = segment_clearances_at(qa, model, work, clear, margin)
+    bracket[0], bracket[1], bracket[2] = 0.0, 0.0, 0.0
     while True:
         if c < lowest:
             lowest = c
-        if c <= margin:
+            bracket[0], bracket[1], bracket[2] = previous, t, t
+        elif bracket[2] == bracket[1]:
+            bracket[2] = t  # the sample after the lowest
+        if c <= (floor if stop_early else margin):
             free = False
             if stop_early:
                 break
@@ -129,15 +156,68 @@ def _advance(
         step = np.inf
         for i in range(n):
             if rates[i] > 0.0:
-                gap = clear[i] - margin
                 if not stop_early:
-                    gap = min(gap, clear[i] - lowest)
-                step = min(step, max(gap, 0.5 * resolution) / rates[i])
-        t = min(1.0, t + step)
+                    gap = max(min(clear[i] - margin, clear[i] - lowest), 0.5 * resolution)
+                elif clear[i] > margin:
+                    gap = max(clear[i] - margin, 0.5 * resolution)
+                else:  # refined, and more than the floor: keep half the floor
+                    gap = clear[i] - floor + 0.5 * CERTIFY_FLOOR
+                step = min(step, gap / rates[i])
+        previous, t = t, min(1.0, t + step)
         for j in range(qa.shape[0]):
             q[j] = qa[j] + t * (qb[j] - qa[j])
-        c = segment_clearances_at(q, model, work, clear)
+        refine = margin if stop_early else max(margin, lowest + REFINE_SPAN)
+        c = segment_clearances_at(q, model, work, clear, refine)
     return free, lowest
+
+
+@jit
+def path_lowest(qs: NDArray, resolution: float, model: Model, work: Work) -> float:
+    """The lowest clearance [mm] along the straight motions qs[0] -> qs[1] -> ... (qs (n,
+    2N)).
+
+    The path is scanned as :func:`motion_check` does without stopping, every gap that could
+    be the lowest refined (the true minimum is at least the lowest sample less
+    ``resolution / 2``); then the clearance around the lowest sample is minimised by
+    golden-section search between its neighbours, ``GOLDEN_ROUNDS`` rounds, which finds a
+    smooth minimum to well under 0.001 mm.
+    """
+    n = model.body.lengths.shape[0]
+    clear = np.empty(n)
+    bracket = np.empty(3)
+    best = segment_clearances_at(qs[0], model, work, clear, np.inf)
+    where, lo, hi = -1, 0.0, 0.0
+    for s in range(qs.shape[0] - 1):
+        _, low = _advance(qs[s], qs[s + 1], resolution, model, work, False, 0.0, clear,
+                          clear.min(), bracket)  # fmt: skip
+        if low < best:
+            best, where, lo, hi = low, s, bracket[0], bracket[2]
+    if where < 0 or hi <= lo:
+        return best
+    q = np.empty(qs.shape[1])
+    qa, qb = qs[where], qs[where + 1]
+    ratio = 0.6180339887498949
+    x1, x2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+    f1 = _clearance_along(qa, qb, x1, model, work, clear, q, best)
+    f2 = _clearance_along(qa, qb, x2, model, work, clear, q, best)
+    for _ in range(GOLDEN_ROUNDS):
+        if f1 <= f2:
+            hi, x2, f2 = x2, x1, f1
+            x1 = hi - ratio * (hi - lo)
+            f1 = _clearance_along(qa, qb, x1, model, work, clear, q, best)
+        else:
+            lo, x1, f1 = x1, x2, f2
+            x2 = lo + ratio * (hi - lo)
+            f2 = _clearance_along(qa, qb, x2, model, work, clear, q, best)
+    return min(best, f1, f2)
+
+
+@jit
+def _clearance_along(qa, qb, t, model, work, clear, q, best):
+    """The clearance [mm] at parameter t of the motion qa -> qb, gaps near ``best`` refined."""
+    for j in range(qa.shape[0]):
+        q[j] = qa[j] + t * (qb[j] - qa[j])
+    return segment_clearances_at(q, model, work, clear, best + REFINE_SPAN)
 
 
 @jit
@@ -147,10 +227,11 @@ def first_failing_chord(
     """Index of the first motion ``qs[s] -> qs[s + 1]`` (qs (n, 2N)) that is not certified
     free with ``extras[s]`` [mm] of extra margin (see :func:`motion_check`), or -1."""
     clear = np.empty(model.body.lengths.shape[0])
-    start = segment_clearances_at(qs[0], model, work, clear)
+    start = segment_clearances_at(qs[0], model, work, clear, 0.5 * resolution + extras[0])
+    bracket = np.empty(3)
     for s in range(qs.shape[0] - 1):
         free, _ = _advance(qs[s], qs[s + 1], resolution, model, work, True, extras[s], clear,
-                           start)  # fmt: skip
+                           start, bracket)  # fmt: skip
         if not free:
             return s
         start = clear.min()  # the chord ended on qs[s + 1]: its clearances are in clear

@@ -18,7 +18,7 @@ from contiplan.kernels.clearance import (
 )
 from contiplan.kernels.forward import frames_into
 from contiplan.kernels.model import SEG_ARC, Gains, Model, Work, inline, jit
-from contiplan.kernels.shapes import has_shapes, shape_potential
+from contiplan.kernels.shape_clearance import has_shapes, shape_potential
 
 
 @jit

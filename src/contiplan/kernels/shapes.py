@@ -1,13 +1,9 @@
-"""Compiled distances to obstacle shapes (SPEC §13) and between the robot's own segments.
+"""Compiled distances to obstacle shapes (SPEC §13): at a point, and along a segment.
 
-The body's distance to a sphere has a closed form (:mod:`contiplan.kernels.model`). For the
-other shapes the body axis is *sampled*: every piece (disk to disk) of segment i is cut into
-``m = ceil(piece / step)`` equal parts and their midpoints are taken, so every point of the
-axis is within ``piece / (2 m) <= step / 2`` of a sample. A signed distance is 1-Lipschitz,
-so the body's clearance is at least the samples' minimum minus that half spacing: a lower
-bound, which is all the certified motion check needs. Shapes give their signed distance in
-closed form (capsule, box) or as grids with a proven error (:class:`contiplan.scene.shapes.SdfGrid`,
-subtracted here).
+Shapes give their signed distance at a point in closed form (capsule, box, tube) or as
+grids with a proven error (:class:`contiplan.scene.sdf_grids.SdfGrid`, subtracted here), and
+a lower bound of it along a straight segment (:func:`chord_gap`: closed forms for capsules,
+boxes and tubes). Where the robot's body samples them: :mod:`contiplan.kernels.shape_clearance`.
 
 The packed scene is a :class:`~contiplan.kernels.model.Shapes`: per shape its kind and
 parameters (each kind's own layout, written by its class's ``pack``, and at the offsets
@@ -23,7 +19,6 @@ import math
 
 import numpy as np
 
-from contiplan.kernels.clearance import body_distance
 from contiplan.kernels.model import (
     SEG_ARC,
     SEG_BASE,
@@ -184,76 +179,98 @@ def piece_sample(segs, disks, joints, i, j, k, chain, m, at):
 
 
 @inline
-def _piece_gaps(work, i, j, k, chain, body, shapes, point):
-    """(gap to the shapes, gap to the non-adjacent outer segments, their index) [mm] of
-    piece j of segment i: lower bounds over its samples (their half spacing subtracted);
-    the self gap is the smallest over segments o >= i + 2 (inf without self-collision)."""
-    disks, segs, joints = work
-    n = segs.shape[0]
-    self_limit = shapes.self_limit
-    to_shapes, to_self, which = np.inf, np.inf, -1
-    if body:
-        m, slack = piece_parts(segs, disks, joints, i, j, k, chain, shapes.step)
+def segment_pair(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz):
+    """Distance [mm] between segments a-b and c-d (either may be a point): the closest
+    points by the clamped closed form (Ericson, Real-Time Collision Detection, 5.1.9)."""
+    d1x, d1y, d1z = bx - ax, by - ay, bz - az
+    d2x, d2y, d2z = dx - cx, dy - cy, dz - cz
+    rx, ry, rz = ax - cx, ay - cy, az - cz
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    tiny = 1e-18
+    if a <= tiny and e <= tiny:
+        s, t = 0.0, 0.0
+    elif a <= tiny:
+        s, t = 0.0, min(max(f / e, 0.0), 1.0)
     else:
-        m, slack = 1, 0.0
-    for sample in range(m):
-        if body:
-            x, y, z = piece_sample(segs, disks, joints, i, j, k, chain, m, sample)
+        c = d1x * rx + d1y * ry + d1z * rz
+        if e <= tiny:
+            s, t = min(max(-c / a, 0.0), 1.0), 0.0
         else:
-            row = i * k + j
-            x, y, z = disks[row, 0], disks[row, 1], disks[row, 2]
-        if shapes.kinds.shape[0] > 0:
-            to_shapes = min(to_shapes, shape_gap(shapes, x, y, z) - slack)
-        if self_limit > 0.0:
-            point[0], point[1], point[2] = x, y, z
-            for o in range(i + 2, n):
-                gap = body_distance(disks, segs, joints, o, k, chain, point) - self_limit - slack
-                if gap < to_self:
-                    to_self, which = gap, o
-    return to_shapes, to_self, which
+            b = d1x * d2x + d1y * d2y + d1z * d2z
+            denom = a * e - b * b
+            s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > tiny else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = min(max(-c / a, 0.0), 1.0), 0.0
+            elif t > 1.0:
+                s, t = min(max((b - c) / a, 0.0), 1.0), 1.0
+    gx = ax + s * d1x - (cx + t * d2x)
+    gy = ay + s * d1y - (cy + t * d2y)
+    gz = az + s * d1z - (cz + t * d2z)
+    return math.sqrt(gx * gx + gy * gy + gz * gz)
+
+
+#: Golden-section rounds of the search along a segment for a box's lowest distance (the
+#: bracket shrinks to 0.618^rounds of the segment).
+GOLDEN_ROUNDS = 40
 
 
 @inline
-def has_shapes(shapes) -> bool:
-    """True when the packed shapes hold a shape or ask for self-collision: else the shape
-    code has nothing to do, and its callers skip the call (and the passing of its tuple)."""
-    return shapes.kinds.shape[0] > 0 or shapes.self_limit > 0.0
+def _box_chord(p, ax, ay, az, bx, by, bz):
+    """The lowest signed distance of a box along the segment a-b: convex, so golden-section
+    search finds it (less 1e-9 mm for what the search leaves)."""
+    ratio = 0.6180339887498949
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    lo, hi = 0.0, 1.0
+    x1, x2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+    f1 = _box(p, ax + x1 * dx, ay + x1 * dy, az + x1 * dz)
+    f2 = _box(p, ax + x2 * dx, ay + x2 * dy, az + x2 * dz)
+    for _ in range(GOLDEN_ROUNDS):
+        if f1 <= f2:
+            hi, x2, f2 = x2, x1, f1
+            x1 = hi - ratio * (hi - lo)
+            f1 = _box(p, ax + x1 * dx, ay + x1 * dy, az + x1 * dz)
+        else:
+            lo, x1, f1 = x1, x2, f2
+            x2 = lo + ratio * (hi - lo)
+            f2 = _box(p, ax + x2 * dx, ay + x2 * dy, az + x2 * dz)
+    ends = min(_box(p, ax, ay, az), _box(p, bx, by, bz))
+    return min(min(f1, f2), ends) - 1e-9
+
+
+@inline
+def _tube_chord(p, poly, ax, ay, az, bx, by, bz):
+    """A lower bound of a tube's signed distance along the segment a-b: each point of it is
+    within max(dist(a, sigma), dist(b, sigma)) of any piece sigma of the centerline."""
+    best = np.inf
+    first, count = int(p[FIRST]), int(p[COUNT])
+    for j in range(first, first + count - 1):
+        cx, cy, cz = poly[j, 0], poly[j, 1], poly[j, 2]
+        dx, dy, dz = poly[j + 1, 0], poly[j + 1, 1], poly[j + 1, 2]
+        reach = max(segment_pair(ax, ay, az, ax, ay, az, cx, cy, cz, dx, dy, dz),
+                    segment_pair(bx, by, bz, bx, by, bz, cx, cy, cz, dx, dy, dz))  # fmt: skip
+        best = min(best, reach)
+    return p[2] - best
 
 
 @jit
-def shape_clearances_into(work, k, chain, body, shapes, out):
-    """Lower each segment's clearance in out (N,) [mm] by its gap to the shapes and, with
-    self-collision, to the non-adjacent segments: a pair's gap closes at most at the sum
-    of both segments' motion rates, at most twice the outer one's (rates grow outwards),
-    so half the gap goes to the outer segment (see the module docstring). Call
-    it when :func:`has_shapes`."""
-    n = work.segs.shape[0]
-    point = np.empty(3)
-    for i in range(n):
-        for j in range(k):
-            to_shapes, to_self, o = _piece_gaps(work, i, j, k, chain, body, shapes, point)
-            if to_shapes < out[i]:
-                out[i] = to_shapes
-            if o >= 0 and 0.5 * to_self < out[o]:
-                out[o] = 0.5 * to_self
-
-
-@jit
-def shape_potential(work, k, chain, body, shapes, gains, u, clear):
-    """(U, clearance) with the shapes' and self-collision's repulsion added: each piece
-    repelled as by a sphere touching the shape where its gap is (distance ``gap + d +
-    margin`` from the body axis, eq. 11). Call it when :func:`has_shapes`."""
-    kr, d_0 = gains.k_r, gains.d_0
-    n = work.segs.shape[0]
-    point = np.empty(3)
-    for i in range(n):
-        for j in range(k):
-            to_shapes, to_self, o = _piece_gaps(work, i, j, k, chain, body, shapes, point)
-            for gap, limit in ((to_shapes, shapes.shape_limit), (to_self, shapes.self_limit)):
-                if gap < clear:
-                    clear = gap
-                if gap <= 0.0:
-                    u = np.inf
-                elif gap + limit <= d_0:
-                    u += kr * (1.0 / (gap + limit) - 1.0 / d_0)
-    return u, clear
+def chord_gap(shapes, ax, ay, az, bx, by, bz):
+    """min over shapes of (a lower bound of its signed distance along the segment a-b) - its
+    limit [mm]: closed forms for capsules, boxes and tubes; -inf for a shape packed as
+    grids (no better bound than its points' Lipschitz one)."""
+    best = np.inf
+    for s in range(shapes.kinds.shape[0]):
+        p = shapes.params[s]
+        kind = shapes.kinds[s]
+        if kind == CAPSULE:
+            d = segment_pair(ax, ay, az, bx, by, bz, p[0], p[1], p[2], p[3], p[4], p[5]) - p[6]
+        elif kind == BOX:
+            d = _box_chord(p, ax, ay, az, bx, by, bz)
+        elif kind == TUBE:
+            d = _tube_chord(p, shapes.polylines, ax, ay, az, bx, by, bz)
+        else:
+            return -np.inf
+        best = min(best, d - p[LIMIT])
+    return best

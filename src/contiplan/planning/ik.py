@@ -207,7 +207,7 @@ def solve_ik(
             best_any = (error, q.copy())
         if error <= tolerance:
             converged += 1
-            clearance = problem.clearance(q) - problem.margin  # beyond the margin
+            clearance = problem.kernel.clearance(q)  # beyond the margin, compiled and refined
             if clearance + problem.margin > margin and all(_distinct(q, o) for _, o in found):
                 found.append((clearance, q))
                 if len(found) >= options.solutions and any(
@@ -284,7 +284,7 @@ def _result(
         q=q,
         success=success,
         tip_error_mm=float(np.linalg.norm(problem.tip(q) - target)),
-        clearance_mm=float(problem.clearance(q)),
+        clearance_mm=float(problem.kernel.clearance(q) + problem.margin),
         iterations=int(iterations),
         restarts=int(restarts),
         time_s=time.perf_counter() - started,

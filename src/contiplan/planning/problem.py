@@ -25,6 +25,7 @@ from contiplan.planning.potential import PotentialField
 from contiplan.planning.stage_limit import shaft_limit
 from contiplan.robot.kinematics import Robot
 from contiplan.scene.obstacles import Scene
+from contiplan.scene.shapes import Shape
 from contiplan.validate import non_negative, positive
 
 if TYPE_CHECKING:
@@ -152,9 +153,20 @@ class Problem:
         return self.evaluate(q)[0]
 
     def clearance(self, q: ArrayLike) -> float:
-        """Clearance [mm] of one configuration (SPEC §4, §11, against ``D + d``, the margin
-        not subtracted); +inf with no obstacle."""
-        return self.evaluate(q)[2]
+        """Clearance [mm] of one configuration (against ``D + d``, the margin not
+        subtracted): the true distance of the body to the obstacles, within 0.001 mm (a
+        mesh or a cloud: within 0.05 mm near it); +inf with no obstacle. Compiled, or for
+        shapes packed as grids and for an insertion stage's shaft computed in numpy
+        (:func:`contiplan.scene.body_clearance.body_clearance`)."""
+        q = self._q(q)
+        if self._exact_in_numpy:
+            return float(self.scene.clearance(self.robot, q))
+        return self.kernel.clearance(q) + self.margin
+
+    @property
+    def _exact_in_numpy(self) -> bool:
+        """True when the compiled clearance is a bound only (grids, the stage's shaft)."""
+        return bool(self.robot.stage) or any(s.kind == Shape.kind for s in self.scene.shapes)
 
     def is_free(self, q: ArrayLike) -> bool:
         """True when the configuration is within the joint limits and clears every obstacle
@@ -183,16 +195,17 @@ class Problem:
         return self.kernel.motion_check(a, b, self.resolution, True, extra_margin)[0]
 
     def motion_clearance(self, q_from: ArrayLike, q_to: ArrayLike) -> float:
-        """Lowest sampled clearance [mm] along the straight motion (see motion_is_free)."""
-        a, b = self._q(q_from), self._q(q_to)
-        return self.kernel.motion_check(a, b, self.resolution, stop_early=False)[1] + self.margin
+        """Lowest clearance [mm] along the straight motion (see :meth:`path_clearance`)."""
+        return self.path_clearance(np.stack([self._q(q_from), self._q(q_to)]))
 
     def path_clearance(self, waypoints: ArrayLike) -> float:
-        """Lowest sampled clearance [mm] along a waypoint path (n, 2N), edges included."""
+        """Lowest clearance [mm] along a waypoint path (n, 2N), edges included: the lowest
+        sample of a full scan, refined by a local search around it (the true minimum is at
+        least the value less half the resolution; shapes packed as grids: their error)."""
         path = np.atleast_2d(self._q(waypoints))
         if len(path) == 1:
             return self.clearance(path[0])
-        return min(self.motion_clearance(a, b) for a, b in zip(path[:-1], path[1:], strict=True))
+        return self.kernel.path_lowest(path, self.resolution) + self.margin
 
     def path_is_free(self, waypoints: ArrayLike) -> bool:
         """True if every edge of the path (n, 2N) is certified free and within the limits."""
@@ -229,7 +242,9 @@ class Problem:
                 out.append((Status.INVALID_START, f"start angle {j} = {v} is outside [{lo}, {hi}]"))
                 break
         else:
-            clear = self.clearance(q)
+            # the compiled bound is enough to clear a start that clears by far
+            quick = self.kernel.clearance(np.ascontiguousarray(q)) + self.margin
+            clear = quick if quick > self.margin + 1.0 else self.clearance(q)
             if clear <= 0:
                 out.append((Status.INVALID_START,
                             f"start is in collision (clearance {clear:.3f} mm)"))  # fmt: skip
