@@ -1,12 +1,17 @@
-"""Scenario in, verified results out: the steps every front end (CLI, demo, bench) shares.
+"""Scenario in, verified results out: the steps every front end (CLI, demo, bench, the
+planning service) shares.
 
 ``plan_scenario`` turns a scenario into a problem, plans with the chosen planner and seed,
 and smooths the path into a verified trajectory; ``track_scenario`` then follows the
 scenario's line with the tip. Their JSON records are :mod:`contiplan.io.records`'.
+``fk_record`` and ``ik_record`` are the objects of ``contiplan fk --json`` and
+``contiplan ik --json``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -16,10 +21,13 @@ import numpy as np
 
 from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
+from contiplan.planning.ik import IKOptions, solve_ik
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import PlanResult, Problem
 from contiplan.planning.smoothing import TrackingResult, smooth_verified, track
 from contiplan.planning.trajectory import Trajectory
+from contiplan.robot.cables import cable_length_changes
+from contiplan.robot.kinematics import disk_centers
 
 DEFAULT_PLANNER = "bas-apf"
 #: Joint speed limit [rad/s] of the smoothed trajectory.
@@ -131,3 +139,80 @@ def track_scenario(outcome: PlanOutcome, bound: float = 0.2) -> TrackingResult |
         solve=lambda sub: spec.plan(sub, options, rng),
         bound=bound,
     )
+
+
+def fk_record(scenario: Scenario, angles: Any, field: str = "--angles") -> dict[str, Any]:
+    """The object of ``contiplan fk --json`` for one configuration (2N,) [rad] of the
+    scenario's robot: tip and disk centres [mm], cable-length changes [mm], the clearance
+    [mm] of the body (None without obstacles) and of the disk centres alone.
+
+    Raises:
+        InputError: ``angles`` is not a configuration of the robot (its count), named
+            ``field``.
+    """
+    robot = scenario.robot
+    q = robot.check_configuration(np.asarray(angles, dtype=float), field)
+    centers = disk_centers(robot, q)
+    changes = cable_length_changes(robot, q)
+    problem = Problem.from_scenario(scenario)
+    clearance = _finite(problem.clearance(q))
+    disks_only = dataclasses.replace(robot, collision="disks", self_collision=False)
+    if disks_only != robot:
+        problem = dataclasses.replace(problem, robot=disks_only)
+    disks = _finite(problem.clearance(q))
+    return {
+        "scenario": scenario.name,
+        "angles": q,
+        "within_limits": bool(np.all((q >= robot.lower) & (q <= robot.upper))),
+        "tip": centers[-1],
+        "disk_centers": centers,
+        "cable_length_changes": changes,
+        "clearance_mm": clearance,
+        "free": None if clearance is None else clearance > 0,
+        "collision": robot.collision,
+        "clearance_disks_mm": disks,
+    }
+
+
+def ik_record(scenario: Scenario, seed: int | None, tolerance: float | None) -> dict[str, Any]:
+    """The object of ``contiplan ik --json``: a free configuration whose tip is at the goal.
+
+    Args:
+        scenario: the scenario (its goal and obstacles).
+        seed: seed of the random restarts; default the scenario's planner seed, else 0.
+        tolerance: largest tip error [mm]; default a tenth of the goal's tolerance.
+
+    Raises:
+        InputError: a tolerance that is not a finite number > 0, a bad planner seed.
+    """
+    if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0):
+        raise InputError("--tolerance", tolerance, "must be a finite number > 0 [mm]")
+    if seed is None:
+        seed = scenario.planner.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise InputError("planner.seed", seed, "must be a whole number >= 0")
+    problem = Problem.from_scenario(scenario)
+    # load the compiled code first, so that time_s is the search's and not the loading's
+    solve_ik(problem, np.random.default_rng(0), IKOptions(max_iterations=1, restarts=1))
+    result = solve_ik(problem, np.random.default_rng(seed), IKOptions(tolerance=tolerance))
+    return {
+        "status": "reached" if result.success else "failed",
+        "reason": result.reason,
+        "angles": result.q,
+        "tip": problem.tip(result.q),
+        "tip_error_mm": result.tip_error_mm,
+        "clearance_mm": result.clearance_mm,
+        "iterations": result.iterations,
+        "time_s": result.time_s,
+        # extras
+        "scenario": scenario.name,
+        "seed": seed,
+        "restarts": result.restarts,
+        "goal": problem.goal,
+        "tolerance_mm": problem.tolerance / 10 if tolerance is None else tolerance,
+    }
+
+
+def _finite(value: float) -> float | None:
+    """A clearance [mm], or None when there is nothing to clear (+inf)."""
+    return float(value) if math.isfinite(value) else None

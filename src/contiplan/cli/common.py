@@ -13,7 +13,7 @@ import click
 import numpy as np
 
 from contiplan.errors import ContiplanError, InputError
-from contiplan.io.records import jsonable
+from contiplan.io.records import dumps
 from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import load_scenario
 from contiplan.robot.kinematics import Robot
@@ -90,7 +90,7 @@ def configuration(robot: Robot, angles: Sequence[float], flag: str = "--angles")
 def echo_json(value: Any) -> None:
     """Print ``value`` as one JSON object on one line of stdout (see
     :func:`contiplan.io.records.jsonable`)."""
-    click.echo(json.dumps(jsonable(value), allow_nan=False))
+    click.echo(dumps(value))
 
 
 def key_values(flag: str, items: Sequence[str]) -> dict[str, Any]:

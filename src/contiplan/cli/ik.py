@@ -6,13 +6,9 @@ import math
 from typing import Any
 
 import click
-import numpy as np
 
 from contiplan.cli.common import EXIT_NOT_REACHED, SCENARIO, echo_json
-from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
-from contiplan.planning.ik import IKOptions, IKResult, solve_ik
-from contiplan.planning.problem import Problem
 
 
 @click.command(name="ik")
@@ -32,49 +28,15 @@ def ik(scenario: Scenario, seed: int | None, tolerance: float | None, as_json: b
     Levenberg-Marquardt with joint limits and random restarts; the solution clears every
     obstacle. Exit status 0 when one is found, 1 when not, 2 for bad input.
     """
-    if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0):
-        raise InputError("--tolerance", tolerance, "must be a finite number > 0 [mm]")
-    if seed is None:
-        seed = scenario.planner.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise InputError("planner.seed", seed, "must be a whole number >= 0")
-    problem = Problem.from_scenario(scenario)
-    # load the compiled code first, so that time_s is the search's and not the loading's
-    solve_ik(problem, np.random.default_rng(0), IKOptions(max_iterations=1, restarts=1))
-    result = solve_ik(problem, np.random.default_rng(seed), IKOptions(tolerance=tolerance))
-    record = ik_record(scenario, problem, result, seed, tolerance)
+    from contiplan.pipeline import ik_record
+
+    record = ik_record(scenario, seed, tolerance)
     if as_json:
         echo_json(record)
     else:
         _print(record)
-    if not result.success:
+    if record["status"] != "reached":
         raise SystemExit(EXIT_NOT_REACHED)
-
-
-def ik_record(
-    scenario: Scenario,
-    problem: Problem,
-    result: IKResult,
-    seed: int,
-    tolerance: float | None,
-) -> dict[str, Any]:
-    """The JSON object of ``contiplan ik --json``."""
-    return {
-        "status": "reached" if result.success else "failed",
-        "reason": result.reason,
-        "angles": result.q,
-        "tip": problem.tip(result.q),
-        "tip_error_mm": result.tip_error_mm,
-        "clearance_mm": result.clearance_mm,
-        "iterations": result.iterations,
-        "time_s": result.time_s,
-        # extras
-        "scenario": scenario.name,
-        "seed": seed,
-        "restarts": result.restarts,
-        "goal": problem.goal,
-        "tolerance_mm": problem.tolerance / 10 if tolerance is None else tolerance,
-    }
 
 
 def _print(record: dict[str, Any]) -> None:

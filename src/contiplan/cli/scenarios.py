@@ -22,8 +22,8 @@ from contiplan.cli.common import (
 from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import builtin_names, load_scenario
 from contiplan.planning.problem import Problem
-from contiplan.robot.cables import cable_angles, cable_length_changes
-from contiplan.robot.kinematics import Robot, disk_centers, tip
+from contiplan.robot.cables import cable_angles
+from contiplan.robot.kinematics import Robot, tip
 from contiplan.scene.meshes import Mesh
 from contiplan.scene.obstacles import Scene
 from contiplan.scene.point_clouds import PointCloud
@@ -213,33 +213,15 @@ def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
     by default, to every obstacle shape and, with self-collision, between segments; the disk
     centres' alone to the obstacles as clearance_disks_mm), as planners see it.
     """
-    robot = scenario.robot
-    q = configuration(robot, angles)
-    centers = disk_centers(robot, q)
-    changes = cable_length_changes(robot, q)
-    problem = Problem.from_scenario(scenario)
-    clearance = _finite(problem.clearance(q))
-    disks_only = dataclasses.replace(robot, collision="disks", self_collision=False)
-    if disks_only != robot:
-        problem = dataclasses.replace(problem, robot=disks_only)
-    disks = _finite(problem.clearance(q))
-    within = bool(np.all((q >= robot.lower) & (q <= robot.upper)))
-    result = {
-        "scenario": scenario.name,
-        "angles": q,
-        "within_limits": within,
-        "tip": centers[-1],
-        "disk_centers": centers,
-        "cable_length_changes": changes,
-        "clearance_mm": clearance,
-        "free": None if clearance is None else clearance > 0,
-        "collision": robot.collision,
-        "clearance_disks_mm": disks,
-    }
+    from contiplan.pipeline import fk_record
+
+    result = fk_record(scenario, configuration(scenario.robot, angles))
     if as_json:
         echo_json(result)
         return
-    _print_fk(robot, q, centers, changes, clearance, disks, within)
+    _print_fk(scenario.robot, result["angles"], result["disk_centers"],
+              result["cable_length_changes"], result["clearance_mm"],
+              result["clearance_disks_mm"], result["within_limits"])  # fmt: skip
 
 
 def _finite(value: float) -> float | None:
