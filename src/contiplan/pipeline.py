@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -150,28 +150,39 @@ def fk_record(scenario: Scenario, angles: Any, field: str = "--angles") -> dict[
         InputError: ``angles`` is not a configuration of the robot (its count), named
             ``field``.
     """
+    return fk_records(scenario, [angles], [field])[0]
+
+
+def fk_records(
+    scenario: Scenario, configurations: Sequence[Any], fields: Sequence[str]
+) -> list[dict[str, Any]]:
+    """:func:`fk_record` of each configuration, the problem built once; ``fields`` name
+    them in errors."""
     robot = scenario.robot
-    q = robot.check_configuration(np.asarray(angles, dtype=float), field)
-    centers = disk_centers(robot, q)
-    changes = cable_length_changes(robot, q)
+    qs = [robot.check_configuration(np.asarray(a, dtype=float), f)
+          for a, f in zip(configurations, fields, strict=True)]  # fmt: skip
     problem = Problem.from_scenario(scenario)
-    clearance = _finite(problem.clearance(q))
     disks_only = dataclasses.replace(robot, collision="disks", self_collision=False)
-    if disks_only != robot:
-        problem = dataclasses.replace(problem, robot=disks_only)
-    disks = _finite(problem.clearance(q))
-    return {
-        "scenario": scenario.name,
-        "angles": q,
-        "within_limits": bool(np.all((q >= robot.lower) & (q <= robot.upper))),
-        "tip": centers[-1],
-        "disk_centers": centers,
-        "cable_length_changes": changes,
-        "clearance_mm": clearance,
-        "free": None if clearance is None else clearance > 0,
-        "collision": robot.collision,
-        "clearance_disks_mm": disks,
-    }
+    disks_problem = (
+        problem if disks_only == robot else dataclasses.replace(problem, robot=disks_only)
+    )
+    out = []
+    for q in qs:
+        centers = disk_centers(robot, q)
+        clearance = _finite(problem.clearance(q))
+        out.append({
+            "scenario": scenario.name,
+            "angles": q,
+            "within_limits": bool(np.all((q >= robot.lower) & (q <= robot.upper))),
+            "tip": centers[-1],
+            "disk_centers": centers,
+            "cable_length_changes": cable_length_changes(robot, q),
+            "clearance_mm": clearance,
+            "free": None if clearance is None else clearance > 0,
+            "collision": robot.collision,
+            "clearance_disks_mm": _finite(disks_problem.clearance(q)),
+        })  # fmt: skip
+    return out
 
 
 def ik_record(scenario: Scenario, seed: int | None, tolerance: float | None) -> dict[str, Any]:

@@ -38,6 +38,7 @@ COMMANDS: dict[str, str] = {
     "controller-sim": "contiplan.cli.control:controller_sim",
     "simulate": "contiplan.cli.simulate:simulate",
     "dynamic": "contiplan.cli.dynamic:dynamic",
+    "serve": "contiplan.cli.serve:serve",
 }
 
 
