@@ -121,8 +121,8 @@ def test_leaf_modules_stay_leaves():
 
 
 #: The top-level packages and modules, lowest first: each may import only those before it.
-LAYERS = ("errors", "validate", "robot", "scene", "kernels", "planning", "io", "pipeline",
-          "control", "dynamic", "sim", "bench", "viz", "cli")  # fmt: skip
+LAYERS = ("errors", "validate", "robot", "scene", "kernels", "planning", "io", "client",
+          "pipeline", "control", "dynamic", "sim", "bench", "viz", "service", "cli")  # fmt: skip
 
 
 def _top(name: str) -> str:
@@ -145,16 +145,16 @@ def test_packages_depend_one_way():
 
 
 def test_the_top_level_is_a_short_list_of_concerns():
-    """At most a dozen concerns at the top (besides the front doors ``__init__`` and
+    """At most sixteen concerns at the top (besides the front doors ``__init__`` and
     ``__main__``), every one of them in LAYERS; data folders hold no code."""
     package = SOURCE / "contiplan"
     entries = {p.stem for p in package.iterdir()
                if (p.suffix == ".py" or (p / "__init__.py").exists())
                and p.stem not in ("__init__", "__main__")}  # fmt: skip
     assert entries == set(LAYERS)
-    assert len(entries) <= 14
+    assert len(entries) <= 16
     plain = {p.stem for p in package.glob("*.py")} - {"__init__", "__main__"}
-    assert plain == {"errors", "validate", "pipeline"}
+    assert plain == {"errors", "validate", "pipeline", "client"}
 
 
 #: The longest a module may be [lines]: past it, a module has more than one job.
@@ -177,6 +177,41 @@ def test_drawing_a_saved_plan_imports_no_planner_and_no_numba():
         "import contiplan.io.records, contiplan.viz.figures, contiplan.viz.report\n"
         "assert 'numba' not in sys.modules, 'numba'\n"
         "assert 'contiplan.planning.planners' not in sys.modules, 'planners'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_client_imports_no_planner_and_no_numba():
+    """A notebook imports the service's client: it must start fast."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import contiplan.client\n"
+        "assert 'numba' not in sys.modules, 'numba'\n"
+        "assert 'contiplan.planning.planners' not in sys.modules, 'planners'\n"
+        "assert 'fastapi' not in sys.modules, 'fastapi'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_command_line_starts_without_the_service():
+    """``contiplan --help`` imports neither FastAPI nor uvicorn."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from click.testing import CliRunner\n"
+        "from contiplan.cli import main\n"
+        "assert CliRunner().invoke(main, ['--help']).exit_code == 0\n"
+        "assert CliRunner().invoke(main, ['serve', '--help']).exit_code == 0\n"
+        "assert 'fastapi' not in sys.modules and 'uvicorn' not in sys.modules\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)  # fmt: skip

@@ -18,7 +18,7 @@ from contiplan.cli.common import (
     planner_overrides,
     vec,
 )
-from contiplan.errors import InputError
+from contiplan.errors import ContiplanError, InputError
 from contiplan.io import outputs as files
 from contiplan.io.scenario import Scenario
 from contiplan.validate import non_negative, positive
@@ -41,6 +41,11 @@ from contiplan.validate import non_negative, positive
               help="Also write a report folder: plan.json (the --json object), "
                    "trajectory.csv, figures, animation, index.html.")  # fmt: skip
 @force_option
+@click.option("--server", default=None, metavar="URL",
+              help="Plan on a running `contiplan serve` (e.g. http://127.0.0.1:8750) instead "
+                   "of here; the output is the same.")  # fmt: skip
+@click.option("--token-file", type=click.Path(dir_okay=False), default=None, metavar="FILE",
+              help="With --server: a file holding the service's token.")  # fmt: skip
 def plan(
     scenario: Scenario,
     planner: str | None,
@@ -52,6 +57,8 @@ def plan(
     verify_execution: bool = False,
     out: str | None = None,
     force: bool = False,
+    server: str | None = None,
+    token_file: str | None = None,
 ) -> None:
     """Plan a collision-free motion of SCENARIO's robot to its goal.
 
@@ -61,6 +68,10 @@ def plan(
     from contiplan.io.records import plan_record
     from contiplan.pipeline import plan_scenario
 
+    if server is not None and verify_execution:
+        raise InputError("--verify-execution", True, "runs the physics here: not with --server")
+    if token_file is not None and server is None:
+        raise InputError("--token-file", token_file, "is the service's token: give --server too")
     if out is not None:
         from contiplan.viz.report import write_plan_report
 
@@ -72,15 +83,19 @@ def plan(
 
         require_mujoco()  # the install hint before any work
     overrides = planner_overrides(options, time_limit)
-    outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
-    record = plan_record(outcome)
-    if verify_execution and outcome.reached:
-        from contiplan.sim import execution_check
+    if server is not None:
+        record: dict[str, Any] = _plan_on(server, token_file, scenario, planner, seed, overrides,
+                                          margin)  # fmt: skip
+    else:
+        outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
+        record = plan_record(outcome)
+        if verify_execution and outcome.reached:
+            from contiplan.sim import execution_check
 
-        record["execution"] = execution_check(outcome.scenario, outcome.trajectory)
+            record["execution"] = execution_check(outcome.scenario, outcome.trajectory)
     if out is not None:
         # before printing, so a report that cannot be written is exit 2 with stdout empty
-        folder = write_plan_report(out, outcome.scenario, record, force=force)
+        folder = write_plan_report(out, scenario, record, force=force)
         click.echo(f"report: {folder}", err=True)
     if as_json:
         echo_json(record)
@@ -88,6 +103,36 @@ def plan(
         _print_plan(record)
     if record["status"] != "reached":
         raise SystemExit(EXIT_NOT_REACHED)
+
+
+def _plan_on(
+    server: str,
+    token_file: str | None,
+    scenario: Scenario,
+    planner: str | None,
+    seed: int | None,
+    overrides: dict[str, Any],
+    margin: float | None,
+) -> dict[str, Any]:
+    """The plan record from a running service: a built-in scenario by its name, another
+    one as its document and files (it was read and checked here first)."""
+    from contiplan.client import Client, ServiceError
+    from contiplan.io.scenario_files import builtin_names
+
+    token = None
+    if token_file is not None:
+        from contiplan.service.auth import read_token
+
+        token = read_token(token_file)
+    sent: Any = scenario.source if scenario.source in builtin_names() else scenario
+    with Client(server, token) as client:
+        try:
+            record = client.plan(sent, planner=planner, seed=seed, options=overrides or None,
+                                 margin=margin)  # fmt: skip
+        except ServiceError as exc:
+            where = "" if exc.status in (None, 422) else f"the service at {client.url}: "
+            raise ContiplanError(where + exc.message) from None
+    return dict(record)
 
 
 def _print_plan(record: Mapping[str, Any]) -> None:

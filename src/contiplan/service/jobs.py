@@ -127,7 +127,7 @@ def warm() -> float:
     """Load (or, on a first run, compile) the code requests use, so that no request pays
     for it: every planner without optional packages on :data:`WARM_SCENARIO`, BAS-APF's
     fallback, IK, forward kinematics and clearances; seconds taken."""
-    from contiplan import pipeline
+    import contiplan.pipeline as pipeline
     from contiplan.planning.planners import PLANNERS
     from contiplan.planning.problem import Problem
 
@@ -152,7 +152,7 @@ WARMED_PLANNERS = ("bas-apf", "bas-apf-paper", "apf-traverse", "rrt-connect")
 
 
 def _compute(job: Job) -> bytes:
-    from contiplan import pipeline
+    import contiplan.pipeline as pipeline
 
     scenario = scenario_from_dict(job.document, source=SOURCE)
     p = job.params
