@@ -123,8 +123,9 @@ class Client:
         timeout: the longest wait [s] for an answer.
     """
 
-    def __init__(self, url: str = DEFAULT_URL, token: str | None = None,
-                 timeout: float = 120.0) -> None:  # fmt: skip
+    def __init__(
+        self, url: str = DEFAULT_URL, token: str | None = None, timeout: float = 120.0
+    ) -> None:
         parts = urllib.parse.urlsplit(url if "://" in url else f"http://{url}")
         if parts.scheme not in ("http", "https") or not parts.hostname:
             raise ServiceError(None, f"url = {url!r}: must be http://HOST:PORT")
@@ -185,9 +186,12 @@ class Client:
         return record  # type: ignore[return-value]
 
     def fk(
-        self, angles: Sequence[Sequence[float]], scenario: ScenarioLike = None, *,
+        self,
+        angles: Sequence[Sequence[float]],
+        scenario: ScenarioLike = None,
+        *,
         scene: str | None = None,
-    ) -> list[FkRecord]:  # fmt: skip
+    ) -> list[FkRecord]:
         """Forward kinematics of configurations (n, 2N) [rad] (``POST /v1/fk``)."""
         body = self._target(scenario, scene)
         body.pop("_names", None)
@@ -195,9 +199,12 @@ class Client:
         return self._json("POST", "/v1/fk", body)["results"]  # type: ignore[no-any-return]
 
     def clearance(
-        self, angles: Sequence[Sequence[float]], scenario: ScenarioLike = None, *,
+        self,
+        angles: Sequence[Sequence[float]],
+        scenario: ScenarioLike = None,
+        *,
         scene: str | None = None,
-    ) -> Clearances:  # fmt: skip
+    ) -> Clearances:
         """Clearance [mm] of configurations (n, 2N) [rad] (``POST /v1/clearance``)."""
         body = self._target(scenario, scene)
         body.pop("_names", None)
@@ -205,9 +212,13 @@ class Client:
         return self._json("POST", "/v1/clearance", body)  # type: ignore[return-value]
 
     def ik(
-        self, scenario: ScenarioLike = None, *, scene: str | None = None,
-        seed: int | None = None, tolerance: float | None = None,
-    ) -> dict[str, Any]:  # fmt: skip
+        self,
+        scenario: ScenarioLike = None,
+        *,
+        scene: str | None = None,
+        seed: int | None = None,
+        tolerance: float | None = None,
+    ) -> dict[str, Any]:
         """A free configuration with the tip at the goal (``POST /v1/ik``)."""
         body = self._target(scenario, scene)
         body.pop("_names", None)
@@ -226,8 +237,9 @@ class Client:
         _raise_for(status, headers, raw)
         return raw.decode("utf-8")
 
-    def dynamic(self, scenario: ScenarioLike = None, *, scene: str | None = None,
-                **start: Any) -> DynamicSession:  # fmt: skip
+    def dynamic(
+        self, scenario: ScenarioLike = None, *, scene: str | None = None, **start: Any
+    ) -> DynamicSession:
         """Open an online-loop session (``/v1/dynamic``, a WebSocket); ``start`` holds the
         start message's other fields (``rate``, ``seed``, ``stale_after``, ``options``)."""
         body = self._target(scenario, scene)
@@ -249,8 +261,9 @@ class Client:
     def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:  # fmt: skip
+    def __exit__(
+        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
     def _json(self, method: str, path: str, body: Any = None) -> Any:
@@ -276,12 +289,14 @@ class Client:
             except (http.client.RemoteDisconnected, ConnectionResetError, BrokenPipeError):
                 self.close()
                 if fresh or attempt:  # a kept-alive connection may have been closed: retry once
-                    raise ServiceError(None, f"the service at {self.url} closed the "
-                                       "connection") from None  # fmt: skip
+                    raise ServiceError(
+                        None, f"the service at {self.url} closed the connection"
+                    ) from None
             except OSError as exc:
                 self.close()
-                raise ServiceError(None, f"cannot reach the service at {self.url} "
-                                   f"({exc.strerror or exc})") from None  # fmt: skip
+                raise ServiceError(
+                    None, f"cannot reach the service at {self.url} ({exc.strerror or exc})"
+                ) from None
         raise AssertionError("unreachable")
 
     def _target(
@@ -316,19 +331,29 @@ class DynamicSession:
 
         scheme = "wss" if client._secure else "ws"
         headers = {k: v for k, v in client._headers.items() if k == "Authorization"}
-        self._socket = connect(f"{scheme}://{client._host}:{client._port}{client._base}"
-                               "/v1/dynamic", additional_headers=headers,
-                               open_timeout=client.timeout, max_size=None)  # fmt: skip
+        self._socket = connect(
+            f"{scheme}://{client._host}:{client._port}{client._base}/v1/dynamic",
+            additional_headers=headers,
+            open_timeout=client.timeout,
+            max_size=None,
+        )
         self._timeout = client.timeout
         #: The service's answer to the start message (``moving``, ``period_s``, ...).
         self.started = self._exchange(start)
 
-    def tick(self, t: float, angles: Sequence[float],
-             observations: Sequence[Mapping[str, Any]] = ()) -> dict[str, Any]:  # fmt: skip
+    def tick(
+        self, t: float, angles: Sequence[float], observations: Sequence[Mapping[str, Any]] = ()
+    ) -> dict[str, Any]:
         """One control tick: time [s], configuration [rad], observations since the last
         tick (``{"t", "id", "center"}``); the command to run from now."""
-        return self._exchange({"type": "tick", "t": float(t), "angles": [float(v) for v in angles],
-                               "observations": [dict(o) for o in observations]})  # fmt: skip
+        return self._exchange(
+            {
+                "type": "tick",
+                "t": float(t),
+                "angles": [float(v) for v in angles],
+                "observations": [dict(o) for o in observations],
+            }
+        )
 
     def close(self) -> None:
         self._socket.close()
@@ -336,8 +361,9 @@ class DynamicSession:
     def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:  # fmt: skip
+    def __exit__(
+        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
     def _exchange(self, message: dict[str, Any]) -> dict[str, Any]:
@@ -368,8 +394,9 @@ def scenario_document(scenario: ScenarioLike) -> tuple[Any, dict[str, str], dict
     elif isinstance(scenario, str):
         return scenario, {}, {}  # a built-in scenario's name: the service has it
     else:
-        raise ServiceError(None, f"scenario = {str(scenario)[:80]!r}: no such file, and not a "
-                           "scenario")  # fmt: skip
+        raise ServiceError(
+            None, f"scenario = {str(scenario)[:80]!r}: no such file, and not a scenario"
+        )
     files: dict[str, str] = {}
     names: dict[str, str] = {}
     for table in _obstacles(document):
@@ -383,8 +410,9 @@ def scenario_document(scenario: ScenarioLike) -> tuple[Any, dict[str, str], dict
         try:
             files[name] = base64.b64encode(path.read_bytes()).decode("ascii")
         except OSError as exc:
-            raise ServiceError(None, f"obstacle file {given!r}: cannot be read "
-                               f"({exc.strerror})") from None  # fmt: skip
+            raise ServiceError(
+                None, f"obstacle file {given!r}: cannot be read ({exc.strerror})"
+            ) from None
         names[name] = given
         table["file"] = name
     return document, files, names
@@ -409,8 +437,9 @@ def _read_document(path: Path) -> Any:
 
 
 def _given(**values: Any) -> dict[str, Any]:
-    return {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in values.items()
-            if v is not None}  # fmt: skip
+    return {
+        k: (dict(v) if isinstance(v, Mapping) else v) for k, v in values.items() if v is not None
+    }
 
 
 def _raise_for(status: int, headers: Mapping[str, str], raw: bytes) -> None:

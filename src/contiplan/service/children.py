@@ -46,8 +46,7 @@ class Child:
     ) -> None:
         context = multiprocessing.get_context("spawn")
         self._conn, theirs = context.Pipe(duplex=True)
-        self.process = context.Process(target=target, args=(theirs, *args), name=name,
-                                       daemon=True)  # fmt: skip
+        self.process = context.Process(target=target, args=(theirs, *args), name=name, daemon=True)
         self.process.start()
         theirs.close()
         self._loop = asyncio.get_running_loop()
