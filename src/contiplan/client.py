@@ -13,7 +13,8 @@ and imports no planner: ``import contiplan.client`` is quick. ::
 
 A scenario is given as a built-in scenario's name, a path to a ``.toml``/``.json`` file, a
 document (a mapping, as in a file), or a :class:`contiplan.Scenario`. The mesh and cloud
-files it names are read here and sent with it (the service reads no file a request names).
+files it names are read here and sent with it (the service reads no file a request names);
+a name with no file here is sent as it is, for a service started with ``--data-dir``.
 An answer other than 2xx raises :class:`ServiceError` with the service's message, which
 names the field and the value for bad input. A client holds one connection (kept alive):
 use one client per thread.
@@ -22,6 +23,7 @@ use one client per thread.
 from __future__ import annotations
 
 import base64
+import contextlib
 import http.client
 import json
 import os
@@ -279,7 +281,9 @@ class Client:
                 cls = http.client.HTTPSConnection if self._secure else http.client.HTTPConnection
                 self._conn = cls(self._host, self._port, timeout=self.timeout)
             try:
-                self._conn.request(method, self._base + path, data, self._headers)
+                # refused before the whole body was sent (413): read why all the same
+                with contextlib.suppress(BrokenPipeError, ConnectionResetError):
+                    self._conn.request(method, self._base + path, data, self._headers)
                 response = self._conn.getresponse()
                 raw = response.read()
                 headers = {k.lower(): v for k, v in response.getheaders()}
@@ -331,12 +335,13 @@ class DynamicSession:
 
         scheme = "wss" if client._secure else "ws"
         headers = {k: v for k, v in client._headers.items() if k == "Authorization"}
-        self._socket = connect(
+        self._connecting = connect(
             f"{scheme}://{client._host}:{client._port}{client._base}/v1/dynamic",
             additional_headers=headers,
             open_timeout=client.timeout,
             max_size=None,
         )
+        self._socket = self._connecting.__enter__()
         self._timeout = client.timeout
         #: The service's answer to the start message (``moving``, ``period_s``, ...).
         self.started = self._exchange(start)
@@ -356,7 +361,7 @@ class DynamicSession:
         )
 
     def close(self) -> None:
-        self._socket.close()
+        self._connecting.__exit__(None, None, None)
 
     def __enter__(self) -> Self:
         return self
@@ -404,6 +409,8 @@ def scenario_document(scenario: ScenarioLike) -> tuple[Any, dict[str, str], dict
         path = Path(given)
         if not path.is_absolute() and base is not None:
             path = base / path
+        if not path.is_file():
+            continue  # not here: perhaps in the service's data folder (--data-dir)
         name = path.name
         while name in files and names[name] != given:
             name = f"_{name}"

@@ -33,7 +33,7 @@ from contiplan.errors import ContiplanError, InputError
 from contiplan.io.schema import ScenarioDocument
 from contiplan.service import jobs
 from contiplan.service.auth import BearerAuth
-from contiplan.service.bodies import BodyLimit
+from contiplan.service.bodies import BodyLimit, BodyTooLarge
 from contiplan.service.config import ServiceConfig
 from contiplan.service.http import App, error_body
 from contiplan.service.metrics import Metrics, MetricsMiddleware
@@ -138,6 +138,10 @@ def _handlers(api: FastAPI) -> None:
     async def failed(request: Request, exc: WorkerFailed) -> Response:
         return answer(500, str(exc))
 
+    @api.exception_handler(BodyTooLarge)
+    async def too_large(request: Request, exc: BodyTooLarge) -> Response:
+        return answer(413, str(exc), headers={"Connection": "close"})
+
     @api.exception_handler(ClientGone)
     async def gone(request: Request, exc: ClientGone) -> Response:
         return Response(status_code=499)  # nobody reads it; the metrics count it
@@ -166,6 +170,9 @@ def _openapi(api: FastAPI) -> dict[str, Any]:
     for name, model in {**MODELS, "ScenarioDocument": ScenarioDocument}.items():
         schema = model.model_json_schema(ref_template=template)
         schemas.update(schema.pop("$defs", {}))
+        scenario = schema.get("properties", {}).get("scenario")
+        if scenario is not None:
+            scenario["anyOf"][0] = {"$ref": template.format(model="ScenarioDocument")}
         schemas[name] = schema
     api.openapi_schema = doc
     return doc

@@ -22,9 +22,10 @@ from contiplan.errors import InputError, MissingField, join_path
 from contiplan.io.schema import PROBLEMS, Int, Num, Str
 from contiplan.service.http import App, Message, Receive, Scope, Send, header, send_error
 
-#: The OpenAPI schema of a scenario given in a body: a document, or a built-in's name.
+#: The OpenAPI schema of a scenario given in a body: a document (the OpenAPI document points
+#: it to the scenario's schema), or a built-in's name.
 SCENARIO_SCHEMA = {
-    "anyOf": [{"$ref": "#/components/schemas/ScenarioDocument"}, {"type": "string"}],
+    "anyOf": [{"type": "object"}, {"type": "string"}],
     "description": "A scenario, as in a scenario file (JSON), or a built-in scenario's name.",
 }
 
@@ -237,7 +238,7 @@ class BodyLimit:
             if got["type"] == "http.request":
                 seen += len(got.get("body", b""))
                 if seen > self.limit:
-                    raise BodyTooLarge
+                    raise BodyTooLarge(message)
             return got
 
         async def tracked(message: Message) -> None:

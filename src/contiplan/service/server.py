@@ -8,7 +8,11 @@ files.
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from typing import Any
 
 import uvicorn
@@ -26,6 +30,23 @@ class _Server(uvicorn.Server):
     def __init__(self, config: uvicorn.Config, workers: int) -> None:
         super().__init__(config)
         self.workers = workers
+
+    @contextlib.contextmanager
+    def capture_signals(self) -> Iterator[None]:
+        """SIGTERM and SIGINT stop the server gracefully (a second SIGINT at once), and the
+        command then exits 0: a stop asked for is not a failure (uvicorn would raise the
+        signal again once stopped)."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        previous = {
+            sig: signal.signal(sig, self.handle_exit) for sig in (signal.SIGINT, signal.SIGTERM)
+        }
+        try:
+            yield
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
     async def startup(self, sockets: Any = None) -> None:
         await super().startup(sockets)
