@@ -13,6 +13,7 @@ nav:
       - Driving a robot (protocol and files): protocol.md
       - Moving obstacles (online replanning): dynamic.md
       - Insertion and follow-the-leader: follow-the-leader.md
+      - Planning as a service (contiplan serve): serve.md
   - API reference:
       - Robot and body: api/robot.md
       - Obstacles and potential: api/scene.md

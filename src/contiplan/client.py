@@ -185,7 +185,7 @@ class Client:
         for table in record.get("scenario", {}).get("obstacles", []):
             if table.get("file") in names:
                 table["file"] = names[table["file"]]
-        return record  # type: ignore[return-value]
+        return record
 
     def fk(
         self,
@@ -198,7 +198,7 @@ class Client:
         body = self._target(scenario, scene)
         body.pop("_names", None)
         body["angles"] = [[float(v) for v in row] for row in angles]
-        return self._json("POST", "/v1/fk", body)["results"]  # type: ignore[no-any-return]
+        return self._json("POST", "/v1/fk", body)["results"]
 
     def clearance(
         self,
@@ -211,7 +211,7 @@ class Client:
         body = self._target(scenario, scene)
         body.pop("_names", None)
         body["angles"] = [[float(v) for v in row] for row in angles]
-        return self._json("POST", "/v1/clearance", body)  # type: ignore[return-value]
+        return self._json("POST", "/v1/clearance", body)
 
     def ik(
         self,
@@ -376,7 +376,7 @@ class DynamicSession:
         answer = json.loads(self._socket.recv(timeout=self._timeout))
         if answer.get("type") == "error":
             raise ServiceError(422, answer.get("error", ""), answer.get("field"))
-        return answer  # type: ignore[no-any-return]
+        return answer
 
 
 def scenario_document(scenario: ScenarioLike) -> tuple[Any, dict[str, str], dict[str, str]]:
@@ -390,7 +390,7 @@ def scenario_document(scenario: ScenarioLike) -> tuple[Any, dict[str, str], dict
     if hasattr(scenario, "robot") and hasattr(scenario, "scene"):  # a contiplan.Scenario
         from contiplan.io.scenario_files import scenario_to_dict
 
-        document: Any = scenario_to_dict(scenario)
+        document: Any = scenario_to_dict(scenario)  # type: ignore[arg-type]
     elif isinstance(scenario, Mapping):
         document = json.loads(json.dumps(scenario, allow_nan=False))
     elif isinstance(scenario, str | os.PathLike) and Path(scenario).is_file():

@@ -27,6 +27,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import Response
+from pydantic import BaseModel
 from starlette.exceptions import HTTPException
 
 from contiplan.errors import ContiplanError, InputError
@@ -167,7 +168,8 @@ def _openapi(api: FastAPI) -> dict[str, Any]:
     )
     schemas = doc.setdefault("components", {}).setdefault("schemas", {})
     template = "#/components/schemas/{model}"
-    for name, model in {**MODELS, "ScenarioDocument": ScenarioDocument}.items():
+    models: dict[str, type[BaseModel]] = {**MODELS, "ScenarioDocument": ScenarioDocument}
+    for name, model in models.items():
         schema = model.model_json_schema(ref_template=template)
         schemas.update(schema.pop("$defs", {}))
         scenario = schema.get("properties", {}).get("scenario")

@@ -43,22 +43,24 @@ class Target(Body):
     """What a request is about: a scenario (inline, or a built-in's name) or a stored scene,
     with the start and goal of this request if they differ from its own."""
 
-    scenario: ScenarioField = Field(None, description="A scenario (object) or built-in name.")
-    scene: Str | None = Field(None, description="A scene's id from POST /v1/scenes.")
-    files: dict[Str, Str] | None = Field(
-        None, description="Mesh and cloud files the scenario names: name -> base64 content."
+    scenario: ScenarioField = Field(
+        default=None, description="A scenario (object) or built-in name."
     )
-    start: TableField | None = Field(None, description="The scenario's [start] table.")
-    goal: TableField | None = Field(None, description="The scenario's [goal] table.")
+    scene: Str | None = Field(default=None, description="A scene's id from POST /v1/scenes.")
+    files: dict[Str, Str] | None = Field(
+        default=None, description="Mesh and cloud files the scenario names: name -> base64 content."
+    )
+    start: TableField | None = Field(default=None, description="The scenario's [start] table.")
+    goal: TableField | None = Field(default=None, description="The scenario's [goal] table.")
 
 
 class PlanBody(Target):
     """``POST /v1/plan``."""
 
-    planner: Str | None = Field(None, description="Planner name (default bas-apf).")
-    seed: Int | None = Field(None, description="Seed of the planner's generator.")
-    options: TableField | None = Field(None, description="Planner options (KEY: VALUE).")
-    margin: Num | None = Field(None, description="Safety margin [mm].")
+    planner: Str | None = Field(default=None, description="Planner name (default bas-apf).")
+    seed: Int | None = Field(default=None, description="Seed of the planner's generator.")
+    options: TableField | None = Field(default=None, description="Planner options (KEY: VALUE).")
+    margin: Num | None = Field(default=None, description="Safety margin [mm].")
 
 
 class AnglesBody(Target):
@@ -70,8 +72,8 @@ class AnglesBody(Target):
 class IkBody(Target):
     """``POST /v1/ik``."""
 
-    seed: Int | None = Field(None, description="Seed of the random restarts.")
-    tolerance: Num | None = Field(None, description="Largest tip error [mm].")
+    seed: Int | None = Field(default=None, description="Seed of the random restarts.")
+    tolerance: Num | None = Field(default=None, description="Largest tip error [mm].")
 
 
 class SceneBody(Body):
@@ -79,7 +81,7 @@ class SceneBody(Body):
 
     scenario: ScenarioField = Field(description="A scenario (object) or built-in name.")
     files: dict[Str, Str] | None = Field(
-        None, description="Mesh and cloud files the scenario names: name -> base64 content."
+        default=None, description="Mesh and cloud files the scenario names: name -> base64 content."
     )
 
 
@@ -87,10 +89,10 @@ class DynamicStart(Target):
     """The first message of a ``/v1/dynamic`` session."""
 
     type: Str = Field(description='"start"')
-    rate: Num | None = Field(None, description="Control rate [Hz] (default 100).")
-    seed: Int | None = Field(None, description="Seed of the replanner's generator.")
-    stale_after: Num | None = Field(None, description="Age [s] of a stale observation.")
-    options: TableField | None = Field(None, description="Replanner options (KEY: VALUE).")
+    rate: Num | None = Field(default=None, description="Control rate [Hz] (default 100).")
+    seed: Int | None = Field(default=None, description="Seed of the replanner's generator.")
+    stale_after: Num | None = Field(default=None, description="Age [s] of a stale observation.")
+    options: TableField | None = Field(default=None, description="Replanner options (KEY: VALUE).")
 
 
 class DynamicTick(Body):

@@ -3,11 +3,12 @@
 - **Bounded queue.** At most ``queue`` requests wait for a worker; one more is refused at
   once (:class:`QueueFull`, answered 503 with ``Retry-After``).
 - **Quick requests first.** The pool learns how long the requests of each scene take (a
-  moving average per key). Waiting requests go in order of arrival plus expected duration, so
-  a quick request overtakes slow ones that came just before it, and a slow one that has
-  waited longer than a quick one would take is not overtaken. While quick requests keep
-  coming (one in the last :data:`RESERVE_WINDOW` seconds), slow ones never hold every worker:
-  one is kept for the quick ones, who would otherwise wait behind seconds of planning.
+  moving average per key). The waiting request expected to be quickest goes first, unless
+  one has waited for :data:`AGING` seconds (or :data:`AGING_FACTOR` times its expected
+  duration): overdue requests go first, in order of arrival, so none waits for ever. While
+  quick requests keep coming (one in the last :data:`RESERVE_WINDOW` seconds), slow ones
+  never hold every worker: one is kept for the quick ones, who would otherwise wait behind
+  seconds of planning.
 - **Cancellation.** A request whose caller goes away is dropped from the queue, or, if a
   worker has it, the worker is stopped and replaced (planning cannot be interrupted
   otherwise).
@@ -39,6 +40,10 @@ UNKNOWN = 0.25
 QUICK = 0.05
 #: How recent [s] a quick request must be for a worker to be kept for quick ones.
 RESERVE_WINDOW = 1.0
+#: A request that has waited this long [s], or this many times its expected duration, is
+#: taken before the others, in order of arrival.
+AGING = 1.0
+AGING_FACTOR = 10.0
 #: Weight of the newest duration in a key's moving average.
 LEARNING = 0.3
 #: Keys whose durations are remembered.
@@ -217,13 +222,21 @@ class WorkerPool:
         async with self._wake:
             self._wake.notify_all()
 
+    def _notify_soon(self) -> None:
+        asyncio.ensure_future(self._notify())
+
     def _pick(self, slot: _Slot) -> _Request | None:
         """The request ``slot`` should take now, or None (see the module's rules)."""
         if not self._waiting:
             return None
-        ordered = sorted(self._waiting, key=lambda r: r.arrived + r.expected)
-        best = ordered[0]
         now = asyncio.get_running_loop().time()
+
+        def order(r: _Request) -> tuple[int, float]:
+            overdue = now - r.arrived > max(AGING, AGING_FACTOR * r.expected)
+            return (0, r.arrived) if overdue else (1, r.expected + 1e-3 * (r.arrived - now))
+
+        ordered = sorted(self._waiting, key=order)
+        best = ordered[0]
         if best.quick or self.size == 1 or now - self._last_quick > RESERVE_WINDOW:
             return best
         others_free_for_quick = sum(
@@ -271,7 +284,7 @@ class WorkerPool:
                 main,
                 (self.warm,),
                 f"contiplan-worker-{slot.index}",
-                on_exit=lambda: asyncio.ensure_future(self._notify()),
+                on_exit=self._notify_soon,
             )
             slot.pids.append(slot.child.pid or 0)
             child = slot.child

@@ -46,7 +46,7 @@ B = TypeVar("B", bound=Target)
 
 class ErrorAnswer(BaseModel):
     error: str = Field(description="What is wrong; a bad field's message names it and its value.")
-    field: str | None = Field(None, description="The field at fault, when there is one.")
+    field: str | None = Field(default=None, description="The field at fault, when there is one.")
 
 
 class HealthAnswer(BaseModel):
@@ -156,7 +156,7 @@ router = APIRouter(prefix="/v1")
 
 
 def service_of(request: Request | WebSocket) -> Service:
-    return request.app.state.service  # type: ignore[no-any-return]
+    return request.app.state.service
 
 
 @router.get("/health", response_model=HealthAnswer, responses=_errors())
