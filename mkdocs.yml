@@ -23,6 +23,7 @@ nav:
       - Benchmarks: api/bench.md
       - Controllers and physics: api/control.md
       - Moving obstacles: api/dynamic.md
+      - Planning service and client: api/service.md
 plugins:
   - search
   - mkdocstrings:
