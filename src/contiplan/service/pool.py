@@ -25,6 +25,7 @@ import asyncio
 import contextlib
 import dataclasses
 import math
+import os
 import sys
 import time
 from collections import Counter, OrderedDict
@@ -48,6 +49,9 @@ AGING_FACTOR = 10.0
 LEARNING = 0.3
 #: Keys whose durations are remembered.
 KEYS_KEPT = 4096
+#: Environment variables that set the threads of the workers' numerical libraries.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                    "NUMBA_NUM_THREADS")  # fmt: skip
 #: Time [s] a worker has to stop when asked, before it is killed.
 STOP_TIMEOUT = 5.0
 
@@ -116,7 +120,13 @@ class WorkerPool:
     # ---------------------------------------------------------------- lifecycle
 
     async def start(self) -> None:
-        """Start every worker (each warms up in the background; see :attr:`ready`)."""
+        """Start every worker (each warms up in the background; see :attr:`ready`).
+
+        N single-threaded workers share N cores best: unless told otherwise, the workers'
+        numerical libraries (BLAS, OpenMP, numba's parallel loops) run one thread each.
+        """
+        for name in THREAD_VARIABLES:
+            os.environ.setdefault(name, "1")
         self._wake = asyncio.Condition()
         for slot in self._slots:
             slot.task = asyncio.create_task(self._serve(slot), name=f"worker-{slot.index}")
