@@ -135,7 +135,7 @@ def hostile() -> st.SearchStrategy[tuple[str, bytes]]:
     too_big = st.builds(
         lambda e, n: (e, _dump({"scenario": "paper-single", "options": {"x": "y" * n}})),
         endpoint,
-        st.integers(1_000_001, 1_200_000),
+        st.integers(1_050_000, 1_200_000),
     )
     return st.one_of(
         not_json, wrong_type, not_finite, huge, unknown, nested, paths, names, not_a_scene, too_big

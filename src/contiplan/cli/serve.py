@@ -11,6 +11,8 @@ import click
 
 from contiplan.validate import positive
 
+#: A megabyte of --max-body [bytes] (2^20, as WebSocket servers count their frames).
+MB = 1 << 20
 #: The address the service listens on unless --host names another.
 DEFAULT_HOST = "127.0.0.1"
 
@@ -49,7 +51,7 @@ DEFAULT_HOST = "127.0.0.1"
     default=16.0,
     show_default=True,
     metavar="MB",
-    help="Largest request body [MB]; larger ones are answered 413.",
+    help="Largest request body [MB of 2^20 bytes]; larger ones are answered 413.",
 )
 @click.option(
     "--queue",
@@ -105,7 +107,7 @@ def serve(
     token = read_token(token_file) if token_file is not None else None
     address = DEFAULT_HOST if host is None else host
     check_exposure(address, token)
-    body = int(positive("--max-body", max_body, "MB") * 1e6)
+    body = int(positive("--max-body", max_body, "MB") * MB)
     config = ServiceConfig(
         host=address,
         port=port,

@@ -16,7 +16,7 @@ from contiplan.validate import count, positive
 
 #: Default port of ``contiplan serve``.
 DEFAULT_PORT = 8750
-#: Default largest request body [MB] (decimal megabytes, 10^6 bytes).
+#: Default largest request body [MB of 2^20 bytes].
 DEFAULT_MAX_BODY_MB = 16.0
 
 
@@ -71,7 +71,7 @@ class ServiceConfig:
     port: int = DEFAULT_PORT
     workers: int = 2
     queue: int = 64
-    max_body: int = int(DEFAULT_MAX_BODY_MB * 1e6)
+    max_body: int = int(DEFAULT_MAX_BODY_MB * (1 << 20))
     time_limit: float = 10.0
     token: str | None = field(default=None, repr=False)
     data_dir: Path | None = None
