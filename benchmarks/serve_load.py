@@ -7,7 +7,8 @@ with its own planner seed so that every request plans. Reported: per scene, the 
 errors (anything but a 200 with a plan), p50 and p99 latency (request sent to answer read);
 the throughput; the workers' compute time (``Server-Timing``); and, in the same run, the
 wall time of one ``contiplan plan paper-single --json`` (a fresh process per call, after a
-first call that loads the compiled code). Loopback only; bounded in count and in time
+first call that loads the compiled code), and the latency of paper-single requests from one
+client alone before the load. Loopback only; bounded in count and in time
 (``--max-seconds``).
 
     PYTHONPATH=src python3 benchmarks/serve_load.py [--clients 8] [--requests 200]
@@ -39,6 +40,12 @@ def main() -> None:
     parser.add_argument("--requests", type=int, default=200, help="per client")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--cli-calls", type=int, default=3)
+    parser.add_argument(
+        "--solo",
+        type=int,
+        default=50,
+        help="paper-single requests of one client alone, before the load",
+    )
     parser.add_argument("--max-seconds", type=float, default=900.0)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -63,6 +70,11 @@ def main() -> None:
             while not probe.ready():
                 time.sleep(0.2)
             probe.plan("paper-single")  # the first request of the main process
+            solo = []
+            for seed in range(args.solo):
+                sent = time.perf_counter()
+                probe.plan("paper-single", seed=seed)
+                solo.append(time.perf_counter() - sent)
         load = os.getloadavg()
         results = _run_clients(url, cluttered, args)
         load_after = os.getloadavg()
@@ -71,6 +83,10 @@ def main() -> None:
         server.wait(120)
     cli = _cli_times(env, args.cli_calls)
     report = _report(results, cli, args, load, load_after)
+    report["solo_paper_single_ms"] = {
+        "p50": float(np.quantile(solo, 0.5) * 1e3),
+        "p99": float(np.quantile(solo, 0.99) * 1e3),
+    }
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -205,6 +221,8 @@ def _print(r: dict) -> None:
             f"{kind:<15}{s['requests']:>9}{s['errors']:>8}{s['p50_ms']:>9.1f}{s['p99_ms']:>9.1f}"
             f"{s['max_ms']:>9.0f}{s['compute_p50_ms']:>13.1f}{s['queue_p50_ms']:>11.1f}"
         )
+    solo = r["solo_paper_single_ms"]
+    print(f"one client alone, paper-single: p50 {solo['p50']:.1f} ms, p99 {solo['p99']:.1f} ms")
     cli = r["cli_per_call_s"]
     print(
         f"contiplan plan paper-single --json (a process per call): median "
