@@ -14,6 +14,7 @@ nav:
       - Moving obstacles (online replanning): dynamic.md
       - Insertion and follow-the-leader: follow-the-leader.md
       - Extending contiplan (shapes, planners, potential terms): extending.md
+      - Planning as a service (contiplan serve): serve.md
   - API reference:
       - Robot and body: api/robot.md
       - Obstacles and potential: api/scene.md
@@ -23,6 +24,7 @@ nav:
       - Benchmarks: api/bench.md
       - Controllers and physics: api/control.md
       - Moving obstacles: api/dynamic.md
+      - Planning service and client: api/service.md
 plugins:
   - search
   - mkdocstrings:

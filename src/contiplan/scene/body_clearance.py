@@ -113,9 +113,11 @@ def backbone_pieces(robot: Robot, q: NDArray[np.float64]) -> Pieces:
             for j in range(k):
                 parts.append((bases[i, :3, 3], bases[i, :3, :3], math.cos(gamma),
                               math.sin(gamma), beta / arc, j * arc / k, arc / k, i))  # fmt: skip
-    columns = list(zip(*parts, strict=True))
-    return Pieces(*(np.array(c, dtype=float) for c in columns[:7]),
-                  np.array(columns[7], dtype=np.int64))  # fmt: skip
+    origin, rotation, cos_g, sin_g, kappa, offset, length, segment = zip(*parts, strict=True)
+    return Pieces(np.array(origin, dtype=float), np.array(rotation, dtype=float),
+                  np.array(cos_g, dtype=float), np.array(sin_g, dtype=float),
+                  np.array(kappa, dtype=float), np.array(offset, dtype=float),
+                  np.array(length, dtype=float), np.array(segment, dtype=np.int64))  # fmt: skip
 
 
 def _straight(a: NDArray[np.float64], b: NDArray[np.float64], segment: int) -> tuple:
