@@ -12,6 +12,35 @@ Example::
     print(contiplan.tip(scenario.robot, q), scenario.scene.clearance(scenario.robot, q))
 """
 
+# ruff: noqa: E402  (Ctrl-C is made clean before the package's own imports)
+
+import os as _os
+import signal as _signal
+import sys as _sys
+import threading as _threading
+
+
+def _interrupted_early(signum: int, frame: object) -> None:
+    """Ctrl-C while the ``contiplan`` command is still importing: nothing is being written
+    yet, so say so and end (``contiplan.cli.interrupts`` takes over once it is loaded)."""
+    _os.write(2, b"contiplan: interrupted\n")
+    _os._exit(130)
+
+
+def _command_line() -> bool:
+    # The test of contiplan.cli.interrupts.is_command_line, repeated because the package
+    # must not import its command line.
+    if _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("contiplan", "contiplan.exe"):
+        return True
+    argv = list(getattr(_sys, "orig_argv", ()))
+    return "-mcontiplan" in argv or any(
+        a == "-m" and b == "contiplan" for a, b in zip(argv, argv[1:], strict=False)
+    )
+
+
+if _command_line() and _threading.current_thread() is _threading.main_thread():
+    _signal.signal(_signal.SIGINT, _interrupted_early)
+
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
 from contiplan.io.scenario import Goal, Scenario, Tracking
 from contiplan.io.scenario_files import (

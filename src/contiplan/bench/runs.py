@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import statistics
+import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -200,13 +201,45 @@ def run_tasks(
                 progress(len(out))
         return out
     results: list[dict[str, Any] | None] = [None] * len(work)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=worker_setup,
+                               initargs=(os.getpid(),))  # fmt: skip
+    try:
         futures = {pool.submit(run_one, task): i for i, task in enumerate(work)}
         for done, future in enumerate(as_completed(futures), 1):
             results[futures[future]] = future.result()
             if progress:
                 progress(done)
+    except BaseException:
+        # Ctrl-C (or an error) in this process: the workers stop now, not after their runs
+        for process in list((getattr(pool, "_processes", None) or {}).values()):
+            process.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
     return [r for r in results if r is not None]
+
+
+#: Linux's prctl option: the signal a process gets when its parent ends.
+PR_SET_PDEATHSIG = 1
+
+
+def worker_setup(parent: int) -> None:
+    """Set up a local worker process of the process ``parent`` (its pid): Ctrl-C is the
+    parent's to answer (it stops its workers), and on Linux the worker dies with the parent,
+    however the parent ends."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        except (OSError, AttributeError):
+            pass
+        if os.getppid() != parent:  # the parent ended before the line above
+            os._exit(1)
 
 
 def _run_dask(work: Sequence[Task], scheduler: Any,

@@ -5,20 +5,27 @@ The group :func:`main` loads each command from its module in this package on fir
 :class:`~contiplan.errors.ContiplanError` raised by a command (or while converting its
 arguments) is printed on stderr as ``contiplan: error: <message>`` and exits with status 2,
 without a traceback and with nothing on stdout; click's own usage errors exit with 2 as well.
+Ctrl-C ends any command with status 130 and ``contiplan: interrupted``, leaving no partial
+output (:mod:`contiplan.cli.interrupts`).
 Shared option types and decorators are in :mod:`contiplan.cli.common`. No library module
 imports this package.
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
-from typing import Any
+# First: from here on Ctrl-C ends the command cleanly, whatever it is doing.
+from contiplan.cli import interrupts
 
-import click
+interrupts.install()
 
-from contiplan.cli.common import EXIT_INTERRUPTED, fail
-from contiplan.errors import ContiplanError
+import importlib  # noqa: E402
+import importlib.util  # noqa: E402
+from typing import Any  # noqa: E402
+
+import click  # noqa: E402
+
+from contiplan.cli.common import fail  # noqa: E402
+from contiplan.errors import ContiplanError  # noqa: E402
 
 #: Every command: name -> "module:attribute" of a click command in this package.
 COMMANDS: dict[str, str] = {
@@ -55,9 +62,10 @@ class ContiplanGroup(click.Group):
         except ContiplanError as exc:
             fail(exc)
         except KeyboardInterrupt:
-            # outputs are written to temporary names and renamed, so nothing is left half-done
-            click.echo("contiplan: interrupted", err=True)
-            raise SystemExit(EXIT_INTERRUPTED) from None
+            # only where Ctrl-C is a KeyboardInterrupt (contiplan.cli.interrupts.raising, or
+            # a program that runs the command line in-process); outputs are written to
+            # temporary names and renamed, so nothing is left half-done
+            interrupts.exit_interrupted()
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(name for name in COMMANDS if _module_exists(name))

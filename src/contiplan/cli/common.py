@@ -12,6 +12,7 @@ from typing import Any, NoReturn
 import click
 import numpy as np
 
+from contiplan.cli import interrupts
 from contiplan.errors import ContiplanError, InputError
 from contiplan.io.records import jsonable
 from contiplan.io.scenario import Scenario
@@ -19,12 +20,12 @@ from contiplan.io.scenario_files import load_scenario
 from contiplan.robot.kinematics import Robot
 from contiplan.validate import positive
 
-#: Exit status for bad input (SPEC §10), the same as click's usage errors.
+#: Exit status for bad input, the same as click's usage errors.
 EXIT_BAD_INPUT = 2
-#: Exit status of a well-formed problem that was not solved (SPEC §10).
+#: Exit status of a well-formed problem that was not solved.
 EXIT_NOT_REACHED = 1
 #: Exit status after Ctrl-C (128 + SIGINT), as shells report it.
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = interrupts.EXIT_INTERRUPTED
 
 
 def fail(exc: ContiplanError | str) -> NoReturn:

@@ -8,7 +8,8 @@ port with the line protocol of ``docs/protocol.md`` (:mod:`contiplan.control.str
 
 Exit statuses: 0 success; 2 bad arguments, an unreadable plan or a port that cannot be
 opened (nothing was sent); 3 a stream that stopped safely (``stream``), or a simulated
-session that did not end with END (``controller-sim``).
+session that did not end with END (``controller-sim``); 130 Ctrl-C (``stream`` sends STOP
+first).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
+from contiplan.cli import interrupts
 from contiplan.cli.common import (
     cable_limit_options,
     cable_limits,
@@ -228,6 +230,7 @@ def stream(
     from contiplan.control.stream import (
         LineChannel,
         Streamer,
+        StreamStatus,
         check_template,
         command_lines,
         default_template,
@@ -253,11 +256,15 @@ def stream(
     device = _open_port(port, baud, timeout)
     channel = LineChannel(device)
     try:
-        result = Streamer(channel, timeout, realtime).run(hello, lines, commands.t.tolist())
+        # Ctrl-C is the streamer's to answer: STOP goes out, then the command ends (130)
+        with interrupts.raising():
+            result = Streamer(channel, timeout, realtime).run(hello, lines, commands.t.tolist())
     finally:
         channel.close()
     if not result.completed:
         click.echo(f"contiplan: stream stopped {result.message()}", err=True)
+        if result.status == StreamStatus.INTERRUPTED:
+            interrupts.exit_interrupted()
         raise SystemExit(EXIT_STOPPED)
     lag = f", max lag {result.max_lag_s * 1e3:.2f} ms" if realtime else ""
     note = f"; note: {result.note}" if result.note else ""

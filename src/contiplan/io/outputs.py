@@ -42,6 +42,29 @@ SIGNATURES = ("# contiplan", "contiplan version", '{"format": "contiplan',
               '{"generator": "contiplan')  # fmt: skip
 
 
+#: Temporary files and folders of the writes in progress (removed by :func:`discard_partial`).
+_PARTIAL: set[Path] = set()
+#: Folders being replaced: the old one's temporary name -> the target's name.
+_REPLACING: dict[Path, Path] = {}
+
+
+def discard_partial() -> None:
+    """Remove the temporary files and folders of every write in progress, and put back an
+    old folder that was being replaced: what the command line's Ctrl-C handler calls
+    (:mod:`contiplan.cli.interrupts`) before it ends the process. A target only ever
+    appears by a rename, so afterwards nothing half-written is left."""
+    for temp in list(_PARTIAL):
+        if temp.is_dir():
+            shutil.rmtree(temp, ignore_errors=True)
+        else:
+            temp.unlink(missing_ok=True)
+    for old, target in list(_REPLACING.items()):
+        if old.exists() and not target.exists():
+            os.rename(old, target)  # interrupted between the two renames: keep the old one
+        elif old.exists():
+            shutil.rmtree(old, ignore_errors=True)
+
+
 def contiplan_version() -> str:
     """The installed contiplan's version, or ``"unknown"``."""
     try:
@@ -119,6 +142,7 @@ def write_with(
     handle, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(handle)
     temp = Path(name)
+    _PARTIAL.add(temp)
     try:
         write(temp)
         with open(temp, "rb+") as written:
@@ -128,6 +152,8 @@ def write_with(
     except BaseException:
         temp.unlink(missing_ok=True)
         raise
+    finally:
+        _PARTIAL.discard(temp)
     return target
 
 
@@ -164,6 +190,7 @@ def atomic_folder(
     target.parent.mkdir(parents=True, exist_ok=True)
     building = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial",
                                      dir=target.parent))  # fmt: skip
+    _PARTIAL.add(building)
     try:
         yield building
         if not (building / MANIFEST).exists():
@@ -171,11 +198,18 @@ def atomic_folder(
         os.chmod(building, 0o755)  # mkdtemp's folders are private; an output is for reading
         if target.exists():
             old = building.with_suffix(".old")
+            _REPLACING[old] = target
             os.rename(target, old)
             os.rename(building, target)
             shutil.rmtree(old, ignore_errors=True)
+            del _REPLACING[old]
         else:
             os.rename(building, target)
     except BaseException:
         shutil.rmtree(building, ignore_errors=True)
+        old = building.with_suffix(".old")
+        if _REPLACING.pop(old, None) is not None and old.exists() and not target.exists():
+            os.rename(old, target)  # the new folder could not take its place: the old stays
         raise
+    finally:
+        _PARTIAL.discard(building)
