@@ -85,6 +85,37 @@ class FileFormatError(InputError):
         return self
 
 
+class MissingFields(MissingField):
+    """Several required fields are absent, reported together, e.g. ``missing required
+    fields: robot.body_radius, goal.position``."""
+
+    def __init__(self, paths: list[str]) -> None:
+        self.paths = list(paths)
+        InputError.__init__(self, self.paths[0] if self.paths else "", None, "missing fields")
+        self.table, _, self.name = self.field.rpartition(".")
+        self.why = ""
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (type(self), (self.paths,))
+
+    def _message(self) -> str:
+        return f"missing required fields: {', '.join(self.paths)}"
+
+    def within(self, prefix: str) -> MissingFields:
+        """The same error with every path placed under ``prefix``."""
+        return MissingFields([join_path(prefix, p) for p in self.paths])
+
+
+class ContiplanWarning(UserWarning):
+    """Base class of the warnings contiplan gives (the command line prints them as
+    ``contiplan: warning: <message>`` on stderr)."""
+
+
+class UnitWarning(ContiplanWarning):
+    """A value that is valid but looks like a unit or convention mistake (a body radius
+    larger than a segment, a rotation in [x, y, z, w] order)."""
+
+
 class ScenarioNotFound(ContiplanError, LookupError):
     """A scenario name is neither a readable file nor a built-in scenario."""
 

@@ -3,6 +3,11 @@
 Each raises :class:`~contiplan.errors.InputError` naming the field and the value, with the
 unit in the message (``--rate = -1.0: must be a finite number > 0 [Hz]``), and returns the
 value as a float (or int) when it passes.
+
+Two checks catch the commonest unit mistakes: :func:`angle` refuses an angle beyond one turn
+(+-2 pi rad: degrees given for radians) and :func:`length` a robot length below
+:data:`SMALLEST_LENGTH_MM` (metres given for millimetres); :func:`quaternion_order_hint`
+recognises a rotation written [x, y, z, w] instead of [w, x, y, z].
 """
 
 from __future__ import annotations
@@ -59,6 +64,53 @@ def non_negative(name: str, value: object, unit: str = "") -> float:
     out = number(name, value, unit, 0.0, strict=False)
     assert out is not None
     return out
+
+
+#: An angle [rad] beyond one turn either way is taken for degrees given as radians.
+FULL_TURN = 2.0 * math.pi
+#: A robot length [mm] below this is taken for metres given as millimetres.
+SMALLEST_LENGTH_MM = 1.0
+#: What a message adds for an angle beyond one turn.
+DEGREES_HINT = "angles are in radians: did you give degrees?"
+#: What a message adds for a length in metres.
+METRES_HINT = "lengths are in millimetres: did you give metres?"
+
+
+def angle(name: str, value: object) -> float:
+    """``value`` as a finite angle [rad] within one turn, ``|value| <= 2 pi``; beyond it the
+    message says radians and asks whether degrees were given."""
+    v = number(name, value, "rad")
+    assert v is not None
+    if abs(v) > FULL_TURN + 1e-9:
+        raise InputError(name, value, f"is beyond ±2π rad (one turn): {DEGREES_HINT}")
+    return v
+
+
+def length(name: str, value: object) -> float:
+    """``value`` as a finite robot length [mm] of at least :data:`SMALLEST_LENGTH_MM`; below
+    it the message says millimetres and asks whether metres were given."""
+    v = positive(name, value, "mm")
+    if v < SMALLEST_LENGTH_MM:
+        raise InputError(name, value, f"is below {SMALLEST_LENGTH_MM:g} mm: {METRES_HINT}")
+    return v
+
+
+def quaternion_order_hint(values: object) -> str | None:
+    """A hint when a rotation given as [w, x, y, z] looks like [x, y, z, w]: w about 0 and
+    the last component about +-1 (the identity written x, y, z, w, which read w, x, y, z is
+    a half turn about z); None otherwise. The check is a heuristic: such a quaternion is a
+    valid half turn, so callers warn rather than refuse."""
+    try:
+        w, x, y, z = (float(v) for v in values)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        return None
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if norm == 0.0 or not math.isfinite(norm):
+        return None
+    if abs(w / norm) < 1e-6 and abs(abs(z / norm) - 1.0) < 1e-6:
+        return ("a rotation is a unit quaternion [w, x, y, z]; this one is a half turn about "
+                "z: did you give [x, y, z, w]? (the identity is [1, 0, 0, 0])")  # fmt: skip
+    return None
 
 
 def count(name: str, value: object, minimum: int = 1) -> int:

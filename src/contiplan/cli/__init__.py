@@ -5,6 +5,8 @@ The group :func:`main` loads each command from its module in this package on fir
 :class:`~contiplan.errors.ContiplanError` raised by a command (or while converting its
 arguments) is printed on stderr as ``contiplan: error: <message>`` and exits with status 2,
 without a traceback and with nothing on stdout; click's own usage errors exit with 2 as well.
+Warnings (a value that looks like a unit mistake) are printed as ``contiplan: warning:
+<message>`` on stderr.
 Ctrl-C ends any command with status 130 and ``contiplan: interrupted``, leaving no partial
 output (:mod:`contiplan.cli.interrupts`).
 Shared option types and decorators are in :mod:`contiplan.cli.common`. No library module
@@ -20,7 +22,8 @@ interrupts.install()
 
 import importlib  # noqa: E402
 import importlib.util  # noqa: E402
-from typing import Any  # noqa: E402
+import warnings  # noqa: E402
+from typing import Any, TextIO  # noqa: E402
 
 import click  # noqa: E402
 
@@ -57,6 +60,11 @@ class ContiplanGroup(click.Group):
     """
 
     def invoke(self, ctx: click.Context) -> Any:
+        with warnings.catch_warnings():
+            warnings.showwarning = show_warning
+            return self._invoke(ctx)
+
+    def _invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
         except ContiplanError as exc:
@@ -75,6 +83,14 @@ class ContiplanGroup(click.Group):
             return None
         module, _, attribute = COMMANDS[name].partition(":")
         return getattr(importlib.import_module(module), attribute)
+
+
+def show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                 file: TextIO | None = None, line: str | None = None) -> None:  # fmt: skip
+    """Print a warning as ``contiplan: warning: <message>``, one line on stderr (no source
+    location: the message names the field)."""
+    text = " ".join(str(message).split())
+    click.echo(f"contiplan: warning: {text}", err=True)
 
 
 def _module_exists(name: str) -> bool:

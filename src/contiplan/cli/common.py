@@ -18,7 +18,7 @@ from contiplan.io.records import jsonable
 from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import load_scenario
 from contiplan.robot.kinematics import Robot
-from contiplan.validate import positive
+from contiplan.validate import angle, positive
 
 #: Exit status for bad input, the same as click's usage errors.
 EXIT_BAD_INPUT = 2
@@ -84,8 +84,22 @@ ANGLES = AnglesType()
 
 
 def configuration(robot: Robot, angles: Sequence[float], flag: str = "--angles") -> np.ndarray:
-    """``angles`` as a configuration of ``robot``, shape (2N,) [rad]; InputError on a bad count."""
-    return robot.check_configuration(np.asarray(angles, dtype=float), flag)
+    """``angles`` as a configuration of ``robot``, shape (dof,): [rad] (a stage's s first,
+    [mm]). InputError on a bad count, or for an angle beyond +-2 pi (degrees for radians)."""
+    q = robot.check_configuration(np.asarray(angles, dtype=float), flag)
+    for j in range(robot.stage, robot.dof):
+        angle(f"{flag}[{j}]", float(q[j]))
+    return q
+
+
+def outside_limits(robot: Robot, q: np.ndarray, name: str = "--angles") -> str | None:
+    """Where the configuration q (dof,) leaves the robot's joint limits, in words (the
+    first coordinate that does), or None when it is within them."""
+    for j, (v, lo, hi) in enumerate(zip(q, robot.lower, robot.upper, strict=True)):
+        if not lo <= v <= hi:
+            unit = "mm" if j < robot.stage else "rad"
+            return f"{name}[{j}] = {num(v)} is outside the limits [{num(lo)}, {num(hi)}] {unit}"
+    return None
 
 
 def echo_json(value: Any) -> None:

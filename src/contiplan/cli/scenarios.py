@@ -1,5 +1,5 @@
 """``contiplan scenarios``, ``show`` and ``fk``: the built-in scenarios, a scenario's
-summary, and the forward kinematics of one configuration (SPEC §10)."""
+summary, and the forward kinematics of one configuration."""
 
 from __future__ import annotations
 
@@ -12,18 +12,21 @@ import numpy as np
 
 from contiplan.cli.common import (
     ANGLES,
+    EXIT_NOT_REACHED,
     SCENARIO,
     clearance_text,
     configuration,
     echo_json,
     num,
+    outside_limits,
     vec,
 )
 from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import builtin_names, load_scenario
-from contiplan.planning.problem import Problem
+from contiplan.planning.problem import Problem, Status
 from contiplan.robot.cables import cable_angles, cable_length_changes
 from contiplan.robot.kinematics import Robot, disk_centers, tip
+from contiplan.robot.workspace import closest_reach
 from contiplan.scene.meshes import Mesh
 from contiplan.scene.obstacles import Scene
 from contiplan.scene.point_clouds import PointCloud
@@ -43,11 +46,16 @@ def scenarios() -> None:
 @click.argument("scenario", type=SCENARIO)
 def show(scenario: Scenario) -> None:
     """Summarise SCENARIO: robot, obstacles (every shape with its size, and its clearance at
-    the start and goal), goal, start and the straight robot."""
+    the start and goal), goal, start and the straight robot.
+
+    Before any planning it says whether the goal can be reached: within the robot's length,
+    within the workspace its joint limits allow (a numerical search, obstacles not counted),
+    outside every obstacle; and whether the start is free.
+    """
     click.echo("\n".join(summary(scenario)))
 
 
-#: What each collision model (SPEC §11) checks, for ``show``.
+#: What each collision model checks, for ``show``.
 COLLISION_LABELS = {
     "body": "the whole body (tube of radius d around the backbone)",
     "disks": "the disk centres (paper eq. 8)",
@@ -112,7 +120,21 @@ def summary(scenario: Scenario) -> list[str]:
     if robot.insertion is not None and problem.shaft_limit < robot.insertion[1]:
         lines.append(f"  shaft      free up to s = {num(problem.shaft_limit)} mm (the stage's "
                      "axis meets an obstacle above it)")  # fmt: skip
+    reach = closest_reach(robot, goal.position, enough=goal.tolerance / 10)
     found = problem.findings()
+    gap = f"{reach.distance_mm:.3f} mm"
+    if reach.distance_mm <= goal.tolerance:
+        lines += [f"  workspace  the goal is inside what the joint limits allow: a configuration "
+                  f"within them puts the tip {gap} from it",
+                  "             (a numerical search, obstacles not counted)"]  # fmt: skip
+    else:
+        lines += [f"  workspace  the goal is OUTSIDE what the joint limits allow: the closest tip "
+                  f"found is {gap} from it",
+                  f"             (tolerance {num(goal.tolerance)} mm; a numerical search within "
+                  "the limits, obstacles not counted)"]  # fmt: skip
+        if not any(status is Status.INVALID_GOAL and "reach" in why for status, why in found):
+            found.append((Status.INVALID_GOAL, "goal is outside what the joint limits allow (the "
+                          f"closest tip found is {gap} from it)"))  # fmt: skip
     if not found:
         lines.append("  verdict    no obstacle to planning found")
     for j, (status, reason) in enumerate(found):
@@ -154,7 +176,7 @@ def summary(scenario: Scenario) -> list[str]:
 
 def shape_problem(problem: Problem, shape: Shape) -> Problem:
     """The problem with ``shape`` as its only obstacle and no self-collision: its clearance
-    is the clearance to that shape (SPEC §13) as the planners bound it from below (the body
+    is the clearance to that shape as the planners bound it from below (the body
     sampled every ``contiplan.scene.shapes.SHAPE_STEP``, a mesh or a cloud by its grid)."""
     robot = dataclasses.replace(problem.robot, self_collision=False)
     return dataclasses.replace(problem, robot=robot, scene=Scene((), (shape,)))
@@ -209,9 +231,13 @@ def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
     """Forward kinematics of one configuration of SCENARIO's robot.
 
     Tip and disk centres [mm], cable-length changes [mm] (segment-major, positive =
-    shortened) and clearance to the obstacles [mm] (SPEC §2-4, §11, §13: of the whole body
-    by default, to every obstacle shape and, with self-collision, between segments; the disk
-    centres' alone to the obstacles as clearance_disks_mm), as planners see it.
+    shortened) and clearance to the obstacles [mm] (of the whole body by default, to every
+    obstacle shape and, with self-collision, between segments; the disk centres' alone to
+    the obstacles as clearance_disks_mm), as planners see it.
+
+    Exit status 0; 1 when the configuration is outside the robot's joint limits (the result
+    is printed all the same, with within_limits false); 2 for bad input, such as an angle
+    beyond +-2 pi (angles are in radians).
     """
     robot = scenario.robot
     q = configuration(robot, angles)
@@ -223,7 +249,8 @@ def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
     if disks_only != robot:
         problem = dataclasses.replace(problem, robot=disks_only)
     disks = _finite(problem.clearance(q))
-    within = bool(np.all((q >= robot.lower) & (q <= robot.upper)))
+    outside = outside_limits(robot, q)
+    within = outside is None
     result = {
         "scenario": scenario.name,
         "angles": q,
@@ -238,8 +265,12 @@ def fk(scenario: Scenario, angles: tuple[float, ...], as_json: bool) -> None:
     }
     if as_json:
         echo_json(result)
-        return
-    _print_fk(robot, q, centers, changes, clearance, disks, within)
+    else:
+        _print_fk(robot, q, centers, changes, clearance, disks, within)
+    if outside is not None:
+        click.echo(f"contiplan: {outside}: a configuration the robot cannot take (the result "
+                   "above is computed all the same)", err=True)  # fmt: skip
+        raise SystemExit(EXIT_NOT_REACHED)
 
 
 def _finite(value: float) -> float | None:

@@ -7,7 +7,7 @@ A scenario is a TOML or JSON document with one structure::
     [robot]      segment_lengths, disks_per_segment, body_radius, cable_radius, model, ...
     [start]      angles                       # [rad], 2N values
     [goal]       position, tolerance, angles  # [mm], [mm], optional hint [rad]
-    [[obstacles]] center, radius, motion      # [mm]; motion: SPEC §12 (optional)
+    [[obstacles]] center, radius, motion      # [mm]; motion: velocity or waypoints (optional)
     [safety]     margin                       # [mm] (optional)
     [potential]  k_a, k_r, d_att, d_0, attraction       (optional)
     [planner]    name, seed, planner options             (optional, kept as given)
@@ -40,6 +40,7 @@ from contiplan.errors import (
 from contiplan.planning.potential import PotentialField
 from contiplan.robot.kinematics import Robot, tip
 from contiplan.scene.obstacles import Scene
+from contiplan.validate import angle as check_angle
 from contiplan.validate import positive, vector
 
 #: File suffixes a scenario can have, and so the formats :func:`save_scenario` writes.
@@ -210,6 +211,8 @@ class Scenario:
         """``values`` as a configuration (dof finite values) inside the robot's limits, or
         InputError."""
         q = self.robot.check_configuration(vector(name, values), name)
+        for j in range(self.robot.stage, len(q)):  # the stage's s [mm] is no angle
+            check_angle(f"{name}[{j}]", q[j])
         for j, (v, lo, hi) in enumerate(zip(q, self.robot.lower, self.robot.upper, strict=True)):
             if not lo <= v <= hi:
                 raise InputError(f"{name}[{j}]", float(v), f"outside the limits [{lo}, {hi}]")

@@ -16,6 +16,7 @@ import math
 import os
 import re
 import tomllib
+import warnings
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -23,13 +24,22 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from contiplan.errors import FileFormatError, InputError, MissingField, ScenarioNotFound, within
+from contiplan.errors import (
+    FileFormatError,
+    InputError,
+    MissingField,
+    MissingFields,
+    ScenarioNotFound,
+    UnitWarning,
+    within,
+)
 from contiplan.io.scenario import SUFFIXES, Goal, Safety, Scenario, Tracking
 from contiplan.io.schema import (
     ObstacleTable,
     RobotTable,
     ScenarioDocument,
     from_pydantic,
+    missing_paths,
     obstacle_field_names,
     shape_fields,
 )
@@ -39,6 +49,7 @@ from contiplan.robot.kinematics import COLLISIONS, MODELS, Robot
 from contiplan.scene.obstacle_motion import motion_from_dict
 from contiplan.scene.obstacles import Obstacle, Scene
 from contiplan.scene.shapes import SHAPES, Shape
+from contiplan.validate import METRES_HINT, SMALLEST_LENGTH_MM, quaternion_order_hint
 
 
 def builtin_names() -> list[str]:
@@ -83,21 +94,29 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
     """Validate a scenario given as nested mappings (the parsed TOML/JSON document).
 
     Args:
-        data: the document, structured as in SPEC §10.
+        data: the document (its tables: :mod:`contiplan.io.scenario`).
         source: where it came from, kept as :attr:`Scenario.source`.
 
     Returns:
         The validated scenario.
 
     Raises:
-        InputError: the first problem found, with its full field path and value.
+        InputError: the first problem found, with its full field path and value; when
+            several required fields are missing, all of them
+            (:class:`~contiplan.errors.MissingFields`).
     """
     if not isinstance(data, Mapping):
         raise InputError("scenario", data, "must be a table (a TOML document or JSON object)")
+    beyond = _missing_beyond_schema(data)
     try:
         doc = ScenarioDocument.model_validate(dict(data))
     except ValidationError as exc:
+        missing = missing_paths(exc) + beyond
+        if len(missing) > 1:
+            raise MissingFields(_in_document_order(missing)) from None
         raise from_pydantic(exc) from None
+    if len(beyond) > 1:
+        raise MissingFields(beyond)
 
     robot = within("robot", lambda: _build_robot(doc.robot))
     goal_angles, goal_angles_key = doc.goal.angles, "goal.angles"
@@ -118,6 +137,11 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
         within(f"obstacles[{i}]", lambda o=o: _build_obstacle(o, base))  # type: ignore[misc]
         for i, o in enumerate(doc.obstacles)
     ]
+    for i, o in enumerate(doc.obstacles):
+        hint = None if o.rotation is None else quaternion_order_hint(o.rotation)
+        if hint:
+            warnings.warn(f"obstacles[{i}].rotation = {list(o.rotation)}: {hint}",  # type: ignore[arg-type]
+                          UnitWarning, stacklevel=2)  # fmt: skip
     obstacles = [o for o in built if isinstance(o, Obstacle)]
     shapes = [o for o in built if not isinstance(o, Obstacle)]
     potential = doc.potential.model_dump(exclude_none=True) if doc.potential else {}
@@ -157,6 +181,45 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
                 goal_angles_key + exc.field[len("goal.angles") :], exc.value, exc.problem
             ) from None
         raise
+
+
+#: The top-level keys in the order a scenario document lists them (for messages).
+DOCUMENT_ORDER = ("name", "robot", "start", "goal", "obstacles", "safety", "potential",
+                  "planner", "tracking", "physics")  # fmt: skip
+
+
+def _in_document_order(paths: list[str]) -> list[str]:
+    def key(path: str) -> tuple[int, str]:
+        top = re.split(r"[.\[]", path, maxsplit=1)[0]
+        return (DOCUMENT_ORDER.index(top) if top in DOCUMENT_ORDER else len(DOCUMENT_ORDER), path)
+
+    return sorted(dict.fromkeys(paths), key=key)
+
+
+def _missing_beyond_schema(data: Mapping[str, Any]) -> list[str]:
+    """Required fields the schema cannot mark required, missing from the document: the
+    segment lengths (unless a disk chain derives them), a disk chain's half spacing, and
+    each obstacle's required fields for its shape. Checked again, one by one, where the
+    tables are built; this list lets one message name them all."""
+    out: list[str] = []
+    robot = data.get("robot")
+    if isinstance(robot, Mapping):
+        chain = robot.get("model", "fixed-arc") == "disk-chain"
+        if chain and robot.get("disk_half_spacing") is None:
+            out.append("robot.disk_half_spacing")
+        if robot.get("segment_lengths") is None and not (chain and "segments" in robot):
+            out.append("robot.segment_lengths")
+    obstacles = data.get("obstacles")
+    if isinstance(obstacles, list):
+        fields = shape_fields()
+        for i, table in enumerate(obstacles):
+            if not isinstance(table, Mapping):
+                continue
+            shape = table.get("shape", "sphere")
+            if isinstance(shape, str) and shape in fields:
+                out += [f"obstacles[{i}].{name}" for name in fields[shape][0]
+                        if table.get(name) is None]  # fmt: skip
+    return out
 
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
@@ -239,7 +302,7 @@ def save_scenario(scenario: Scenario, path: str | os.PathLike[str]) -> None:
     if suffix == ".json":
         text = json.dumps(data, indent=2) + "\n"
     else:
-        header = f"# contiplan scenario (SPEC §10), saved from {scenario.source}\n"
+        header = f"# contiplan scenario, saved from {scenario.source}\n"
         text = header + to_toml(data)
     try:
         target.write_text(text, encoding="utf-8")
@@ -309,6 +372,10 @@ def _build_robot(table: RobotTable) -> Robot:
             raise InputError("disk_half_spacing", spacing, "must be > 0")
         if k < 1:
             raise InputError("disks_per_segment", k, "must be an integer >= 1")
+        if 2 * k * spacing < SMALLEST_LENGTH_MM:
+            raise InputError("disk_half_spacing", spacing,
+                             f"makes segments of 2*k*l = {2 * k * spacing:g} mm, below "
+                             f"{SMALLEST_LENGTH_MM:g} mm: {METRES_HINT}")  # fmt: skip
     lengths = table.segment_lengths
     if table.segments is not None:
         if table.segments < 1:
@@ -355,7 +422,7 @@ def _build_robot(table: RobotTable) -> Robot:
 
 
 def _build_obstacle(table: ObstacleTable, base: Path | None) -> Obstacle | Shape:
-    """A sphere (:class:`Obstacle`) or another shape (SPEC §13) from its table."""
+    """A sphere (:class:`Obstacle`) or another shape from its table."""
     fields = shape_fields()
     values = {k: v for k, v in table.model_dump().items() if v is not None}
     given = set(values) - {"shape"}
@@ -390,7 +457,7 @@ def _base_dir(source: str) -> Path | None:
 
 
 def obstacle_to_dict(obstacle: Obstacle) -> dict[str, Any]:
-    """One ``[[obstacles]]`` table (SPEC §10, §12)."""
+    """One sphere's ``[[obstacles]]`` table (its motion included)."""
     out: dict[str, Any] = {"center": list(obstacle.center), "radius": obstacle.radius}
     if obstacle.motion is not None:
         out["motion"] = obstacle.motion.to_dict()

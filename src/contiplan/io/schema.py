@@ -3,8 +3,9 @@
 Only structure and types are checked here (missing keys, wrong types, unknown keys inside
 the tables, NaN and infinities); meaning is checked by the dataclasses that the tables
 become (:mod:`contiplan.io.scenario`, :class:`~contiplan.robot.kinematics.Robot`, ...).
-:func:`from_pydantic` turns pydantic's first error into an
-:class:`~contiplan.errors.InputError` that names the dotted field path and the value.
+:func:`from_pydantic` turns pydantic's errors into one
+:class:`~contiplan.errors.InputError` that names the dotted field path and the value (every
+missing required field at once).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Annotated, Any
 
 from pydantic import AllowInfNan, BaseModel, ConfigDict, Strict, ValidationError
 
-from contiplan.errors import InputError, MissingField, join_path
+from contiplan.errors import InputError, MissingField, MissingFields, join_path
 
 # Strict scalars: a quoted "5" or a boolean is not a number. Lists stay lax so that Python
 # callers may pass tuples.
@@ -45,8 +46,8 @@ class RobotTable(Table):
     angle_max: list[Num] | None = None
     collision: Str = "body"
     self_collision: Annotated[bool, Strict()] = False
-    cable_angles: list[Num] | None = None  # [deg], segment 1's holes (SPEC §14)
-    insertion: list[Num] | None = None  # [mm], the stage's [min, max] (SPEC §14)
+    cable_angles: list[Num] | None = None  # [deg], segment 1's holes
+    insertion: list[Num] | None = None  # [mm], the stage's [min, max]
 
 
 class StartTable(Table):
@@ -175,8 +176,19 @@ def obstacle_field_names() -> list[str]:
     return sorted(names)
 
 
+def missing_paths(exc: ValidationError) -> list[str]:
+    """The dotted paths of every required field pydantic found missing, in its order."""
+    return [_loc_path(tuple(err["loc"])) for err in exc.errors(include_url=False)
+            if err["type"] == "missing"]  # fmt: skip
+
+
 def from_pydantic(exc: ValidationError) -> InputError:
-    """The first pydantic error as an InputError with a dotted field path."""
+    """pydantic's errors as one InputError with a dotted field path: every missing required
+    field together (:class:`~contiplan.errors.MissingFields`) when two or more are missing,
+    else the first error."""
+    missing = missing_paths(exc)
+    if len(missing) > 1:
+        return MissingFields(missing)
     err = exc.errors(include_url=False)[0]
     loc = tuple(err["loc"])
     kind = err["type"]

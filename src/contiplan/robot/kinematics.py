@@ -18,14 +18,17 @@ machine precision.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contiplan.errors import InputError
-from contiplan.validate import non_negative, positive
+from contiplan.errors import InputError, UnitWarning
+from contiplan.validate import METRES_HINT, non_negative, positive
+from contiplan.validate import angle as check_angle
+from contiplan.validate import length as check_length
 
 Model = Literal["fixed-arc", "disk-chain"]
 MODELS: tuple[str, ...] = ("fixed-arc", "disk-chain")
@@ -92,14 +95,18 @@ class Robot:
         if not lengths:
             raise InputError("segment_lengths", list(lengths), "needs at least one segment")
         for i, length in enumerate(lengths):
-            positive(f"segment_lengths[{i}]", length, "mm")
+            check_length(f"segment_lengths[{i}]", length)
         object.__setattr__(self, "segment_lengths", lengths)
         k = self.disks_per_segment
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
             raise InputError("disks_per_segment", k, "must be an integer >= 1")
         object.__setattr__(self, "disks_per_segment", int(k))
-        non_negative("body_radius", self.body_radius, "mm")
+        radius = non_negative("body_radius", self.body_radius, "mm")
         non_negative("cable_radius", self.cable_radius, "mm")
+        if radius > min(lengths):
+            warnings.warn(f"robot.body_radius = {radius:g} mm is larger than the shortest "
+                          f"segment ({min(lengths):g} mm): {METRES_HINT}", UnitWarning,
+                          stacklevel=3)  # fmt: skip
         if self.model not in MODELS:
             raise InputError("model", self.model, f"must be one of {', '.join(MODELS)}")
         if not isinstance(self.self_collision, bool | np.bool_):
@@ -128,7 +135,13 @@ class Robot:
         object.__setattr__(self, "angle_min", lo)
         object.__setattr__(self, "angle_max", hi)
         if self.cable_angles is not None:
-            object.__setattr__(self, "cable_angles", _hole_angles(self.cable_angles))
+            given = _hole_angles(self.cable_angles)
+            spread = max(abs(float(v)) for v in self.cable_angles)  # type: ignore[union-attr]
+            if len(given) > 1 and spread <= 2 * math.pi + 1e-9:
+                warnings.warn(f"robot.cable_angles = {list(self.cable_angles)} puts every hole "
+                              f"within {spread:.3g} deg of 0: cable angles are in degrees: did "
+                              "you give radians?", UnitWarning, stacklevel=3)  # fmt: skip
+            object.__setattr__(self, "cable_angles", given)
         if self.insertion is not None:
             object.__setattr__(self, "insertion", _stage_range(self.insertion))
 
@@ -419,6 +432,8 @@ def _limits(name: str, values: object, n: int, default: tuple[float, float]) -> 
     items = _float_tuple(name, values)
     if len(items) != 2 * n:
         raise InputError(name, list(items), f"needs {2 * n} values (2 per segment, N = {n})")
+    for j, v in enumerate(items):
+        check_angle(f"{name}[{j}]", v)
     return items
 
 
