@@ -136,7 +136,7 @@ class Robot:
         object.__setattr__(self, "angle_max", hi)
         if self.cable_angles is not None:
             given = _hole_angles(self.cable_angles)
-            spread = max(abs(float(v)) for v in self.cable_angles)  # type: ignore[union-attr]
+            spread = max(abs(float(v)) for v in self.cable_angles)
             if len(given) > 1 and spread <= 2 * math.pi + 1e-9:
                 warnings.warn(f"robot.cable_angles = {list(self.cable_angles)} puts every hole "
                               f"within {spread:.3g} deg of 0: cable angles are in degrees: did "
