@@ -7,6 +7,7 @@ scenario's line with the tip. Their JSON records are :mod:`contiplan.io.records`
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -19,7 +20,7 @@ from contiplan.io.scenario import Scenario
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import PlanResult, Problem
 from contiplan.planning.smoothing import TrackingResult, smooth_verified, track
-from contiplan.planning.trajectory import Trajectory
+from contiplan.planning.trajectory import Trajectory, joint_units
 
 DEFAULT_PLANNER = "bas-apf"
 #: Joint speed limit [rad/s] of the smoothed trajectory.
@@ -42,6 +43,10 @@ class PlanOutcome:
         trajectory_clear: True when the trajectory was verified collision-free.
         smoothing_time_s: wall time [s] of the shortcut, the smoothing and the trajectory's
             verification (after ``result.planning_time_s``).
+        max_joint_speed: the joint speed limit [rad/s] the trajectory was timed with: a
+            spline is stretched in time until its fastest joint peaks at exactly this speed;
+            rest-to-rest blends take each edge as fast as this speed and
+            :data:`~contiplan.planning.trajectory.MAX_BLEND_ACCEL` allow.
     """
 
     scenario: Scenario
@@ -53,6 +58,15 @@ class PlanOutcome:
     trajectory: Trajectory
     trajectory_clear: bool
     smoothing_time_s: float = 0.0
+    max_joint_speed: float = MAX_JOINT_SPEED
+
+    @functools.cached_property
+    def trajectory_min_clearance_mm(self) -> float:
+        """Lowest clearance [mm] along the delivered trajectory, sampled so that no joint
+        moves more than :data:`CLEARANCE_STEP` [rad] between samples (the verification
+        proved the whole trajectory clear; this is the figure to read). +inf without
+        obstacles."""
+        return trajectory_clearance(self.problem, self.trajectory)
 
     @property
     def reached(self) -> bool:
@@ -63,6 +77,24 @@ class PlanOutcome:
     def total_time_s(self) -> float:
         """Planning, smoothing and verification together [s]."""
         return self.result.planning_time_s + self.smoothing_time_s
+
+
+#: Largest joint move [rad] between the samples of :func:`trajectory_clearance`.
+CLEARANCE_STEP = 0.005
+#: Fewest and most samples of :func:`trajectory_clearance`.
+CLEARANCE_SAMPLES = (201, 4001)
+
+
+def trajectory_clearance(problem: Problem, trajectory: Trajectory) -> float:
+    """Lowest clearance [mm] of the trajectory's configurations, sampled every
+    :data:`CLEARANCE_STEP` rad of the fastest joint (a stage's s in robot lengths), within
+    :data:`CLEARANCE_SAMPLES`; +inf without obstacles."""
+    units = joint_units(problem.robot)
+    rates = np.abs(trajectory.velocity(trajectory.times(200)))
+    speed = float((rates if units is None else rates / units).max())
+    fewest, most = CLEARANCE_SAMPLES
+    samples = int(np.clip(np.ceil(speed * trajectory.duration / CLEARANCE_STEP) + 1, fewest, most))
+    return min(problem.clearance(q) for q in trajectory.angles(trajectory.times(samples)))
 
 
 def plan_scenario(
@@ -79,7 +111,7 @@ def plan_scenario(
         planner: planner name; default the table's ``name``, else ``bas-apf``.
         seed: seed of the planner's ``numpy.random.Generator``; default the table's, else 0.
         overrides: planner options that win over the table's.
-        margin: safety margin [mm] (SPEC §11); default the scenario's ``[safety]`` margin.
+        margin: safety margin [mm]; default the scenario's ``[safety]`` margin.
 
     The table's options are those of the table's planner: they apply only when that is the
     planner used (``--planner`` naming another one does not inherit them).
@@ -102,7 +134,7 @@ def plan_scenario(
                                         shortcut_first=spec.shortcut)  # fmt: skip
     smoothing = time.perf_counter() - started
     return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear,
-                       smoothing)  # fmt: skip
+                       smoothing, MAX_JOINT_SPEED)  # fmt: skip
 
 
 def track_scenario(outcome: PlanOutcome, bound: float = 0.2) -> TrackingResult | None:

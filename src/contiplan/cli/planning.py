@@ -1,5 +1,5 @@
-"""``contiplan plan`` and ``contiplan track`` (SPEC §10): plan a scenario, then follow its
-tracking line."""
+"""``contiplan plan`` and ``contiplan track``: plan a scenario, then follow its tracking
+line."""
 
 from __future__ import annotations
 
@@ -36,7 +36,8 @@ from contiplan.validate import non_negative, positive
     help="Also run the plan on the physics model (optional mujoco), plain and "
     "gravity-compensated: predicted drift and contacts before hardware.",
 )
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (its fields: docs/commands.md).")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Also write a report folder: plan.json (the --json object), "
                    "trajectory.csv, figures, animation, index.html.")  # fmt: skip
@@ -55,8 +56,11 @@ def plan(
 ) -> None:
     """Plan a collision-free motion of SCENARIO's robot to its goal.
 
-    Exit status 0 when the goal is reached, 1 when it is not (the result is still printed,
-    and the report written), 2 for bad input.
+    The planner's path is shortcut, smoothed into a timed trajectory (at rest at both ends,
+    the fastest joint at 0.2 rad/s) and verified collision-free; the summary and --json
+    describe that trajectory, beside the planner's raw path. Exit status 0 when the goal is
+    reached, 1 when it is not (the result is still printed, and the report written), 2 for
+    bad input, 130 after Ctrl-C.
     """
     from contiplan.io.records import plan_record
     from contiplan.pipeline import plan_scenario
@@ -91,19 +95,34 @@ def plan(
 
 
 def _print_plan(record: Mapping[str, Any]) -> None:
+    margin = f"; margin {record['margin_mm']:g} mm" if record["margin_mm"] else ""
+    if record["trajectory_method"] == "quintic-spline":
+        method = f"a quintic spline through {record['trajectory_knots']} knots"
+        timing = (f"timed so that the fastest joint peaks at "
+                  f"{record['trajectory_max_joint_speed_rad_s']:g} rad/s")  # fmt: skip
+    else:
+        method = f"quintic blends, at rest at each of {record['trajectory_knots']} knots"
+        timing = (f"each edge as fast as {record['trajectory_max_joint_speed_rad_s']:g} rad/s "
+                  "and the blends' acceleration limit allow")  # fmt: skip
+    verified = ("certified collision-free" + (" with the margin" if margin else "")
+                if record["trajectory_verified"] else "NOT verified collision-free")  # fmt: skip
     lines = [
         f"{record['scenario']['name']}: {record['planner']} (seed {record['seed']}): "
         f"{record['status'].upper()}" + (f" - {record['reason']}" if record["reason"] else ""),
         f"  iterations       {record['iterations']}",
-        f"  planning time    {record['planning_time_s'] * 1e3:.2f} ms",
+        f"  planning time    {record['planning_time_s'] * 1e3:.2f} ms, then "
+        f"{record['smoothing_time_s'] * 1e3:.2f} ms to smooth and verify",
         f"  tip error        {record['tip_error_mm']:.4f} mm "
         f"(tolerance {record['scenario']['goal']['tolerance']:g} mm)",
-        f"  min clearance    {clearance_text(record['min_clearance_mm'])} (waypoints and edges"
-        + (f"; margin {record['margin_mm']:g} mm)" if record["margin_mm"] else ")"),
-        f"  path             {len(record['waypoints'])} waypoints, tip path "
-        f"{record['tip_path_mm']:.1f} mm, joint path {record['joint_path_rad']:.3f} rad",
-        f"  trajectory       {record['spline']['method']}, "
-        f"{record['spline']['duration_s']:.2f} s through {len(record['spline']['knots'])} knots",
+        f"  trajectory       what you get: {method}, {record['trajectory_duration_s']:.2f} s",
+        f"                   ({timing}); {verified}",
+        f"                   tip path {record['trajectory_tip_path_mm']:.1f} mm, joint path "
+        f"{record['trajectory_joint_path_rad']:.3f} rad, min clearance "
+        f"{clearance_text(record['trajectory_min_clearance_mm'])} (sampled{margin})",
+        f"  planner's path   {record['raw_waypoints']} waypoints, before shortcut and smoothing: "
+        f"tip path {record['tip_path_mm']:.1f} mm,",
+        f"                   joint path {record['joint_path_rad']:.3f} rad, min clearance "
+        f"{clearance_text(record['min_clearance_mm'])} (waypoints and edges{margin})",
     ]
     execution = record.get("execution")
     if execution:
@@ -123,7 +142,8 @@ def _print_plan(record: Mapping[str, Any]) -> None:
 @planner_options
 @click.option("--bound", type=float, default=0.2, show_default=True,
               help="Error bound of the interpolated tip [mm].")  # fmt: skip
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (its fields: docs/commands.md).")  # fmt: skip
 def track_command(
     scenario: Scenario,
     planner: str | None,

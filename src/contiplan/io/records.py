@@ -97,6 +97,8 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
         "tip_path_mm": tip_path_length(problem.robot, result.waypoints),
         "trajectory_tip_path_mm": trajectory_tip_path(problem.robot, trajectory),
         "joint_path_rad": joint_path_length(result.waypoints, problem.robot),
+        # what is delivered: the trajectory, beside the planner's raw path above
+        **delivered_fields(outcome),
         "resolution_mm": problem.resolution,
         "collision": problem.robot.collision,
         "spline": {
@@ -107,6 +109,37 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
         },
         "history": {k: v.tolist() for k, v in result.history.items()},
         **deviation_fields(outcome),
+    }
+
+
+def delivered_fields(outcome: PlanOutcome) -> dict[str, Any]:
+    """The plan record's description of the trajectory the user gets (beside the raw path's
+    ``waypoints``, ``tip_path_mm``, ``joint_path_rad`` and ``min_clearance_mm``):
+
+    ``raw_waypoints`` (how many the planner returned), ``trajectory_method``
+    (``quintic-spline`` or ``quintic-blend``), ``trajectory_knots`` (points it passes
+    through at its knot times, after the shortcut), ``trajectory_duration_s``,
+    ``trajectory_max_joint_speed_rad_s`` (the speed limit it was timed with),
+    ``trajectory_peak_joint_speed_rad_s`` (its fastest joint, measured),
+    ``trajectory_joint_path_rad``, ``trajectory_min_clearance_mm`` (sampled; null without
+    obstacles) and ``trajectory_verified`` (certified collision-free, and clear of the
+    margin).
+    """
+    trajectory, robot = outcome.trajectory, outcome.problem.robot
+    units = joint_units(robot)
+    times = trajectory.times(max(200, 40 * len(trajectory.knots)))
+    rates = np.abs(trajectory.velocity(times))
+    peak = float((rates if units is None else rates / units).max())
+    return {
+        "raw_waypoints": int(len(outcome.result.waypoints)),
+        "trajectory_method": trajectory.method,
+        "trajectory_knots": int(len(trajectory.knots)),
+        "trajectory_duration_s": float(trajectory.duration),
+        "trajectory_max_joint_speed_rad_s": float(outcome.max_joint_speed),
+        "trajectory_peak_joint_speed_rad_s": peak,
+        "trajectory_joint_path_rad": joint_path_length(trajectory.angles(times), robot),
+        "trajectory_min_clearance_mm": outcome.trajectory_min_clearance_mm,
+        "trajectory_verified": bool(outcome.trajectory_clear),
     }
 
 
