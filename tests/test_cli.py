@@ -176,7 +176,9 @@ def test_scenarios_lists_builtins_with_descriptions():
     names = [line.split()[0] for line in lines]
     assert names == ["paper-double", "paper-single", "shelf", "vessel", "vessel-cloud"]
     assert all("Ding et al." in line for line in lines[:2])
-    assert all("SPEC §13" in line for line in lines[2:])
+    shapes = ["boxes", "mesh", "point cloud"]
+    assert all(w in line for w, line in zip(shapes, lines[2:], strict=True))
+    assert all("SPEC" not in line for line in lines)  # users have no such document
 
 
 def test_show_paper_single():

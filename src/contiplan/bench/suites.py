@@ -201,7 +201,7 @@ def write_jsonl(scenarios: Iterable[Scenario], path: str | os.PathLike) -> None:
     (comment lines are skipped on reading; the line tells contiplan's files from others)."""
     items = list(scenarios)
     with open(path, "w", encoding="utf-8") as out:
-        out.write(f"# contiplan suite: {len(items)} scenarios, one SPEC §10 scenario a line\n")
+        out.write(f"# contiplan suite: {len(items)} scenarios, one scenario (as JSON) a line\n")
         for scenario in items:
             out.write(json.dumps(scenario_to_dict(scenario)) + "\n")
 

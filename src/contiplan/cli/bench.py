@@ -59,7 +59,7 @@ def _range(flag: str, text: str) -> tuple[int, int]:
 @force_option
 def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | None,
           out: str, force: bool) -> None:  # fmt: skip
-    """Write a suite of random solvable scenarios, one SPEC §10 scenario a line.
+    """Write a suite of random solvable scenarios, one scenario (as JSON) a line.
 
     Obstacles are placed across the body's sweep along the straight joint-space motion from
     start to goal; the goal configuration is kept as `goal.angles`; every scenario is kept
@@ -111,7 +111,8 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
               metavar="FILE",
               help="Also write the runs in OMPL's benchmark log format (for "
                    "ompl_benchmark_statistics and Planner Arena).")  # fmt: skip
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (its fields: docs/commands.md).")  # fmt: skip
 @click.option(
     "--out",
     type=click.Path(file_okay=False),
@@ -129,7 +130,7 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
     JSON-lines file, a built-in suite (random-100, random-200, cluttered-200, long-100, ...,
     deploy-120 for follow-the-leader) or a single scenario. Every reached plan is re-verified
     with the certified motion check; robots on an insertion stage also get their shape
-    deviation (SPEC §14).
+    deviation (how far the body strays from the tip's trace).
     """
     from contiplan.bench import runs as lib
 

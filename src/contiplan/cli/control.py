@@ -132,9 +132,9 @@ def export(
     s = max(1, v_peak/v_max, sqrt(a_peak/a_max)) from the analytic cable speeds and
     accelerations (dl/dt = (dl/dq) q', d2l/dt2 = (dl/dq) q'' + q'^T (d2l/dq2) q'), rounded
     up to whole control periods and verified on the resampled grid; it starts and ends at
-    rest. Columns: t [s], the nN cable length changes [mm] (SPEC §3 order), the absolute
-    lengths [mm], the insertion stage's position insertion_mm [mm] (only for a robot on
-    one), the attitude angles [rad]. See docs/protocol.md.
+    rest. Columns: t [s], the nN cable length changes [mm] (segment by segment, cables
+    1..n), the absolute lengths [mm], the insertion stage's position insertion_mm [mm] (only
+    for a robot on one), the attitude angles [rad]. See docs/protocol.md.
     """
     from contiplan.control.command_files import render
     from contiplan.control.commands import commands_from_plan

@@ -1,10 +1,10 @@
-"""``contiplan dynamic``: closed-loop runs among moving obstacles (SPEC §12).
+"""``contiplan dynamic``: closed-loop runs among moving obstacles.
 
 One scenario: observe, replan, execute at the control rate until the goal or a safe stop;
-``--json`` prints SPEC §12's object. Exit status 0 reached, 1 stopped or collided (the JSON
-is still printed), 2 bad input. With ``--suite`` the argument is a suite (a built-in name
-such as ``dynamic-100`` or a JSON-lines file) run with each ``--strategies`` entry; exit 1
-if any run collided.
+``--json`` prints one object (its fields: docs/commands.md). Exit status 0 reached, 1
+stopped or collided (the JSON is still printed), 2 bad input. With ``--suite`` the argument
+is a suite (a built-in name such as ``dynamic-100`` or a JSON-lines file) run with each
+``--strategies`` entry; exit 1 if any run collided.
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ def dynamic(
     out: Path | None,
     force: bool,
 ) -> None:
-    """Run SCENARIO's robot in closed loop among its moving obstacles (SPEC §12).
+    """Run SCENARIO's robot in closed loop among its moving obstacles.
 
     Each control tick the obstacles are observed and predicted; the committed motion is
     kept while it stays certified collision-free in space and time, otherwise repaired

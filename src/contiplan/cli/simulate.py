@@ -50,7 +50,7 @@ EXIT_DIVERGED = 1
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder for simulate.json and the figures (written atomically).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
-              help="Print one JSON object (SPEC §10) with the tip series.")  # fmt: skip
+              help="Print one JSON object with the tip series (docs/commands.md).")  # fmt: skip
 @force_option
 def simulate(
     plan_file: Path,
@@ -133,14 +133,14 @@ def _print(summary: dict[str, Any], extra: dict[str, Any], folder: Path | None) 
         f"{summary['final_error_mm']:.3f} mm",
         f"  contacts          {contacts} " + _contact_note(summary),
         f"  clearance         planned {_mm(summary['planned_min_clearance_mm'])}, executed "
-        f"{_mm(summary['executed_min_clearance_mm'])} (disk centres, SPEC §4); body tube "
+        f"{_mm(summary['executed_min_clearance_mm'])} (disk centres); body tube "
         f"planned {_mm(summary['planned_min_body_clearance_mm'])}, executed "
         f"{_mm(summary['executed_min_body_clearance_mm'])}",
         f"  cable tension     {summary['min_tension_n']:.1f} .. {summary['max_tension_n']:.1f} N",
         f"  speed             {summary['sim_time_s']:.2f} s simulated in "
         f"{summary['wall_time_s']:.2f} s: real-time factor {summary['real_time_factor']:.1f}",
     ]
-    if "stage_max_error_mm" in summary:  # a robot on an insertion stage (SPEC §14)
+    if "stage_max_error_mm" in summary:  # a robot on an insertion stage
         lines.append(
             f"  insertion stage   final s {summary['final_insertion_mm']:.3f} mm (commanded "
             f"{summary['planned_final_insertion_mm']:.3f} mm); max error "

@@ -118,7 +118,7 @@ def to_csv(commands: CommandTrajectory, with_lengths: bool = True) -> str:
     pairs = " ".join(f"{k}={_meta(v)}" for k, v in meta.items() if k not in ("format",))
     units = (
         "units in the column names: t_s time; dl_<segment>_<cable>_mm cable length change "
-        "(+ = shortened, SPEC 3 order)"
+        "(+ = shortened; segment by segment, cables 1..n)"
         + ("; len_<segment>_<cable>_mm absolute cable length" if with_lengths else "")
         + (f"; {INSERTION_COLUMN} insertion stage position s" if commands.stage else "")
         + "; beta_<i>_rad, gamma_<i>_rad attitude angles"
