@@ -8,6 +8,9 @@ theme:
   name: mkdocs
 nav:
   - Home: index.md
+  - Reference:
+      - The scenario format: scenario-format.md
+      - Commands (options, JSON output, exit statuses): commands.md
   - Guides:
       - Executing a plan (body, margin, compensation): compensation.md
       - Driving a robot (protocol and files): protocol.md
