@@ -35,8 +35,18 @@ SLACK_S = 5.0
 SETUP_S = 180.0
 
 
-def start(args: list[str], cwd: Path, cold: bool) -> subprocess.Popen:
+def child_env() -> dict[str, str]:
+    """The environment of a child run in another folder: PYTHONPATH made absolute, so that
+    the child imports the contiplan this test imports."""
     env = dict(os.environ)
+    paths = [os.path.abspath(p) for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    if paths:
+        env["PYTHONPATH"] = os.pathsep.join(paths)
+    return env
+
+
+def start(args: list[str], cwd: Path, cold: bool) -> subprocess.Popen:
+    env = child_env()
     if cold:
         env["NUMBA_CACHE_DIR"] = str(cwd / "numba-cache")
     return subprocess.Popen([sys.executable, "-m", "contiplan", *args], cwd=cwd, env=env,
@@ -173,6 +183,39 @@ def test_ctrl_c_while_streaming_sends_stop_then_exits_130(plan_path):
     assert_clean(process, err, took)
     assert "stream stopped" in err
     assert "STOP" in sim.controller.received
+
+
+SPIN = """
+import numba
+import contiplan.cli  # the command line's Ctrl-C handling, as the contiplan script has it
+
+@numba.njit(nogil=True, cache=False)
+def spin(n):
+    x = 0.0
+    for i in range(n):
+        x += (i % 7) * 1e-9
+    return x
+
+spin(10)
+print("ready", flush=True)
+spin(10**12)  # far longer than any test: only the watcher thread can end the process
+"""
+
+
+def test_ctrl_c_inside_compiled_code_ends_the_process_from_the_watcher(tmp_path):
+    """The main thread inside a compiled loop cannot run a Python signal handler until the
+    loop returns; the watcher thread, woken by the signal's wake-up descriptor, ends the
+    process all the same."""
+    script = tmp_path / "contiplan"  # the command line's name: the handler is installed
+    script.write_text(SPIN)
+    process = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                               env=child_env())  # fmt: skip
+    assert process.stdout is not None
+    assert process.stdout.readline().strip() == "ready", process.communicate()[1]
+    time.sleep(0.5)  # inside spin(10**12)
+    _, err, took = interrupt(process)
+    assert_clean(process, err, took)
 
 
 def test_a_program_that_imports_contiplan_keeps_its_own_ctrl_c():

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import pickle
 import subprocess
 import sys
@@ -47,8 +48,14 @@ def scenario_file(folder: Path, mutate=None, name: str = "s") -> str:
 
 
 def run(folder: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    """``python -m contiplan ARGS`` in ``folder`` (PYTHONPATH made absolute, so that the
+    child imports the contiplan this test imports)."""
+    env = dict(os.environ)
+    paths = [os.path.abspath(p) for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    if paths:
+        env["PYTHONPATH"] = os.pathsep.join(paths)
     return subprocess.run([sys.executable, "-m", "contiplan", *args], capture_output=True,
-                          text=True, timeout=300, cwd=folder)  # fmt: skip
+                          text=True, timeout=300, cwd=folder, env=env)  # fmt: skip
 
 
 def assert_refused(done: subprocess.CompletedProcess[str], *needles: str) -> str:
