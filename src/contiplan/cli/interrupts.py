@@ -173,6 +173,8 @@ def stop(signum: int = signal.SIGINT) -> None:
         with contextlib.suppress(BaseException):
             stream.flush()
     with contextlib.suppress(BaseException):
+        if os.isatty(2):  # a progress bar may be on the line, the cursor hidden: undo both
+            os.write(2, b"\r\x1b[2K\x1b[?25h")
         os.write(2, f"contiplan: {word}\n".encode())
     os._exit(status)
 
