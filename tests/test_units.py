@@ -93,6 +93,8 @@ REFUSED = [
      "robot.angle_min[0] = -90", DEGREES),
     ("upper limits in degrees", _set("robot", angle_max=[1.5, 3.1, 90, 3.1]),
      "robot.angle_max[2] = 90", DEGREES),
+    ("bend directions in degrees", _set("robot", angle_max=[1.5, 180, 1.5, 180]),
+     "robot.angle_max[1] = 180", DEGREES),
     ("start in degrees", _set("start", angles=[0, 0, 30, 0]), "start.angles[2] = 30", DEGREES),
     ("goal hint in degrees", _set("goal", angles=[23, 0, 34, 0]), "goal.angles[0] = 23",
      DEGREES),
@@ -267,8 +269,20 @@ def test_closest_reach_is_achievable_and_beats_sampling():
 # ---------------------------------------------------------------------------------------------
 
 
+def test_a_bend_direction_may_turn_twice():
+    """Bends stay within one turn; a bending plane may turn on through a second one (a
+    follow-the-leader deployment along a 3-D curve), but not beyond."""
+    turn = 4 * np.pi
+    Robot((250.0, 250.0), 5, 30.0, 20.0, angle_min=(-1.5, -turn) * 2, angle_max=(1.5, turn) * 2)
+    with pytest.raises(InputError, match=r"angle_max\[0\] = 7.0: is beyond ±2π"):
+        Robot((250.0, 250.0), 5, 30.0, 20.0, angle_max=(7.0, 3.0, 1.5, 3.0))
+    with pytest.raises(InputError, match=r"angle_min\[3\] = -13.0: is beyond ±4π"):
+        Robot((250.0, 250.0), 5, 30.0, 20.0, angle_min=(-1.5, -3.0, -1.5, -13.0))
+
+
 def test_the_number_checks():
     assert angle("a", 2 * np.pi) == pytest.approx(2 * np.pi)
+    assert angle("g", 4 * np.pi, turns=2) == pytest.approx(4 * np.pi)
     with pytest.raises(InputError, match=r"a = 7: .*did you give degrees"):
         angle("a", 7)
     assert length("l", 1.0) == 1.0

@@ -6,8 +6,10 @@ value as a float (or int) when it passes.
 
 Two checks catch the commonest unit mistakes: :func:`angle` refuses an angle beyond one turn
 (+-2 pi rad: degrees given for radians) and :func:`length` a robot length below
-:data:`SMALLEST_LENGTH_MM` (metres given for millimetres); :func:`quaternion_order_hint`
-recognises a rotation written [x, y, z, w] instead of [w, x, y, z].
+:data:`SMALLEST_LENGTH_MM` (metres given for millimetres). :func:`configuration_angles`
+applies the first to a configuration, a bend direction being allowed a second turn;
+:func:`quaternion_order_hint` recognises a rotation written [x, y, z, w] instead of
+[w, x, y, z].
 """
 
 from __future__ import annotations
@@ -76,14 +78,33 @@ DEGREES_HINT = "angles are in radians: did you give degrees?"
 METRES_HINT = "lengths are in millimetres: did you give metres?"
 
 
-def angle(name: str, value: object) -> float:
-    """``value`` as a finite angle [rad] within one turn, ``|value| <= 2 pi``; beyond it the
-    message says radians and asks whether degrees were given."""
+def angle(name: str, value: object, turns: int = 1) -> float:
+    """``value`` as a finite angle [rad] within ``turns`` full turns either way,
+    ``|value| <= turns 2 pi``; beyond it the message says radians and asks whether degrees
+    were given. (A bend direction may turn twice: see :func:`configuration_angles`.)"""
     v = number(name, value, "rad")
     assert v is not None
-    if abs(v) > FULL_TURN + 1e-9:
-        raise InputError(name, value, f"is beyond ±2π rad (one turn): {DEGREES_HINT}")
+    if abs(v) > turns * FULL_TURN + 1e-9:
+        bound, words = ("2π", "one turn") if turns == 1 else (f"{2 * turns}π", f"{turns} turns")
+        raise InputError(name, value, f"is beyond ±{bound} rad ({words}): {DEGREES_HINT}")
     return v
+
+
+#: Full turns a bend angle beta and a bend direction gamma may make either way: a bend
+#: beyond one turn is not a robot's, while a bending plane may turn on through a second turn
+#: (follow-the-leader deployments along a 3-D curve let gamma run continuously).
+BEND_TURNS, DIRECTION_TURNS = 1, 2
+
+
+def configuration_angles(name: str, values: object, first: int = 0) -> None:
+    """Check the angles of a configuration or of joint limits: ``values[first:]`` are
+    ``beta_1, gamma_1, beta_2, ...`` [rad] (``first`` skips an insertion stage's s [mm]);
+    each beta within one turn, each gamma within two (:data:`DIRECTION_TURNS`). InputError
+    naming ``name[j]`` otherwise."""
+    items = list(values)  # type: ignore[call-overload]
+    for j in range(first, len(items)):
+        turns = BEND_TURNS if (j - first) % 2 == 0 else DIRECTION_TURNS
+        angle(f"{name}[{j}]", items[j], turns)
 
 
 def length(name: str, value: object) -> float:

@@ -18,7 +18,7 @@ from contiplan.io.records import jsonable
 from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import load_scenario
 from contiplan.robot.kinematics import Robot
-from contiplan.validate import angle, positive
+from contiplan.validate import configuration_angles, positive
 
 #: Exit status for bad input, the same as click's usage errors.
 EXIT_BAD_INPUT = 2
@@ -85,10 +85,10 @@ ANGLES = AnglesType()
 
 def configuration(robot: Robot, angles: Sequence[float], flag: str = "--angles") -> np.ndarray:
     """``angles`` as a configuration of ``robot``, shape (dof,): [rad] (a stage's s first,
-    [mm]). InputError on a bad count, or for an angle beyond +-2 pi (degrees for radians)."""
+    [mm]). InputError on a bad count, or for a bend beyond one turn or a bend direction
+    beyond two (degrees given for radians)."""
     q = robot.check_configuration(np.asarray(angles, dtype=float), flag)
-    for j in range(robot.stage, robot.dof):
-        angle(f"{flag}[{j}]", float(q[j]))
+    configuration_angles(flag, [float(v) for v in q], robot.stage)
     return q
 
 

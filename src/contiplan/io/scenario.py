@@ -40,8 +40,7 @@ from contiplan.errors import (
 from contiplan.planning.potential import PotentialField
 from contiplan.robot.kinematics import Robot, tip
 from contiplan.scene.obstacles import Scene
-from contiplan.validate import angle as check_angle
-from contiplan.validate import positive, vector
+from contiplan.validate import configuration_angles, positive, vector
 
 #: File suffixes a scenario can have, and so the formats :func:`save_scenario` writes.
 SUFFIXES: tuple[str, ...] = (".toml", ".json")
@@ -211,8 +210,7 @@ class Scenario:
         """``values`` as a configuration (dof finite values) inside the robot's limits, or
         InputError."""
         q = self.robot.check_configuration(vector(name, values), name)
-        for j in range(self.robot.stage, len(q)):  # the stage's s [mm] is no angle
-            check_angle(f"{name}[{j}]", q[j])
+        configuration_angles(name, q, self.robot.stage)  # the stage's s [mm] is no angle
         for j, (v, lo, hi) in enumerate(zip(q, self.robot.lower, self.robot.upper, strict=True)):
             if not lo <= v <= hi:
                 raise InputError(f"{name}[{j}]", float(v), f"outside the limits [{lo}, {hi}]")

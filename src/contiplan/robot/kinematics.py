@@ -26,8 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError, UnitWarning
-from contiplan.validate import METRES_HINT, non_negative, positive
-from contiplan.validate import angle as check_angle
+from contiplan.validate import METRES_HINT, configuration_angles, non_negative, positive
 from contiplan.validate import length as check_length
 
 Model = Literal["fixed-arc", "disk-chain"]
@@ -432,8 +431,7 @@ def _limits(name: str, values: object, n: int, default: tuple[float, float]) -> 
     items = _float_tuple(name, values)
     if len(items) != 2 * n:
         raise InputError(name, list(items), f"needs {2 * n} values (2 per segment, N = {n})")
-    for j, v in enumerate(items):
-        check_angle(f"{name}[{j}]", v)
+    configuration_angles(name, items)
     return items
 
 
