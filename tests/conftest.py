@@ -20,6 +20,7 @@ from contiplan.planning.problem import Problem
 os.environ["CONTIPLAN_CACHE"] = tempfile.mkdtemp(prefix="contiplan-cache-")
 
 settings.register_profile("ci", deadline=None, max_examples=60)
+
 settings.load_profile("ci")
 
 PAPER_ROBOT = Robot((250.0, 250.0), 5, 30.0, 20.0)
@@ -95,3 +96,12 @@ def caged_start_problem() -> Problem:
     goal_q = np.array([1.2, 0.5])
     return Problem(robot, Scene(cap), PotentialField(), np.zeros(2), tip(robot, goal_q), 0.5,
                    goal_configuration=goal_q)  # fmt: skip
+
+
+def pytest_configure(config):
+    # The property tests draw robots whose body may be thicker than a short segment: valid,
+    # if odd, and the warning that a user gets for it says nothing to a random robot.
+    config.addinivalue_line(
+        "filterwarnings",
+        "ignore:robot.body_radius.*larger than the shortest segment:contiplan.errors.UnitWarning",
+    )

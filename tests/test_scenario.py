@@ -104,7 +104,8 @@ def test_builtin_toml_comments_say_whose_values():
     folder = Path(contiplan.__file__).parent / "scenarios"
     for name in ("paper-single", "paper-double"):  # the paper's, reconstructed
         text = (folder / f"{name}.toml").read_text()
-        assert "(paper)" in text and "(ours)" in text and "SPEC §8" in text
+        assert "(paper)" in text and "(ours)" in text and "docs/scenario-format.md" in text
+        assert "SPEC" not in text  # users have no such document: the docs say whose values
 
 
 def test_public_exports():
