@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.bench.deploy_suites import DEPLOY_SUITES, deploy_suite
+from contiplan.bench.narrow_suites import NARROW_SUITES, narrow_suite
 from contiplan.bench.suites import BUILTIN_SUITES, builtin_suite, read_jsonl
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
 from contiplan.io.records import (
@@ -57,6 +58,8 @@ def load_suite(name: str | os.PathLike) -> list[Scenario]:
         return builtin_suite(text)
     if text in DEPLOY_SUITES:
         return deploy_suite(text)
+    if text in NARROW_SUITES:
+        return narrow_suite(text)
     if text.endswith(".jsonl"):
         if not os.path.isfile(text):
             raise InputError("SUITE", text, "no such file")
@@ -67,7 +70,7 @@ def load_suite(name: str | os.PathLike) -> list[Scenario]:
     try:
         return [load_scenario(text)]
     except ScenarioNotFound:
-        valid = ", ".join([*BUILTIN_SUITES, *DEPLOY_SUITES])
+        valid = ", ".join([*BUILTIN_SUITES, *DEPLOY_SUITES, *NARROW_SUITES])
         raise InputError(
             "SUITE", text, f"not a suite file (.jsonl), scenario or built-in suite ({valid})"
         ) from None

@@ -66,6 +66,7 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
     only once RRT-Connect has solved it.
     """
     from contiplan.bench.deploy_suites import DEPLOY_SUITES, deploy_suite
+    from contiplan.bench.narrow_suites import NARROW_SUITES, draw_narrow
     from contiplan.bench.suites import (
         BUILTIN_SUITES,
         SuiteSpec,
@@ -81,9 +82,11 @@ def suite(count: int, seed: int, segments: str, obstacles: str, builtin: str | N
     files.check_file(out, "--out", force)  # before the work, not after
     if builtin in DEPLOY_SUITES:
         scenarios = deploy_suite(builtin)
+    elif builtin in NARROW_SUITES:
+        scenarios = draw_narrow(builtin)
     elif builtin is not None:
         if builtin not in BUILTIN_SUITES:
-            known = ", ".join([*BUILTIN_SUITES, *DEPLOY_SUITES])
+            known = ", ".join([*BUILTIN_SUITES, *DEPLOY_SUITES, *NARROW_SUITES])
             raise InputError("--builtin", builtin, f"unknown suite ({known})")
         scenarios = draw_builtin(builtin)
     else:
@@ -128,7 +131,8 @@ def bench(suite_name: str, planners: str, seeds: int, workers: int | None,
     Each run is the whole pipeline a user gets (plan, smooth, verify): success is a
     verified trajectory, and times are totals (planning alone in extra columns). SUITE is a
     JSON-lines file, a built-in suite (random-100, random-200, cluttered-200, long-100, ...,
-    deploy-120 for follow-the-leader) or a single scenario. Every reached plan is re-verified
+    deploy-120 for follow-the-leader, narrow-100 for passages of 0.3-2 mm) or a single
+    scenario. Every reached plan is re-verified
     with the certified motion check; robots on an insertion stage also get their shape
     deviation (how far the body strays from the tip's trace).
     """

@@ -206,8 +206,9 @@ def _fall_back(
     started: float,
     reason: str,
 ) -> tuple[NDArray[np.float64], Status, str, int]:
-    """RRT-Connect from the stalled search's path to IK goal configurations, within what
-    is left of the time limit: (waypoints, status, reason, iterations used)."""
+    """RRT-Connect from the stalled search's path to IK goal configurations (and the
+    scenario's goal configuration, when it gives a free one), within what is left of the
+    time limit: (waypoints, status, reason, iterations used)."""
     left = options.time_limit - (time.perf_counter() - started)
     if left <= 0:
         return waypoints, Status.TIME_LIMIT, f"time limit of {options.time_limit} s reached", 0
@@ -215,6 +216,9 @@ def _fall_back(
     # IK starts where the search got to, then from the start
     seeds = np.stack([waypoints[-1], problem.start])
     goals, why = goal_configurations(problem, "ik", tree.ik_solutions, left, rng, seeds)
+    hint = problem.goal_configuration
+    if hint is not None and problem.is_free(hint):  # the scenario's own goal configuration
+        goals = hint[None, :] if goals is None else np.concatenate([hint[None, :], goals])
     if goals is None:
         return waypoints, Status.LOCAL_MINIMUM, f"{reason}; no fallback: {why}", 0
     left = options.time_limit - (time.perf_counter() - started)

@@ -148,6 +148,9 @@ def connect(
     The path returned runs along the seed path to the node where the trees met, then down
     the goal tree to one of the goals.
     """
+    direct = _direct(problem, seed_path, goals)
+    if direct is not None:
+        return Connection(direct, 0, Status.REACHED, "")
     dof = problem.robot.dof
     cap = max(options.max_nodes, len(seed_path) + 1, len(goals) + 1)
     nodes = (np.empty((cap, dof)), np.empty((cap, dof)))
@@ -183,6 +186,18 @@ def connect(
     why = ("a tree reached max_nodes" if code == _FULL
            else f"{options.max_iterations} iterations without connecting the trees")  # fmt: skip
     return Connection(None, iterations, Status.ITERATION_LIMIT, why)
+
+
+def _direct(
+    problem: Problem, seed_path: NDArray[np.float64], goals: NDArray[np.float64]
+) -> NDArray[np.float64] | None:
+    """The seed path's end (or its start) joined straight to a goal, when that motion is
+    certified free: the path that a tree would otherwise take iterations to find."""
+    for index in dict.fromkeys((len(seed_path) - 1, 0)):
+        for goal in goals:
+            if problem.motion_is_free(seed_path[index], goal):
+                return np.concatenate([seed_path[: index + 1], goal[None, :]])
+    return None
 
 
 def _branch(nodes: NDArray, parents: NDArray, index: int) -> NDArray[np.float64]:
