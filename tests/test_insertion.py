@@ -123,8 +123,11 @@ def test_the_shaft_caps_the_insertion_where_the_axis_meets_an_obstacle():
     problem = Problem(robot, scene, PotentialField(), [-50.0, *straight], [0, 0, 1.0])
     assert problem.upper[0] == limit
     high = [60.0, *straight]  # segments from z = 60 up: 45 mm clear of the sphere
-    assert problem.clearance(high) == pytest.approx(45.0)  # the segments' own clearance
-    assert not problem.is_free(high)  # but the shaft runs through the sphere
+    # the body's clearance counts the shaft, which runs through the sphere's centre (the
+    # segments themselves clear it by 45 mm)
+    assert problem.clearance(high) == pytest.approx(-15.0, abs=1e-3)
+    assert problem.kernel.clearance(np.asarray(high)) == pytest.approx(45.0, abs=1e-3)
+    assert not problem.is_free(high)
     assert audit.sampled_clearance(robot, scene, [high])[0] < -10.0
     start = Problem(robot, scene, PotentialField(), high, [0, 0, 200.0])
     status, why = start.check()

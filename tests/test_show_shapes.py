@@ -17,8 +17,9 @@ from contiplan.planning.problem import Problem
 from contiplan.robot.backbone import backbone_samples
 from contiplan.robot.kinematics import disk_centers
 from contiplan.scene.examples import vessel_mesh
-from contiplan.scene.meshes import triangle_distances
-from contiplan.scene.sdf_grids import COARSE, COARSE_BAND
+from contiplan.scene.meshes import EXACT_WITHIN, Mesh, triangle_distances
+from contiplan.scene.obstacles import Scene
+from contiplan.scene.sdf_grids import COARSE
 from contiplan.scene.shape_files import save_mesh
 from contiplan.scene.shapes import SHAPE_STEP
 
@@ -97,7 +98,7 @@ def test_show_lists_every_shape_with_its_size_and_clearances(scenario_file):
         int(number): (float(a), float(b))
         for number, a, b in re.findall(
             r"(\d): .*\n\s+clearance of start (-?[\d.]+) mm, goal (-?[\d.]+) mm \(the "
-            r"planners' lower bound\)",
+            r"body's distance to it\)",
             text,
         )
     }
@@ -112,14 +113,15 @@ def test_show_lists_every_shape_with_its_size_and_clearances(scenario_file):
         4: tuple(body_clearance(robot, q, lambda p: triangle_distances(p, mesh.triangles))
                  for q in (start, goal)),
     }  # fmt: skip
-    d = robot.body_radius
     for number, pair in exact.items():
         for want, shown in zip(pair, reported[number], strict=True):
-            assert shown <= want + 1e-3, (number, want, shown)
-            if number == 4:  # within the grid's band, or saturated beyond it
-                want = min(want, COARSE_BAND - d)
-            error = SAMPLING + (GRID_ERROR if number == 4 else 0.0)
-            assert shown >= want - error - DENSE - 1e-3, (number, want, shown)
+            # the body's true distance: to 0.01 mm for closed forms, 0.05 mm near a mesh and
+            # within its far accuracy beyond EXACT_WITHIN; the dense samples are DENSE off
+            if number == 4 and want > EXACT_WITHIN:
+                tolerance = Mesh.far_accuracy
+            else:
+                tolerance = 0.05 if number == 4 else 0.01
+            assert abs(shown - want) <= tolerance + DENSE + 1e-3, (number, want, shown)
     # the start's overall clearance is the planners' (its nearest obstacle: the vessel)
     overall = Problem.from_scenario(scenario).clearance(start)
     assert overall == pytest.approx(min(v[0] for v in reported.values()), abs=1e-3)
@@ -136,7 +138,8 @@ def test_fk_clearance_is_the_problems_with_its_shapes(scenario_file, q):
                                                 abs=1e-9)  # fmt: skip
     assert out["free"] == (out["clearance_mm"] > 0)
     # the shapes count: the spheres alone are farther off
-    assert out["clearance_mm"] < float(scenario.scene.clearance(scenario.robot, q)) - 1.0
+    spheres = Scene(scenario.scene.obstacles)
+    assert out["clearance_mm"] < float(spheres.clearance(scenario.robot, q)) - 1.0
     # the disk centres: exact distances to the sphere, capsule, box and mesh, the cloud's
     # balls; the reported value is the planners' bound, within the grids' error
     robot, (mesh, cloud) = scenario.robot, scenario.scene.shapes[2:]

@@ -94,14 +94,18 @@ SHIPPED = ("cluttered-200", "long-100")
 
 
 def generate(spec: SuiteSpec, count: int, seed: int) -> list[Scenario]:
-    """``count`` scenarios drawn with ``numpy.random.default_rng(seed)``."""
+    """``count`` scenarios, attempt a drawn with ``numpy.random.default_rng([seed, a])``."""
     return list(_scenarios(spec, count, seed))
 
 
 def _scenarios(spec: SuiteSpec, count: int, seed: int) -> Iterator[Scenario]:
-    rng = np.random.default_rng(seed)
-    made = 0
+    # Every attempt draws from a generator of its own, (seed, attempt): what one attempt's
+    # verification consumes cannot change the next attempt's scenario, so a change in the
+    # verifier changes which scenarios are kept, not what the others are.
+    made, attempt = 0, 0
     while made < count:
+        rng = np.random.default_rng([seed, attempt])
+        attempt += 1
         scenario = draw_scenario(spec, rng, f"suite-{seed}-{made:04d}")
         if scenario is None:
             continue

@@ -110,7 +110,7 @@ def summary(scenario: Scenario) -> list[str]:
         clear = ", ".join(f"{name} {clearance_text(alone.clearance(q))}"
                           for name, q in poses.items())  # fmt: skip
         lines.append(f"             {' ' * len(str(j + 1))}  clearance of {clear} "
-                     "(the planners' lower bound)")  # fmt: skip
+                     "(the body's distance to it)")  # fmt: skip
 
     distance = float(np.linalg.norm(np.asarray(goal.position)))
     lines.append(
