@@ -1,8 +1,8 @@
-"""Follow-the-leader deployment suites (SPEC §14): the built-in ``deploy-120``.
+"""Follow-the-leader deployment suites: the built-in ``deploy-120``.
 
 Every scenario is a robot on an insertion stage, fully retracted and straight at the start
 (s = min = -L, the segments in the straight entry of a lumen below z = 0), to be deployed
-along a curve through a tube around it (SPEC §14) until its tip is at the curve's end. The
+along a curve through a tube around it until its tip is at the curve's end. The
 curve runs straight up the z axis to the entry at the origin, then bends over a length of
 0.8-1.0 L (what the segments can hold: the rigid shaft cannot bend), in one of three
 classes, as many of each:

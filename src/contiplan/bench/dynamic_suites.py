@@ -1,4 +1,4 @@
-"""Suites with moving obstacles (SPEC §12): the built-in ``dynamic-100``.
+"""Suites with moving obstacles: the built-in ``dynamic-100``.
 
 Each scenario is a random suite scenario (:mod:`contiplan.bench.suites`, a few standing spheres)
 with 1-8 moving spheres at up to 100 mm/s. Its *static plan* is BAS-APF's path among the

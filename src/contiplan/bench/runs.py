@@ -91,8 +91,8 @@ def tasks(
 
 
 def run_one(task: Task) -> dict[str, Any]:
-    """Plan, smooth and verify one task as ``contiplan plan`` does; a JSON-able record (SPEC
-    §10 ``runs``). Reached means the user gets a verified trajectory to the goal; the
+    """Plan, smooth and verify one task as ``contiplan plan`` does; a JSON-able record (an entry of
+    ``bench --json``'s ``runs``). Reached means the user gets a verified trajectory to the goal; the
     planner's own verdict is ``planner_reached``.
 
     Every reached run is re-verified here, apart from the planner's bookkeeping: its waypoint path
@@ -129,7 +129,7 @@ def run_one(task: Task) -> dict[str, Any]:
             verified=verified,
             wrong_answer=not verified,
         )
-    staged = deviation_fields(outcome)  # SPEC §14: how far the body strays from the trace
+    staged = deviation_fields(outcome)  # how far the body strays from the tip's trace
     if staged:
         fields.update(staged, robot_length_mm=problem.robot.total_length)
     reason = result.reason
@@ -275,9 +275,9 @@ def _run_dask(work: Sequence[Task], scheduler: Any,
 
 
 def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dict[str, dict]:
-    """Per planner: SPEC §10's summary fields, plus ratios against the first planner.
+    """Per planner: ``bench --json``'s summary fields, plus ratios against the first planner.
 
-    Success and the times of SPEC §10 are those of the whole pipeline (``total_time_s``:
+    Success and the times are those of the whole pipeline (``total_time_s``:
     planning, smoothing, verification; a peer's IK and simplification are in its planning
     time); the planner's own figures are extra columns. ``median_tip_path_mm`` is the tip's
     path along the trajectory the user gets; ``median_raw_tip_path_mm`` along the planner's
@@ -334,7 +334,7 @@ def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dic
 
 
 def _deviations(reached: Sequence[Mapping[str, Any]]) -> dict[str, float]:
-    """Shape deviation (SPEC §14) over the reached runs of robots on a stage: the mean of
+    """Shape deviation over the reached runs of robots on a stage: the mean of
     their means and the largest maximum, in mm and in % of each robot's length."""
     staged = [r for r in reached if "shape_deviation_mm" in r]
     if not staged:
@@ -354,7 +354,7 @@ def _deviations(reached: Sequence[Mapping[str, Any]]) -> dict[str, float]:
 
 def bench_record(runs: Sequence[Mapping[str, Any]], planners: Sequence[str],
                  suite: str, seeds: int) -> dict[str, Any]:  # fmt: skip
-    """The JSON object of ``contiplan bench --json`` (SPEC §10)."""
+    """The JSON object of ``contiplan bench --json``."""
     return {
         "suite": suite,
         "seeds": seeds,

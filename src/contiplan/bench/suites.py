@@ -5,7 +5,7 @@ configuration; the goal position is the goal configuration's tip, and the config
 kept as the ``goal.angles`` hint. Obstacles are spheres placed across the body's sweep along
 the straight joint-space motion from start to goal, so that they get in the way of the
 obvious motion, and (``near_goal``) beside the goal configuration's body; every obstacle
-keeps the start and the goal configuration's whole body (SPEC §11) clear by ``margin``.
+keeps the start and the goal configuration's whole body clear by ``margin``.
 With ``verify`` each scenario is kept only once RRT-Connect, which owes nothing to the
 potential field, has found a certified path: the suite is then solvable by construction.
 """
@@ -201,7 +201,7 @@ def draw_builtin(name: str, count: int | None = None) -> list[Scenario]:
 
 
 def write_jsonl(scenarios: Iterable[Scenario], path: str | os.PathLike) -> None:
-    """One SPEC §10 scenario object a line, after a ``# contiplan suite`` comment line
+    """One scenario object a line, after a ``# contiplan suite`` comment line
     (comment lines are skipped on reading; the line tells contiplan's files from others)."""
     items = list(scenarios)
     with open(path, "w", encoding="utf-8") as out:

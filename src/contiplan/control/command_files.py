@@ -2,7 +2,7 @@
 
 Two formats: CSV (a ``# `` comment line with units, rate and the scaling factor, then a header row,
 then one row per command) or JSON (one object with named column arrays); see
-``docs/protocol.md``. A robot on an insertion stage (SPEC §14) gets the stage's position as
+``docs/protocol.md``. A robot on an insertion stage gets the stage's position as
 one more column, ``insertion_mm`` (JSON: an array of that name), and its range and peak
 speed in the metadata; the cable lengths do not depend on it, and the time scaling is by the
 cable limits alone. A robot whose holes are not the paper's four (``cable_angles``) gets
@@ -74,7 +74,7 @@ def header(commands: CommandTrajectory) -> dict[str, Any]:
     """The metadata of a command file: rate, scaling, limits, peaks, units; with an
     insertion stage also ``insertion_min_mm``, ``insertion_max_mm`` and
     ``peak_insertion_speed_mm_s``, and for holes other than the paper's four
-    ``cable_angles_deg`` (segment 1's, SPEC §14). Without either, the keys are as always."""
+    ``cable_angles_deg`` (segment 1's). Without either, the keys are as always."""
     limits = commands.limits
     out: dict[str, Any] = {
         "format": FORMAT_NAME,

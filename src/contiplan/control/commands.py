@@ -5,8 +5,8 @@ fixed rate and its cable drives have speed and acceleration limits, so the smoot
 ``q(tau)`` of a plan (:class:`~contiplan.planning.trajectory.Trajectory`, duration T) is turned into
 a command trajectory in three steps:
 
-1. **Cable rates.** Along the plan, the cable length changes ``l(tau) = l(q(tau))`` (SPEC §3,
-   :func:`~contiplan.robot.cables.cable_length_changes`) have the derivatives
+1. **Cable rates.** Along the plan, the cable length changes ``l(tau) = l(q(tau))``
+   (:func:`~contiplan.robot.cables.cable_length_changes`) have the derivatives
    ``dl/dtau = J(q) q'`` and ``d2l/dtau2 = J(q) q'' + q'^T H(q) q'``, with ``q'`` and ``q''``
    the spline's exact derivatives. The Jacobian and Hessian terms are taken as central
    finite differences of ``cable_length_changes`` along the directions ``q'`` and ``q''``
@@ -91,7 +91,7 @@ class CommandTrajectory:
         angles: the plan's configurations at those times, shape (n, dof): the 2N attitude
             angles [rad], after the insertion s [mm] when the robot has a stage (see
             :attr:`insertion_mm` and :attr:`attitude`).
-        changes: cable length changes [mm], shape (n, nN), SPEC §3 order (segment-major,
+        changes: cable length changes [mm], shape (n, nN), segment-major order (segment-major,
             positive = shortened).
         lengths: absolute cable lengths [mm], shape (n, nN): straight length minus change.
         limits: the limits the commands respect.
@@ -102,9 +102,9 @@ class CommandTrajectory:
             (:func:`contiplan.sim.compensate_export`).
         predicted_max_error_mm: for compensated commands, the max tip error [mm] the
             physics model predicts for them.
-        cable_angles: the robot's ``cable_angles`` [deg] (segment 1's holes, SPEC §14); None
+        cable_angles: the robot's ``cable_angles`` [deg] (segment 1's holes); None
             means the paper's four.
-        insertion: the robot's insertion stage range ``(min, max)`` [mm] (SPEC §14), or None
+        insertion: the robot's insertion stage range ``(min, max)`` [mm], or None
             without a stage.
         peak_insertion_speed: the fastest the stage moves in the scaled motion [mm/s]
             (analytic, dense), or None without a stage.

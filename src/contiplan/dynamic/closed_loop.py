@@ -1,4 +1,4 @@
-"""The closed loop among moving obstacles (SPEC §12): observe, replan, execute, every tick.
+"""The closed loop among moving obstacles: observe, replan, execute, every tick.
 
 :func:`run_dynamic` runs a kinematic robot (it follows the committed motion exactly, within
 the joint-speed limit) against a scenario's moving obstacles. Each control tick it observes
@@ -44,7 +44,7 @@ DEFAULT_WAIT = 5.0
 
 @dataclass(frozen=True)
 class DynamicResult:
-    """How a closed-loop run ended (SPEC §12's JSON, :meth:`to_json`).
+    """How a closed-loop run ended (``dynamic --json``'s object, :meth:`to_json`).
 
     Attributes:
         status: "reached", "stopped" (a safe stop, with a reason) or "collided".
@@ -86,7 +86,7 @@ class DynamicResult:
         return self.status == "reached"
 
     def to_json(self) -> dict[str, Any]:
-        """The SPEC §12 object (and extra keys)."""
+        """The ``dynamic --json`` object."""
         cycles = self.cycle_times_s
         quantile = (lambda p: float(np.quantile(cycles, p))) if len(cycles) else (lambda p: 0.0)
         return {
@@ -141,7 +141,7 @@ def run_dynamic(
     """Run the robot of ``scenario`` in closed loop until it reaches the goal or stops.
 
     Args:
-        scenario: a scenario whose moving obstacles have a ``motion`` (SPEC §12).
+        scenario: a scenario whose moving obstacles have a ``motion``.
         options: the replanner's options (rate, joint-speed limit, horizon, ...).
         seed: seed of the replanner's random generator.
         duration: simulated time [s] after which the run stops if not at the goal.

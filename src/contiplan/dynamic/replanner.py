@@ -1,4 +1,4 @@
-"""Online replanning among moving obstacles (SPEC §12): each control tick, keep, repair or
+"""Online replanning among moving obstacles: each control tick, keep, repair or
 replan the committed motion, or stop safely.
 
 Every tick the caller hands :meth:`Replanner.update` the time, the robot's configuration and the
@@ -133,7 +133,8 @@ class Command:
         path: the committed motion.
         action: how the cycle got it.
         safe_until: time [s] up to which it is certified against the prediction.
-        changed: True when the cycle changed the motion (a replan in the SPEC's count).
+        changed: True when the cycle changed the motion (a replan, as ``dynamic --json``
+            counts them).
         reason: why the robot stops (hold and retreat), else empty.
     """
 
@@ -161,7 +162,7 @@ class Replanner:
         moving_ids: the scene's obstacles that move (default: those with a motion).
         options: :class:`ReplannerOptions`.
         seed: seed of the planner's random generator.
-        margin: safety margin [mm] (SPEC §11) from every obstacle.
+        margin: safety margin [mm] from every obstacle.
     """
 
     def __init__(
@@ -210,7 +211,7 @@ class Replanner:
     def from_scenario(
         cls, scenario: Scenario, options: ReplannerOptions | None = None, seed: int = 0
     ) -> Replanner:
-        """The replanner of a scenario with moving obstacles (SPEC §12)."""
+        """The replanner of a scenario with moving obstacles."""
         return cls(scenario.robot, scenario.scene, scenario.field, scenario.goal.position,
                    scenario.goal.tolerance, None, options, seed,
                    scenario.safety.margin)  # fmt: skip

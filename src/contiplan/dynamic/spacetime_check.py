@@ -1,8 +1,8 @@
-"""Certified collision checks of timed motions among moving obstacles (SPEC §12).
+"""Certified collision checks of timed motions among moving obstacles.
 
 A timed motion goes straight in joint space from ``qa`` at ``t0`` to ``qb`` at ``t1`` [s]
 (``qa == qb``: the robot holds still). It is safe when at every instant the robot's body
-(SPEC §11) clears each obstacle *where that obstacle is at that instant*. The check is §4's
+clears each obstacle *where that obstacle is at that instant*. The check is the motion check's
 conservative advancement in time: between two samples no point of segment i moves farther
 than its motion bound B_i (:func:`contiplan.kernels.motion.segment_rates_into`, per unit of the
 motion) divided by the duration, and no moving obstacle farther than its speed bound, so the
@@ -229,7 +229,7 @@ class SpaceTime:
         cls, robot: Robot, scene: Scene, margin: float = 0.0, resolution: float = 1.0
     ) -> SpaceTime:
         """The scene's obstacles as they truly move (their ``motion``); ``margin`` [mm] as in
-        SPEC §11."""
+        in the safety margin's sense."""
         moving = [o for o in scene.obstacles if o.moving]
         standing = Scene((o for o in scene.obstacles if not o.moving), scene.shapes)
         tracks = [o.motion.track(o.center) for o in moving]  # type: ignore[union-attr]

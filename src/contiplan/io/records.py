@@ -1,4 +1,4 @@
-"""Records of results as JSON: plan and tracking records (SPEC §10), reading saved plans,
+"""Records of results as JSON: plan and tracking records, reading saved plans,
 path lengths, and JSON conversion. A leaf module: it needs the scenario schema and timed
 trajectories, never a planner, the compiled kernels or the command line.
 """
@@ -36,8 +36,8 @@ TRAJECTORY_SAMPLES = 201
 def jsonable(value: Any) -> Any:
     """``value`` with numpy arrays and scalars as plain lists and numbers, +-inf and NaN as None.
 
-    JSON has no infinity or NaN; ``null`` is what other tools can read (SPEC §10: a scene
-    without obstacles has clearance ``null``).
+    JSON has no infinity or NaN; ``null`` is what other tools can read (a scene without
+    obstacles has clearance ``null``).
     """
     if isinstance(value, Mapping):
         return {str(k): jsonable(v) for k, v in value.items()}
@@ -83,7 +83,7 @@ def _plain(value: Any) -> Any:
 def record_json(record: Mapping[str, Any]) -> str:
     """The record as ``contiplan plan --json`` / ``track --json`` print it (one line, + newline).
 
-    Non-finite numbers become ``null`` (SPEC §10), exactly as the commands write them.
+    Non-finite numbers become ``null``, exactly as the commands write them.
     """
     return dumps(record) + "\n"
 
@@ -94,7 +94,7 @@ def saved(record: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict[str, Any]:
-    """The JSON object of ``contiplan plan --json`` (SPEC §10), with extra keys."""
+    """The JSON object of ``contiplan plan --json``, with extra keys."""
     result, problem = outcome.result, outcome.problem
     reached = outcome.reached
     reason = result.reason
@@ -169,7 +169,7 @@ def delivered_fields(outcome: PlanOutcome) -> dict[str, Any]:
 
 
 def deviation_fields(outcome: PlanOutcome) -> dict[str, Any]:
-    """``{"shape_deviation_mm": {mean, max}}`` (SPEC §14) of a robot on a stage, for the
+    """``{"shape_deviation_mm": {mean, max}}`` of a robot on a stage, for the
     plan record and the benchmark's runs: of the trajectory the user gets, or of the
     planner's path when it did not reach the goal; ``{}`` without a stage."""
     robot = outcome.problem.robot
@@ -183,7 +183,7 @@ def deviation_fields(outcome: PlanOutcome) -> dict[str, Any]:
 
 
 def track_record(outcome: PlanOutcome, tracked: TrackingResult | None) -> dict[str, Any]:
-    """The JSON object of ``contiplan track --json`` (SPEC §10), with extra keys."""
+    """The JSON object of ``contiplan track --json``, with extra keys."""
     approach = plan_record(outcome)
     base = {
         "approach": {k: approach[k] for k in ("status", "reason", "planner", "seed",

@@ -125,7 +125,7 @@ def segment_clearances_into(
     """Per segment i, min distance - (D + d) [mm] over its part of the robot and every
     obstacle, into out (N,); +inf with no obstacle.
 
-    The robot is its disk centres (``body`` False, eq. 8) or its whole body axis (SPEC §11)
+    The robot is its disk centres (``body`` False, eq. 8) or its whole body axis
     of the FK in ``work``; segment i holds its k disks, or its arc (or links) from its base.
     A segment is skipped for an obstacle when the bound of :func:`lower_gap` shows it
     cannot lower that segment's minimum: exact, and less work for far obstacles.

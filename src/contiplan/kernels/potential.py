@@ -33,7 +33,7 @@ def potential_of(
     chain: bool,
     body: bool,
 ) -> tuple[float, float, float]:
-    """(U, rho, clearance) for the FK in ``work``: eq. 9-12 and SPEC §4-5, §11.
+    """(U, rho, clearance) for the FK in ``work``: eq. 9-12, of the disks or the whole body.
 
     The repulsion acts on each disk centre (``body`` False, eq. 11) or on the nearest point
     of each of the N*k pieces of the body axis between two disks. Segments that provably

@@ -1,4 +1,4 @@
-"""Compiled distances to obstacle shapes (SPEC §13): at a point, and along a segment.
+"""Compiled distances to obstacle shapes: at a point, and along a segment.
 
 Shapes give their signed distance at a point in closed form (capsule, box, tube) or as
 grids with a proven error (:class:`contiplan.scene.sdf_grids.SdfGrid`, subtracted here), and

@@ -133,7 +133,7 @@ def timed_clearance(
     joint_step: float = JOINT_STEP,
     travel: float = 0.25,
 ) -> float:
-    """Lowest sampled clearance [mm] of a timed motion among moving obstacles (SPEC §12).
+    """Lowest sampled clearance [mm] of a timed motion among moving obstacles.
 
     The motion is ``angles`` (n, dof) at ``times`` (n,) [s], straight in joint space in
     between (as a robot following those commands moves). Each step is cut so that no joint

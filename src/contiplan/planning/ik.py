@@ -18,7 +18,7 @@ Levenberg–Marquardt on the tip position (3 equations, 2N unknowns), compiled w
 
 Collision awareness: a converged configuration is kept only if it clears every obstacle by
 more than the problem's safety margin plus half its certified-check resolution — otherwise
-no certified motion (SPEC §4, §11) could end there; ``clearance_goal`` counts beyond the
+no certified motion could end there; ``clearance_goal`` counts beyond the
 margin. The first restart starts from the problem's start configuration (a solution near it
 makes for short paths), the others from configurations drawn uniformly within the limits by
 the caller's ``numpy.random.Generator``. The search ends once ``solutions`` distinct free
@@ -107,7 +107,7 @@ class IKResult:
         success: True when ``q`` is free, within the limits, clear of the obstacles by more
             than the certified margin and its tip within the tolerance of the goal.
         tip_error_mm: ``|tip(q) - goal|`` [mm].
-        clearance_mm: clearance of ``q`` [mm] (SPEC §4); +inf without obstacles.
+        clearance_mm: clearance of ``q`` [mm]; +inf without obstacles.
         iterations: Levenberg–Marquardt iterations over all restarts.
         restarts: descents run.
         time_s: wall time [s].
@@ -166,7 +166,7 @@ def solve_ik(
     k = problem.kernel.model.body.k if chain else 1
     scratch = np.empty((robot.n_segments * k, 3))
     lengths = problem.kernel.model.body.lengths
-    # no certified motion (SPEC §4) can end closer than this to an obstacle
+    # no certified motion can end closer than this to an obstacle
     margin = problem.margin + 0.5 * problem.resolution
 
     reach = robot.total_length

@@ -1,8 +1,8 @@
-"""The artificial potential field (SPEC §5, paper eq. 9-12).
+"""The artificial potential field (paper eq. 9-12).
 
 ``U = U_att + U_rep``. The attraction acts on the tip's distance ``rho`` to the target; the
 repulsion acts on every spacer disk (``robot.collision = "disks"``, eq. 11) or on the nearest
-point of every piece of the body axis between two disks (``"body"``, SPEC §11), and every
+point of every piece of the body axis between two disks (``"body"``), and every
 obstacle, and is summed over them.
 
 A shape other than a sphere, and with self-collision a non-adjacent segment, repels each

@@ -3,9 +3,9 @@
 A :class:`Problem` joins a robot, a scene and a potential field with a start configuration
 and a goal position. Planners ask it ``is_free``, ``clearance``, ``potential`` and ``tip`` for
 single configurations (compiled, see :mod:`contiplan.kernels`) and ``motion_is_free`` for the
-straight joint-space motion between two configurations (SPEC §4). A safety margin (SPEC §11)
+straight joint-space motion between two configurations. A safety margin
 grows every obstacle's envelope: "free" then means clear by more than the margin, while the
-clearances reported stay those of SPEC §4 (against ``D + d``). A planner result is a
+clearances reported stay those against ``D + d``. A planner result is a
 :class:`PlanResult` whatever happens: failure is a status, not an exception.
 """
 
@@ -60,7 +60,7 @@ class Problem:
         goal: goal position of the tip [mm], shape (3,).
         tolerance: ``r_th`` [mm]: the goal is reached when the tip is within it.
         resolution: spacing [mm] of the certified motion check (see :meth:`motion_is_free`).
-        margin: safety margin [mm] (SPEC §11): a configuration or motion is free only when it
+        margin: safety margin [mm]: a configuration or motion is free only when it
             clears every obstacle by more than this.
         goal_configuration: a free configuration [rad] (2N,) whose tip is at the goal, when
             one is known (the scenario's ``goal.angles``); planners that need a goal
@@ -187,9 +187,11 @@ class Problem:
         """True if the straight joint-space motion is certified collision-free.
 
         Samples are spaced so that no point of the robot moves more than ``resolution`` [mm]
-        between neighbours; each must clear every obstacle by more than the margin plus
-        ``resolution / 2``, which keeps the clearance above the margin everywhere in between
-        (SPEC §4, §11). ``extra_margin`` [mm] asks for that much more clearance.
+        between neighbours where it clears by more than the margin plus ``resolution / 2``,
+        and closer together, its gaps to the shapes refined to the true ones, where it
+        passes nearer: a motion that clears by more than the margin plus 0.05 mm everywhere
+        is certified (:func:`contiplan.kernels.motion.motion_check`). ``extra_margin`` [mm]
+        asks for that much more clearance.
         """
         a, b = self._q(q_from), self._q(q_to)
         return self.kernel.motion_check(a, b, self.resolution, True, extra_margin)[0]
@@ -282,7 +284,7 @@ class PlanResult:
         status: how the run ended.
         reason: a short explanation when not reached ("" when reached).
         waypoints: the path [rad], shape (n, 2N); first row = start. Every edge is
-            certified collision-free (SPEC §4), whatever the status.
+            certified collision-free, whatever the status.
         iterations: planner iterations.
         planning_time_s: wall time of planning alone [s].
         tip_error_mm: |tip(last waypoint) - goal| [mm].

@@ -1,4 +1,4 @@
-"""Shape deviation of a deployment (SPEC §14): how far the body strays from the curve its tip
+"""Shape deviation of a deployment: how far the body strays from the curve its tip
 has traced.
 
 The traced curve at a moment is the body as it stood at the start (the stage's shaft, then

@@ -1,4 +1,4 @@
-"""From a jagged waypoint path to a smooth, timed, verified trajectory; tip tracking (SPEC §7).
+"""From a jagged waypoint path to a smooth, timed, verified trajectory; tip tracking.
 
 ``shortcut`` drops the waypoints a certified straight motion can skip; ``smooth`` fits a
 quintic spline in time through what is left (C4, at rest at both ends: velocity and
@@ -234,7 +234,7 @@ def track(
         step_time: time [s] per reference step.
         solve: the planner for each reference point.
         bound: error bound [mm] on the interpolated tip.
-        samples_per_step: error samples per reference step (>= 10 in SPEC §10's output).
+        samples_per_step: error samples per reference step (at least 10 in ``track --json``).
     """
     direction = np.asarray(direction, dtype=float)
     x0 = problem.goal

@@ -1,4 +1,4 @@
-"""How far the insertion stage may push before its shaft meets an obstacle (SPEC §14).
+"""How far the insertion stage may push before its shaft meets an obstacle.
 
 The shaft (:mod:`contiplan.robot.shaft`) only grows with s, so it needs no check of its own at
 every configuration: it is free at every s up to the first height where the z axis comes

@@ -1,13 +1,13 @@
 """Timed joint-space motions: quintic splines and rest-to-rest blends through
-configurations, at rest at both ends (SPEC §7).
+configurations, at rest at both ends.
 
 A :class:`Trajectory` is what a plan delivers: its exact knots, points and method are what
 plan records keep, and :func:`rebuild` makes the same motion again from them.
-:func:`sample` gives SPEC §10's ``trajectory`` object. Making a *collision-free* trajectory
+:func:`sample` gives ``plan --json``'s ``trajectory`` object. Making a *collision-free* trajectory
 out of a planner's path is :mod:`contiplan.planning.smoothing`'s job; nothing here knows the
 obstacles (so reading or drawing a saved plan needs no planner and no compiled code).
 
-Configurations are the robot's (``dof`` values): with an insertion stage (SPEC §14) the
+Configurations are the robot's (``dof`` values): with an insertion stage the
 first is the stage's s [mm], the rest the attitude angles [rad]. Speeds that mix the two are
 measured in :func:`joint_units`: s divided by the robot's length, the unit in which a
 stage move shifts the tip as much as a rad of bend can (the IK's scaling too).
@@ -96,7 +96,7 @@ class _Blend:
 
 
 def sample(robot: Robot, trajectory: Trajectory, samples: int = 201) -> dict[str, list]:
-    """The trajectory at evenly spaced times, as SPEC §10's ``trajectory`` object.
+    """The trajectory at evenly spaced times, as ``plan --json``'s ``trajectory`` object.
 
     Returns ``{"t": [s], "angles": [[dof]], "cable_length_changes": [[nN]], "tip": [[3]]}``;
     ``angles`` are the configurations as the plan's waypoints are (2N angles, after the

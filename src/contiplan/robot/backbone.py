@@ -1,4 +1,4 @@
-"""The robot's body: the curve along its axis, and distances from points to it (SPEC §11).
+"""The robot's body: the curve along its axis, and distances from points to it.
 
 The body is the tube of radius d around the backbone. With the fixed-arc model the backbone
 of segment i is a circular arc (constant curvature ``kappa = beta_i / L_i``) from the

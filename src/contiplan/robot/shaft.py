@@ -1,4 +1,4 @@
-"""The insertion stage's shaft (SPEC §14): its axis, and distances between straight pieces.
+"""The insertion stage's shaft: its axis, and distances between straight pieces.
 
 With an insertion stage the body includes the rigid shaft from ``(0, 0, min)`` to the
 segments' base ``(0, 0, s)``: a straight tube of radius d along the base's z axis that only

@@ -1,5 +1,5 @@
 """Example obstacle geometry made by code (no download): a tortuous vessel mesh, a shelf of
-boxes, and a noisy point cloud sampled from the vessel (SPEC §13).
+boxes, and a noisy point cloud sampled from the vessel.
 
 :func:`write_examples` writes them beside the built-in scenarios that use them
 (``vessel``, ``shelf``, ``vessel-cloud``); the files are shipped, and a test checks that

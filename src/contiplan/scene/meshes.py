@@ -1,4 +1,4 @@
-"""Triangle meshes as obstacles (SPEC §13), and the triangle geometry they need: exact
+"""Triangle meshes as obstacles, and the triangle geometry they need: exact
 point-to-triangle distances, inside tests by ray parity, surface samples, tube walls.
 """
 

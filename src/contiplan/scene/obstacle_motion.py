@@ -1,4 +1,4 @@
-"""How an obstacle moves (SPEC §12): its position at any time, and the fastest it goes.
+"""How an obstacle moves: its position at any time, and the fastest it goes.
 
 An obstacle's ``center`` is where it is at t = 0; its motion gives the rest. A motion is
 either a constant velocity [mm/s] or waypoints ``[t_s, x, y, z]`` (linear in between, held
@@ -105,7 +105,7 @@ class Waypoints(Motion):
         return {"waypoints": [list(r) for r in self.rows]}
 
     def check_center(self, center: ArrayLike) -> None:
-        """InputError unless the track is at ``center`` [mm] at t = 0 (SPEC §12)."""
+        """InputError unless the track is at ``center`` [mm] at t = 0."""
         at0 = self.position(center, 0.0)
         if np.linalg.norm(at0 - np.asarray(center, dtype=float)) > CENTER_TOLERANCE:
             shown = [round(float(v), 6) for v in at0]

@@ -1,4 +1,4 @@
-"""Obstacles and the collision model (SPEC §4, §11; paper eq. 8).
+"""Obstacles and the collision model (paper eq. 8, and the whole body).
 
 The body radius d is added to each obstacle. With ``robot.collision = "body"`` (the default)
 the whole backbone must stay farther than ``D + d`` from every obstacle centre (the tube of
@@ -26,7 +26,7 @@ from contiplan.validate import positive
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A sphere: centre [mm], shape (3,), and radius D [mm]; with a ``motion`` (SPEC §12)
+    """A sphere: centre [mm], shape (3,), and radius D [mm]; with a ``motion``
     the centre is its position at t = 0."""
 
     center: tuple[float, float, float]

@@ -1,4 +1,4 @@
-"""Point clouds as obstacles (SPEC §13): every point a ball of one radius."""
+"""Point clouds as obstacles: every point a ball of one radius."""
 
 from __future__ import annotations
 

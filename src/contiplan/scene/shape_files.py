@@ -1,4 +1,4 @@
-"""Reading obstacle geometry from files (SPEC §13): meshes (STL, OBJ, PLY) and point clouds
+"""Reading obstacle geometry from files: meshes (STL, OBJ, PLY) and point clouds
 (PLY, XYZ, .npy); file names relative to a scenario's folder.
 
 trimesh reads the mesh formats (and PLY point clouds); nothing else of it is used. The

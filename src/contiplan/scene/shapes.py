@@ -1,4 +1,4 @@
-"""Obstacle shapes beyond the sphere (SPEC §13): the :class:`Shape` interface, its registry,
+"""Obstacle shapes beyond the sphere: the :class:`Shape` interface, its registry,
 and the primitives: capsule, oriented box, tube.
 
 Each shape is one class that knows its exact signed distance [mm] (negative inside) for
@@ -260,7 +260,7 @@ class Box(Shape):
 
 @dataclass(frozen=True, eq=False)
 class Tube(Shape):
-    """A free corridor (SPEC §14): the lumen of ``radius`` [mm] around the polyline
+    """A free corridor: the lumen of ``radius`` [mm] around the polyline
     ``centerline`` (n, 3) [mm]; the robot's body must stay inside it. Everything outside the
     lumen is obstacle: the "signed distance" is ``radius`` minus the distance to the
     centerline (positive inside, where the robot may be)."""

@@ -81,7 +81,7 @@ def errors_figure(result: SimulationResult) -> Any:
 
 
 def tensions_figure(result: SimulationResult) -> Any:
-    """Cable tensions [N] against time, one line per cable (SPEC §9 order)."""
+    """Cable tensions [N] against time, one line per cable."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 3.8), constrained_layout=True)
     n_cables, per = result.tensions.shape[1], result.cables_per_segment
@@ -106,7 +106,7 @@ FIGURES = {
 
 
 def stage_figure(result: SimulationResult) -> Any:
-    """A robot on an insertion stage (SPEC §14): commanded and executed insertion s [mm]
+    """A robot on an insertion stage: commanded and executed insertion s [mm]
     against time, and the stage's error [mm]."""
     plt = pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True,

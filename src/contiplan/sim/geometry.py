@@ -1,11 +1,11 @@
 """The disk chain of the physics model: its links, joints and joint angles (pure numpy).
 
-Adjacent disks of the simulated robot (the base counts as disk 0) are joined by rigid links
-and universal joints. Every gap is a tilt ``R = Rz(g) Ry(b) Rz(-g)`` by ``b = beta_i / k``
-about the bending axis ``(-sin g, cos g, 0)``, shared equally by the gap's joints, and SPEC
-§2 requires the gap to be ``T(b, g, s) = R(b/2) * Trans(0, 0, c) * R(b/2)``, ``s = L_i / k``,
-with the chord ``c = s sin(b/2) / (b/2)`` of an arc of length s (fixed-arc) or
-``c = 2 l cos(b/2)`` (disk-chain, paper eq. 1-3).
+Adjacent disks of the simulated robot (the base counts as disk 0) are joined by rigid links and
+universal joints. Every gap is a tilt ``R = Rz(g) Ry(b) Rz(-g)`` by ``b = beta_i / k`` about the
+bending axis ``(-sin g, cos g, 0)``, shared equally by the gap's joints, and the kinematics require
+the gap to be ``T(b, g, s) = R(b/2) * Trans(0, 0, c) * R(b/2)``, ``s = L_i / k``, with the chord ``c
+= s sin(b/2) / (b/2)`` of an arc of length s (fixed-arc) or ``c = 2 l cos(b/2)`` (disk-chain, paper
+eq. 1-3).
 
 * Disk-chain robots: one joint in the middle of the gap, ``l`` from each disk:
   ``Trans(l) R(b) Trans(l)`` is exactly ``T(b, g, s)`` for every bend.
@@ -191,7 +191,7 @@ def body_polyline(
     ``P = (G + 1) N*k + 1 + stage``.
 
     With an insertion stage the foot of the shaft ``(0, 0, min)`` comes first (the shaft
-    is the polyline's first piece, SPEC §14); then the segments' base, the joints of gap 1,
+    is the polyline's first piece); then the segments' base, the joints of gap 1,
     disk 1, the joints of gap 2, disk 2, ...; ``frames`` are disk frames (..., N*k, 4, 4).
     A gap's first joint sits ``a`` above the disk below it, its last ``a`` below the disk
     above it. The robot's body is this polyline grown by d.

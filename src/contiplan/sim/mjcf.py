@@ -4,16 +4,16 @@ One body per spacer disk, chained from the base; each carries the universal join
 (see :mod:`contiplan.sim.geometry`; a fixed-arc robot's gaps have two joints, with a light
 link body between them), the spring and damper that stand for the elastic backbone, the
 disk's mass and inertia, capsules of radius d along the chain's axis (the body tube) and the
-holes of the cables that pass it. The nN cables (n per segment, the robot's ``cable_angles``,
-SPEC §14) are spatial tendons through their holes on the base and on every disk up to the last
-disk of their segment (SPEC §3), each pulled by a position servo on its length that can only
+holes of the cables that pass it. The nN cables (n per segment, the robot's ``cable_angles``)
+are spatial tendons through their holes on the base and on every disk up to the last
+disk of their segment, each pulled by a position servo on its length that can only
 pull. Obstacles are geoms of their true surface
 (spheres of radius D, capsules, boxes, meshes and point clouds as
 :mod:`contiplan.sim.obstacles` makes them), so a contact means the body tube touches an
 obstacle. With ``robot.self_collision`` the tubes of non-adjacent segments collide with one
 another too (physically; such contacts are not robot-obstacle contacts).
 
-A robot on an insertion stage (SPEC §14) stands on a carriage body, ``stage``, that slides
+A robot on an insertion stage stands on a carriage body, ``stage``, that slides
 along the base's z axis (a slide joint, its qpos the insertion s) and carries the whole chain
 with the cables' base holes; a position servo drives it to the commanded s (see
 :func:`stage_gains`). The shaft, a capsule of radius d from ``(0, 0, min)`` to the carriage
@@ -323,7 +323,7 @@ def _mesh_asset(name: str, geom: Geom) -> str:
 
 
 def cable_names(robot: Robot) -> list[str]:
-    """The cables' names in the MJCF (``cable<segment>_<cable>``), SPEC §9 order."""
+    """The cables' names in the MJCF (``cable<segment>_<cable>``), segment-major order."""
     per = robot.cables_per_segment
     return [f"cable{i + 1}_{m + 1}" for i in range(robot.n_segments) for m in range(per)]
 

@@ -1,7 +1,7 @@
 """Executing cable commands on the physics model, and what came of it.
 
 ``plan_commands`` turns a plan's trajectory into cable-length commands at the control rate
-(SPEC §3) with :func:`contiplan.control.commands.command_trajectory`: the commands ``contiplan
+with :func:`contiplan.control.commands.command_trajectory`: the commands ``contiplan
 export`` and ``contiplan stream`` send to a real controller (resampled, and slowed down
 uniformly when cable speed or acceleration limits are given). ``simulate`` drives the model
 of :mod:`contiplan.sim.model` with them (each the setpoint for its own time, ramped to over
@@ -46,10 +46,10 @@ class CableCommands:
 
     Attributes:
         t: command times [s], shape (n,), from 0, evenly spaced at the control rate.
-        changes: cable-length changes [mm], shape (n, nN) (SPEC §3 order; + = shortened).
+        changes: cable-length changes [mm], shape (n, nN) (segment-major order; + = shortened).
         angles: the planned configuration at each command time, shape (n, dof): what
             the executed robot is compared with; on a robot with an insertion stage its
-            first column, the insertion s [mm], is also the stage's command (SPEC §14).
+            first column, the insertion s [mm], is also the stage's command.
         source: where the commands come from (``"export"``: :mod:`contiplan.control.commands`).
         time_scale: the slow-down of the plan, s >= 1: command time t is plan time t / s.
     """
@@ -104,7 +104,7 @@ class ContactEvent:
 
     Attributes:
         disk: the disk (1..N*k) whose tube (below or above it) touched; 0 for the
-            insertion stage's shaft (SPEC §14).
+            insertion stage's shaft.
         obstacle: the obstacle's index (0-based): the scene's spheres in scenario order, then
             its other shapes (:func:`contiplan.sim.mjcf.obstacles`); a contact with any geom
             of a shape is a contact with that shape.
@@ -155,7 +155,7 @@ class SimulationResult:
             (:mod:`contiplan.sim.compensation`), the max tip error [mm] of each round of
             the compensation; empty otherwise.
         cables_per_segment: n, the cables of each segment (the robot's ``cable_angles``).
-        planned_insertion, insertion: robots on an insertion stage (SPEC §14): the
+        planned_insertion, insertion: robots on an insertion stage: the
             commanded and the executed insertion s [mm] (the stage's slide), shape (n,);
             empty (shape (0,)) without a stage.
     """
@@ -225,7 +225,7 @@ class SimulationResult:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
     def summary(self) -> dict[str, Any]:
-        """The JSON object of ``contiplan simulate --json`` (SPEC §10), without the series."""
+        """The JSON object of ``contiplan simulate --json``, without the series."""
         moving = self.moving
         err = self.error[moving]
         norm = np.linalg.norm(err, axis=1)
@@ -240,7 +240,7 @@ class SimulationResult:
 
         o = self.options
         stage: dict[str, Any] = {}
-        if self.staged:  # extras of robots on an insertion stage (SPEC §14)
+        if self.staged:  # extras of robots on an insertion stage
             stage_error = self.stage_error[moving]
             stage = {
                 "stage_max_error_mm": float(np.abs(stage_error).max()),

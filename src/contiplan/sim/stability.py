@@ -67,8 +67,8 @@ def step_growth(model: RobotModel, timestep: float, q: ArrayLike | None = None) 
 
 
 def tendon_jacobian(model: RobotModel, data: Any) -> NDArray[np.float64]:
-    """d(cable length)/d(joint velocity) at data's pose, shape (nN, nv) [m/rad], SPEC §9
-    order: MuJoCo's sparse tendon Jacobian (recomputed for the pose), made dense."""
+    """d(cable length)/d(joint velocity) at data's pose, shape (nN, nv) [m/rad], cables
+    segment-major: MuJoCo's sparse tendon Jacobian (recomputed for the pose), made dense."""
     mujoco = require_mujoco()
     m = model.model
     mujoco.mj_fwdPosition(m, data)

@@ -16,7 +16,7 @@ geometry (backbone curve, spacer-disk rings, sphere meshes) computed with the li
 kinematics (:func:`contiplan.robot.kinematics.disk_frames`), and the motion samples that the
 animation and the viewer both show.
 
-Configurations are the robot's own, ``(..., dof)``: on an insertion stage (SPEC §14) they
+Configurations are the robot's own, ``(..., dof)``: on an insertion stage they
 start with s [mm], the backbone starts at the shaft's foot ``(0, 0, min)`` and the shaft is
 drawn as a tube of radius d up to the segments' base (:func:`shaft_outline`).
 """
@@ -84,7 +84,7 @@ SHAFT_LINES = 4
 
 
 def shaft_outline(robot: Robot, q: ArrayLike, radius: float | None = None) -> NDArray[np.float64]:
-    """The insertion stage's shaft (SPEC §14) as a wire tube [mm], shape
+    """The insertion stage's shaft as a wire tube [mm], shape
     (..., 2 + SHAFT_LINES, RING_POINTS, 3): the rings of radius ``radius`` (default the
     body radius d) at its foot ``(0, 0, min)`` and at the segments' base ``(0, 0, s)``,
     then SHAFT_LINES straight lines along its wall from one to the other. Shape
@@ -113,7 +113,7 @@ def shaft_outline(robot: Robot, q: ArrayLike, radius: float | None = None) -> ND
 def disk_rings(robot: Robot, q: ArrayLike, radius: float | None = None) -> NDArray[np.float64]:
     """Rings of the spacer disks [mm], shape (..., N*k, RING_POINTS, 3), closed (last = first).
 
-    Each ring lies in its disk's x-y plane (SPEC §2 disk frames) with radius ``radius``,
+    Each ring lies in its disk's x-y plane with radius ``radius``,
     by default the body radius d.
     """
     q = robot.check_configuration(q)

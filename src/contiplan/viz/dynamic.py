@@ -1,4 +1,4 @@
-"""Figures of a closed-loop run among moving obstacles (SPEC §12), drawn after the run.
+"""Figures of a closed-loop run among moving obstacles, drawn after the run.
 
 :func:`write_dynamic_figures` writes three files into a folder:
 

@@ -16,7 +16,7 @@ function                  figure
 :func:`clearance_figure`  ours: clearance along the smoothed trajectories vs time
 ========================  ==================================================================
 
-A robot on an insertion stage (SPEC §14) is drawn with its shaft, a tube from ``(0, 0, min)``
+A robot on an insertion stage is drawn with its shaft, a tube from ``(0, 0, min)``
 to the segments' base (:func:`contiplan.viz.shaft_outline`); the figures against iteration
 and time give its insertion s [mm] a panel of its own, under the angles [rad].
 """
@@ -75,7 +75,7 @@ STYLE: Any = {  # Any: matplotlib types the rcParams keys as literals
     "svg.fonttype": "none",  # SVG text stays text: smaller files, selectable labels
 }
 
-#: Label of the insertion stage's coordinate (SPEC §14) in the per-joint figures.
+#: Label of the insertion stage's coordinate in the per-joint figures.
 INSERTION_LABEL = "insertion s"
 
 #: Colours: one per planner (first = the primary planner), obstacles, poses.
@@ -287,7 +287,7 @@ def _per_plan_axes(fig: Figure, count: int) -> list[Any]:
 
 
 def _per_plan_stage_axes(fig: Figure, count: int) -> tuple[list[Any], list[Any]]:
-    """Per plan an angle panel [rad] over a lower insertion panel [mm] (SPEC §14): the
+    """Per plan an angle panel [rad] over a lower insertion panel [mm]: the
     angle panels share their y axis, the insertion panels theirs."""
     count = max(count, 1)
     grid = fig.add_gridspec(2 * count, 1, height_ratios=(2.0, 1.0) * count)
@@ -355,7 +355,7 @@ def attitude_figure(scenario: Scenario, plans: Sequence[Record]) -> Figure:
 def cable_figure(scenario: Scenario, plans: Sequence[Record]) -> Figure:
     """Fig. 8/11: length changes [mm] of all 4N cables at the accepted waypoints vs iteration.
 
-    Positive = shortened (SPEC §3). Colour by cable, line style by segment; step plot as in
+    Positive = shortened. Colour by cable, line style by segment; step plot as in
     :func:`attitude_figure`.
     """
     robot = scenario.robot
@@ -435,13 +435,13 @@ def smoothed_figure(
 
 
 def clearance_figure(scenario: Scenario, plans: Sequence[Record], samples: int = 800) -> Figure:
-    """Clearance [mm] (SPEC §4) along each plan's smoothed trajectory vs time [s].
+    """Clearance [mm] along each plan's smoothed trajectory vs time [s].
 
     Solid: the clearance (min over the robot's body, or its disks, and the obstacles); for the
     first plan and more than one obstacle, a thin line per obstacle too. The dotted line
     marks where the repulsion starts (``|p - Q| = d_0``), the red one contact.
 
-    The curves are the clearance to the spheres; the other shapes of the scene (SPEC §13)
+    The curves are the clearance to the spheres; the other shapes of the scene
     are not included (their exact distance is too slow to sample this densely), and the
     figure says so: the records' ``min_clearance_mm`` covers them.
     """

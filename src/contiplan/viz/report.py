@@ -95,12 +95,12 @@ def summary_rows(run: ScenarioRun) -> list[dict[str, Any]]:
 
 
 def trajectory_columns(n_segments: int, cables: int = 4, stage: bool = False) -> list[str]:
-    """Column names of ``trajectory.csv``, each ending in its unit (SPEC: s, rad, mm).
+    """Column names of ``trajectory.csv``, each ending in its unit (s, rad, mm).
 
     ``t_s``; ``insertion_mm``, the stage's s, for a robot on a stage; ``beta_i_rad``,
     ``gamma_i_rad`` per segment i; ``dl_i_m_mm``, the length change of cable m (of
-    ``cables``) of segment i (positive = shortened, SPEC §3 order); ``tip_x_mm`` ..
-    ``tip_z_mm``; ``clearance_mm`` (SPEC §4; empty without obstacles).
+    ``cables``) of segment i (positive = shortened, segment-major order); ``tip_x_mm`` ..
+    ``tip_z_mm``; ``clearance_mm`` (empty without obstacles).
     """
     columns = ["t_s", *(["insertion_mm"] if stage else [])]
     for i in range(1, n_segments + 1):

@@ -1,4 +1,4 @@
-"""How each obstacle shape is drawn (SPEC §13): its drawable geometry, and two renderers.
+"""How each obstacle shape is drawn: its drawable geometry, and two renderers.
 
 :func:`drawing` maps a shape of :mod:`contiplan.scene.shapes` to a :class:`Drawing` (a surface of
 polygons, points, or both), with one function per shape class registered by type: this is

@@ -68,7 +68,7 @@ def _surface(x: NDArray, y: NDArray, z: NDArray, opacity: float, name: str, show
 
 def _robot_traces(robot: Any, q: NDArray, trace_tips: NDArray) -> list[Any]:
     """The moving traces at configuration q: backbone, disk rings, tip trace, and on an
-    insertion stage (SPEC §14) the shaft's wire tube (:func:`contiplan.viz.shaft_outline`)."""
+    insertion stage the shaft's wire tube (:func:`contiplan.viz.shaft_outline`)."""
     line = backbone(robot, q)
     rings = disk_rings(robot, q)
     rx, ry, rz = _gapped(rings)

@@ -6,9 +6,9 @@ The protocol is ASCII lines ending in ``\\n`` (a ``\\r`` before it is ignored), 
 * host ``HELLO contiplan 1 CABLES <nN> RATE <Hz> COUNT <n> VALUES <changes|lengths>``,
   controller ``READY ...`` (or ``ERR <text>``);
 * per control tick, host ``CMD <seq> <t> <v_1> ... <v_nN>`` (seq = 0, 1, ...; t [s]; values
-  [mm], SPEC §3 order; the layout is a configurable template), controller ``ACK <seq>``;
+  [mm], segment-major order; the layout is a configurable template), controller ``ACK <seq>``;
   the host sends the next command only once this one is acknowledged;
-* a robot on an insertion stage (SPEC §14) adds ``STAGE 1`` to the greeting and its stage
+* a robot on an insertion stage adds ``STAGE 1`` to the greeting and its stage
   position s [mm] after the cable values of every command (``CMD <seq> <t> <v_1> ...
   <v_nN> <s>``); nothing changes for robots without one;
 * host ``END <n>``, controller ``DONE <n>``.

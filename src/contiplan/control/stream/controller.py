@@ -1,7 +1,7 @@
 """A simulated controller: first-order cable drives behind the protocol, with faults to
 order, for trying a stream without a robot.
 
-A greeting with ``STAGE 1`` announces a robot on an insertion stage (SPEC §14): each
+A greeting with ``STAGE 1`` announces a robot on an insertion stage: each
 command then carries the stage's position s [mm] after the cable values, and a simulated
 stage drive (the same :class:`ActuatorModel`) follows it next to the cable drives.
 """

@@ -1,7 +1,7 @@
 """The protocol's lines (``docs/protocol.md``): command templates, command lines, the
 greeting.
 
-A robot on an insertion stage (SPEC §14) streams its stage position s [mm] too: the
+A robot on an insertion stage streams its stage position s [mm] too: the
 greeting ends in ``STAGE 1`` and every command carries s after the cable values (default
 template :data:`DEFAULT_STAGE_TEMPLATE`), so the first nN values mean what they always
 mean. For robots without a stage nothing changes.
@@ -27,7 +27,7 @@ DEFAULT_STAGE_TEMPLATE = "CMD {seq} {t:.6f} {values} {insertion}"
 STAGE_FIELDS = ("s", "insertion")
 #: Decimals of the values in ``{values}`` and ``{values_csv}`` (1 nm).
 VALUE_DECIMALS = 6
-#: Values a stream can carry: length changes (SPEC §3) or absolute lengths.
+#: Values a stream can carry: length changes or absolute lengths.
 VALUE_KINDS = ("changes", "lengths")
 
 

@@ -18,7 +18,7 @@ PLANNERS: dict[str, PlannerSpec] = {
     for spec in (
         PlannerSpec(
             "bas-apf",
-            "BAS-APF, default mode: reaches the goal (SPEC §6)",
+            "BAS-APF, default mode: reaches the goal",
             bas_apf.BasApfOptions,
             bas_apf.plan,
             warm=bas_apf.warm,
@@ -45,7 +45,7 @@ PLANNERS: dict[str, PlannerSpec] = {
         ),
         PlannerSpec(
             "follow-the-leader",
-            "insertion and bending together, the body on the tip's trace (SPEC §14)",
+            "insertion and bending together, the body on the tip's trace",
             follow_the_leader.FollowOptions,
             follow_the_leader.plan,
             shortcut=False,

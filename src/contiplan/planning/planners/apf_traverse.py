@@ -1,10 +1,10 @@
-"""APF by traversal: the deterministic baseline of the paper's Fig. 6 (SPEC §6).
+"""APF by traversal: the deterministic baseline of the paper's Fig. 6.
 
 Each iteration evaluates the potential at the 4N neighbours ``q +- step e_j`` of the current
-configuration and moves to the lowest one that is free (the straight motion certified as in
-SPEC §4). At a local minimum of that lattice the step is halved, up to ``refinements`` times,
-so the walk can settle within the tolerance; when no refinement helps the run ends as a local
-minimum. No randomness: the generator is accepted for the common interface only.
+configuration and moves to the lowest one that is free (the straight motion certified by
+:mod:`contiplan.kernels.motion`). At a local minimum of that lattice the step is halved, up to
+``refinements`` times, so the walk can settle within the tolerance; when no refinement helps the run
+ends as a local minimum. No randomness: the generator is accepted for the common interface only.
 """
 
 from __future__ import annotations

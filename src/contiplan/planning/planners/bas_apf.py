@@ -1,10 +1,10 @@
-"""BAS-APF: beetle-antennae search over the artificial potential field (SPEC §6, Algorithm 1).
+"""BAS-APF: beetle-antennae search over the artificial potential field (paper Algorithm 1).
 
 Each iteration draws an isotropic unit direction ``b`` in the 2N-dimensional configuration
 space, smells the potential at the two antennae ``q +- lambda b`` (eq. 13-14; an antenna in
 collision is replaced by ``q``, eq. 15), moves ``delta`` towards the better one (eq. 16) and
 keeps the move only if it lowers the potential (eq. 17) and the straight motion to it is
-certified collision-free (SPEC §4). Only forward kinematics is used.
+certified collision-free. Only forward kinematics is used.
 
 Two modes:
 
@@ -344,7 +344,7 @@ def _bas_step(rng, q, u, gap, lam, a2, aim, params, bounds, model, origin, work)
     """One beetle step from q (updated in place) on the field pulling to ``aim``.
 
     Antennae at ``q +- lam b`` (eq. 13-15), a move of ``a2 lam`` towards the better one
-    (eq. 16), kept if it lowers U and its motion is certified free (eq. 17, SPEC §4); in
+    (eq. 16), kept if it lowers U and its motion is certified free (eq. 17); in
     the default mode a rejected move is retried at half its length. Returns (moved, U,
     distance of the tip to ``aim``).
     """

@@ -1,4 +1,4 @@
-"""Follow-the-leader deployment (SPEC §14): insertion and bending together, the body on the
+"""Follow-the-leader deployment: insertion and bending together, the body on the
 path its tip has traced.
 
 The leader's path is a curve (:func:`contiplan.planning.planners.leader_curve.leader_curve`: a
@@ -10,8 +10,8 @@ weight ``tip_weight`` (it is the leader: the rest follows where it went). The fi
 Levenberg–Marquardt least-squares descent, warm-started from the previous step, on each segment's
 *bending vector* ``beta (cos gamma, sin gamma)``: smooth through the straight segment, where (beta,
 gamma) is singular and a descent in gamma would stall. Each fit is turned back into the (beta,
-gamma) nearest the previous waypoint, and every motion between neighbouring fits is certified (SPEC
-§4); one that is not is split at its middle s, up to ``refine`` times.
+gamma) nearest the previous waypoint, and every motion between neighbouring fits is certified; one
+that is not is split at its middle s, up to ``refine`` times.
 
 A least-squares fit is the natural inner search here: its objective is a sum of squares
 with a smooth Jacobian and a warm start one insertion step away, where Levenberg–Marquardt

@@ -1,12 +1,12 @@
 """The leader's path of a follow-the-leader deployment: a curve parametrised by arc length.
 
-In a follow-the-leader deployment (SPEC §14) the insertion stage pushes the robot along a
+In a follow-the-leader deployment the insertion stage pushes the robot along a
 curve while the segments bend so that the body lies on it: the body's point at arc length
 u from the segments' base sits at the curve's ``sigma_0 + (s - min) + u``, where sigma_0 is
 the curve's point at the bottom of the stage's shaft. :class:`Curve` is that curve, a
 polyline; :func:`leader_curve` finds it for a problem:
 
-* through a tube (SPEC §14), the tube's centerline, cut at its point nearest the goal and
+* through a tube, the tube's centerline, cut at its point nearest the goal and
   continued straight to the goal when the goal is off it;
 * among obstacles, the body of a free goal configuration found by inverse kinematics (its
   shaft, then its arcs): every configuration of a deployment that follows it lies on the

@@ -4,7 +4,7 @@ The planners of the Open Motion Planning Library (Sucan, Moll & Kavraki 2012) se
 joint space ``[phi_min, phi_max]`` (a ``RealVectorStateSpace`` of dimension 2N, Euclidean
 distance in radians) with contiplan's own model:
 
-* state validity is :meth:`Problem.is_free` (compiled FK and clearance, SPEC §4);
+* state validity is :meth:`Problem.is_free` (compiled FK and clearance);
 * motion validity is :meth:`Problem.motion_is_free`, the *certified* straight-motion check
   BAS-APF uses, through a ``MotionValidator`` subclass, so every edge OMPL accepts, its path
   simplifier's shortcuts included, is certified — not merely sampled at OMPL's resolution;

@@ -2,7 +2,7 @@
 and the tree search BAS-APF falls back on when it stalls.
 
 Two trees grow towards random samples and towards each other, every edge certified by the
-same motion check as BAS-APF's (SPEC §4, §11): one from the start (or from a path already
+same motion check as BAS-APF's: one from the start (or from a path already
 found, each of its waypoints a node), one from goal *configurations*, several roots at once.
 The goals are the scenario's ``goal.angles`` hint, or solutions of contiplan's inverse
 kinematics with their twins of the same shape (:func:`contiplan.planning.ik.twins`), as the OMPL
