@@ -115,7 +115,8 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_ctrl_c_stops_bench_workers_too(tmp_path):
-    process = start(["bench", "random-200", "--planners", "bas-apf", "--workers", "2"],
+    process = start(["bench", "random-200", "--planners", "bas-apf", "--seeds", "100",
+                     "--workers", "2"],
                     tmp_path, cold=False)  # fmt: skip
     deadline = time.monotonic() + SETUP_S
     workers: list[int] = []

@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from contiplan import PotentialField, disk_centers, tip
 from contiplan.kernels.kernel import Kernel
-from contiplan.robot.kinematics import motion_bound
+from contiplan.kernels.refine import REFINE_TOLERANCE
+from contiplan.robot.kinematics import Robot, motion_bound
 from contiplan.scene.obstacles import Obstacle, Scene
 from contiplan.scene.shapes import Box, Capsule, Tube
 from tests.conftest import DOUBLE, PAPER_GOAL, PAPER_ROBOT, configurations, robots
@@ -170,7 +171,34 @@ def test_the_numpy_potential_covers_shapes_and_self_collision_as_compiled(data):
     expected = field.potential(robot, scene, target, q)
     if math.isinf(expected):
         assert math.isinf(u)
-    else:
-        # the two compute the samples' positions by different FK, equal but for the last
-        # bits, which a repulsion 1/gap amplifies near contact
-        assert u == pytest.approx(expected, rel=1e-6, abs=1e-9)
+        return
+    # A piece whose sampled gap shows no clearance is refined; the compiled refinement may
+    # report its gap up to REFINE_TOLERANCE below the true one, so U lies between the
+    # reference's with exact gaps and with those gaps that much lower (the same U when no
+    # piece needed refining).
+    exact = field._shape_repulsion(robot, scene, q)
+    shifted = expected - exact + field._shape_repulsion(robot, scene, q, REFINE_TOLERANCE)
+    # the two compute the samples' positions by different FK, equal but for the last bits,
+    # which a repulsion 1/gap amplifies near contact
+    assert u >= expected - (1e-6 * abs(expected) + 1e-9)
+    assert u <= shifted + (1e-6 * abs(shifted) + 1e-9)
+
+
+def test_a_free_body_whose_samples_show_no_clearance_is_refined_not_infinite():
+    """One disk per 20 mm segment: the samples' bound (2 - 1 - 10 mm) shows no clearance,
+    but the body is 1 mm from the capsule: both potentials refine the piece and stay finite,
+    and agree to the refinement's tolerance."""
+    robot = Robot((20.0,), disks_per_segment=1, body_radius=0.0, cable_radius=0.0)
+    scene = Scene([], [Capsule((0.0, 2.0, 0.0), (0.0, 2.0, 0.0), 1.0)])
+    field = PotentialField(d_0=10.0)
+    target = np.array([100.0, -50.0, 300.0])
+    q = np.zeros(2)
+    u, _, clearance = Kernel.pack(robot, scene, field, target).evaluate(q)
+    expected = field.potential(robot, scene, target, q)
+    assert math.isfinite(expected) and math.isfinite(u)
+    assert 1.0 - REFINE_TOLERANCE <= clearance <= 1.0
+    repulsion = field.k_r * (1.0 / 1.0 - 1.0 / 10.0)  # one piece, gap 1 mm, d = 0
+    assert expected - field.attractive(np.linalg.norm(tip(robot, q) - target)) == (
+        pytest.approx(repulsion, rel=1e-6)
+    )
+    assert abs(u - expected) <= field.k_r * (1.0 / (1.0 - REFINE_TOLERANCE) - 1.0)

@@ -16,6 +16,7 @@ tests.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -27,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from contiplan.errors import InputError
 from contiplan.robot.backbone import piece_distances, segment_bases
 from contiplan.robot.kinematics import Robot, disk_centers, disk_frames, segment_transform
+from contiplan.scene.body_clearance import piece_clearance
 from contiplan.scene.obstacles import Scene
 from contiplan.scene.sdf_grids import lower_bound
 from contiplan.scene.shapes import SHAPE_STEP, TUBE_STEP, Shape, Tube
@@ -105,19 +107,39 @@ class PotentialField:
             total = total + extra.reshape(q.shape[:-1])
         return float(total) if np.ndim(total) == 0 else total
 
-    def _shape_repulsion(self, robot: Robot, scene: Scene, q: NDArray[np.float64]) -> float:
-        """The shapes' and the self-collision's repulsion of one configuration q (dof,)."""
+    def _shape_repulsion(
+        self, robot: Robot, scene: Scene, q: NDArray[np.float64], refined_shift: float = 0.0
+    ) -> float:
+        """The shapes' and the self-collision's repulsion of one configuration q (dof,).
+
+        A piece of the whole body whose sampled gap shows no clearance has its gap computed
+        exactly (:func:`~contiplan.scene.body_clearance.piece_clearance`), as the compiled
+        kernels refine it, so that only a true contact makes U infinite; those refined
+        gaps are lowered by ``refined_shift`` [mm] (the compiled refinement reports a lower
+        bound at most its tolerance below the true gap: a shift of that tolerance brackets
+        its potential from above)."""
         d = robot.body_radius
+        whole = robot.collision == "body"
         total = 0.0
+        pieces: dict[int, int] = {}
         for i, points, slack in piece_samples(robot, scene, q):
+            j = pieces[i] = pieces.get(i, -1) + 1
             terms = []
             if scene.shapes:
                 gaps = [shape_lower_distance(shape, points) for shape in scene.shapes]
-                terms.append((float(np.min(gaps)) - d - slack, d))
+                gap = float(np.min(gaps)) - d - slack
+                if whole and gap <= 0.0:
+                    alone = Scene([], scene.shapes)
+                    shapes_only = dataclasses.replace(robot, self_collision=False)
+                    gap = piece_clearance(shapes_only, alone, q, i, j) - refined_shift
+                terms.append((gap, d))
             if robot.self_collision and i + 2 < robot.n_segments:
                 k = robot.disks_per_segment
                 outer = piece_distances(robot, q, points)[(i + 2) * k :]
-                terms.append((float(outer.min()) - 2.0 * d - slack, 2.0 * d))
+                gap = float(outer.min()) - 2.0 * d - slack
+                if whole and gap <= 0.0:
+                    gap = piece_clearance(robot, Scene([]), q, i, j) - refined_shift
+                terms.append((gap, 2.0 * d))
             for gap, limit in terms:
                 if gap <= 0.0:
                     return np.inf

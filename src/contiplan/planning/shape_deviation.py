@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from contiplan.planning.dense_check import JOINT_STEP, dense_path, dense_times
 from contiplan.planning.trajectory import joint_units
@@ -66,6 +66,8 @@ def shape_deviation(robot: Robot, motion: ArrayLike) -> Deviation:
     vertices = np.vstack([start, tips[1:]])
     since = np.concatenate([np.zeros(len(start), int), np.arange(1, len(qs))])
     points, traced = _resample(vertices, since)
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(points)
     out = np.empty(len(qs))
     for i, q in enumerate(qs):
@@ -105,12 +107,14 @@ def _resample(vertices: NDArray, since: NDArray) -> tuple[NDArray, NDArray]:
     return np.concatenate(pieces), np.concatenate(stamps)
 
 
-def _farthest(body: NDArray, points: NDArray, traced: NDArray, tree: cKDTree, i: int) -> float:
+def _farthest(body: NDArray, points: NDArray, traced: NDArray, tree: Any, i: int) -> float:
     """The largest distance [mm] from the body's points to the curve traced by sample i."""
     known = int(np.searchsorted(traced, i, side="right"))  # the points traced so far
     _, nearest = tree.query(body)
     late = nearest >= known
     if np.any(late):  # nearest to a part traced later: search the part traced so far
+        from scipy.spatial import cKDTree
+
         _, nearest[late] = cKDTree(points[:known]).query(body[late])
     best = np.linalg.norm(points[nearest] - body, axis=1)
     for a in (nearest - 1, nearest):  # the pieces before and after the nearest point

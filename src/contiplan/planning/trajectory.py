@@ -17,14 +17,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import BSpline, make_interp_spline
 
 from contiplan.errors import InputError
 from contiplan.robot.cables import cable_length_changes
 from contiplan.robot.kinematics import Robot, tip
+
+if TYPE_CHECKING:
+    from scipy.interpolate import BSpline
 
 
 @dataclass(frozen=True)
@@ -182,6 +185,8 @@ def rebuild(knots: ArrayLike, points: ArrayLike, method: str) -> Trajectory:
     if method != "quintic-spline":
         raise InputError("spline.method", method, "must be quintic-spline or quintic-blend")
     at_rest = ([(1, np.zeros(points.shape[1])), (2, np.zeros(points.shape[1]))],) * 2
+    from scipy.interpolate import make_interp_spline  # scipy.interpolate is slow to import
+
     spline = make_interp_spline(knots, points, k=5, bc_type=at_rest)
     return Trajectory(knots, points, spline, "quintic-spline")
 

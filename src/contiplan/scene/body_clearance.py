@@ -26,6 +26,7 @@ obstacles of one another (distance between the axes, less 2 d), bounded the Lips
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -146,6 +147,28 @@ def body_clearance(
     pieces = backbone_pieces(robot, q)
     terms = _Terms(robot, scene, q, pieces)
     return _minimise(pieces, terms, tolerance) - robot.body_radius
+
+
+def piece_clearance(
+    robot: Robot,
+    scene: Scene,
+    q: NDArray[np.float64],
+    segment: int,
+    piece: int,
+    tolerance: float = TOLERANCE,
+) -> float:
+    """The clearance [mm] of one piece of the body of configuration q (dof,), as
+    :func:`body_clearance` gives the whole body's: the arc between disks ``piece`` - 1 and
+    ``piece`` of ``segment`` (0-based; the disk chain's two links there), to the scene's
+    obstacles and, with self-collision, to the segments from ``segment`` + 2 on."""
+    q = robot.check_configuration(q).reshape(-1)
+    pieces = backbone_pieces(robot, q)
+    per_disk = 2 if robot.model == "disk-chain" else 1
+    first = np.flatnonzero(pieces.segment == segment)[0] + per_disk * piece
+    chosen = np.arange(first, first + per_disk)
+    one = Pieces(*(getattr(pieces, f.name)[chosen] for f in dataclasses.fields(Pieces)))
+    terms = _Terms(robot, scene, q, one)
+    return _minimise(one, terms, tolerance) - robot.body_radius
 
 
 def _disk_clearance(robot: Robot, scene: Scene, q: NDArray[np.float64]) -> float:
