@@ -42,9 +42,9 @@ def test_an_outcome_is_a_verified_trajectory_from_the_start_to_the_goal():
     outcome = plan_scenario(load_scenario("paper-double"), seed=1)
     assert outcome.reached and outcome.trajectory_clear
     assert outcome.smoothing_time_s > 0
-    assert outcome.total_time_s == pytest.approx(
-        outcome.result.planning_time_s + outcome.smoothing_time_s
-    )
+    # the total is the wall time of all of it: more than planning and smoothing (building
+    # the problem and checking the planner's path are outside both)
+    assert outcome.total_time_s > outcome.result.planning_time_s + outcome.smoothing_time_s
     trajectory = outcome.trajectory
     np.testing.assert_allclose(trajectory.angles(0.0), outcome.problem.start, atol=1e-12)
     end = tip(outcome.problem.robot, trajectory.angles(trajectory.duration))

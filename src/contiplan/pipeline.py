@@ -52,6 +52,9 @@ class PlanOutcome:
         trajectory_clear: True when the trajectory was verified collision-free.
         smoothing_time_s: wall time [s] of the shortcut, the smoothing and the trajectory's
             verification (after ``result.planning_time_s``).
+        wall_time_s: wall time [s] of the whole of :func:`plan_scenario`: building the
+            problem, planning, the check of the planner's path and its lowest clearance,
+            smoothing and verification (None when not measured).
         max_joint_speed: the joint speed limit [rad/s] the trajectory was timed with: a
             spline is stretched in time until its fastest joint peaks at exactly this speed;
             rest-to-rest blends take each edge as fast as this speed and
@@ -68,6 +71,7 @@ class PlanOutcome:
     trajectory_clear: bool
     smoothing_time_s: float = 0.0
     max_joint_speed: float = MAX_JOINT_SPEED
+    wall_time_s: float | None = None
 
     @functools.cached_property
     def trajectory_min_clearance_mm(self) -> float:
@@ -84,7 +88,10 @@ class PlanOutcome:
 
     @property
     def total_time_s(self) -> float:
-        """Planning, smoothing and verification together [s]."""
+        """What the user waited for [s]: :attr:`wall_time_s`, else planning and smoothing
+        together."""
+        if self.wall_time_s is not None:
+            return self.wall_time_s
         return self.result.planning_time_s + self.smoothing_time_s
 
 
@@ -136,14 +143,15 @@ def plan_scenario(
         raise InputError("seed", seed, "must be a whole number >= 0")
     spec = get_planner(name)
     options = spec.make_options(table, overrides or {})
+    began = time.perf_counter()
     problem = Problem.from_scenario(scenario, margin=margin)
     result = spec.plan(problem, options, np.random.default_rng(seed))
     started = time.perf_counter()
     trajectory, clear = smooth_verified(problem, result.waypoints, max_speed=MAX_JOINT_SPEED,
                                         shortcut_first=spec.shortcut)  # fmt: skip
-    smoothing = time.perf_counter() - started
+    ended = time.perf_counter()
     return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear,
-                       smoothing, MAX_JOINT_SPEED)  # fmt: skip
+                       ended - started, MAX_JOINT_SPEED, ended - began)  # fmt: skip
 
 
 def track_scenario(outcome: PlanOutcome, bound: float = 0.2) -> TrackingResult | None:

@@ -27,6 +27,7 @@ from contiplan.kernels.model import (
     new_work,
 )
 from contiplan.kernels.motion import (
+    PATH_TOLERANCE,
     first_failing_chord,
     motion_check,
     path_lowest,
@@ -87,8 +88,8 @@ def _clearance_py(q, disks, segs, joints, *members):
 
 
 @jit
-def _path_lowest_py(qs, resolution, disks, segs, joints, *members):
-    return path_lowest(qs, resolution, assemble(*members), Work(disks, segs, joints))
+def _path_lowest_py(qs, tolerance, disks, segs, joints, *members):
+    return path_lowest(qs, tolerance, assemble(*members), Work(disks, segs, joints))
 
 
 @jit
@@ -223,7 +224,7 @@ class Kernel:
         self.clearance(q)
         self.motion_check(q, q, 1.0)
         self.motion_check(q, q, 1.0, stop_early=False)
-        self.path_lowest(np.stack([q, q]), 1.0)
+        self.path_lowest(np.stack([q, q]))
         self.first_failing_chord(np.stack([q, q]), np.zeros(1), 1.0)
         _WARM = True
 
@@ -263,11 +264,12 @@ class Kernel:
         return _motion_check_py(qa, qb, resolution, stop_early, extra_margin, *self.work,
                                 *self.members)  # fmt: skip
 
-    def path_lowest(self, qs: NDArray, resolution: float) -> float:
-        """The lowest clearance [mm] beyond the margin along the path qs (n, 2N) (see
+    def path_lowest(self, qs: NDArray, tolerance: float = PATH_TOLERANCE) -> float:
+        """The lowest clearance [mm] beyond the margin along the path qs (n, 2N), at most
+        ``tolerance`` [mm] above the true one (see
         :func:`contiplan.kernels.motion.path_lowest`)."""
         qs = np.ascontiguousarray(qs, dtype=np.float64)
-        return float(_path_lowest_py(qs, resolution, *self.work, *self.members))
+        return float(_path_lowest_py(qs, tolerance, *self.work, *self.members))
 
     def first_failing_chord(self, qs: NDArray, extras: NDArray, resolution: float) -> int:
         """Index of the first motion qs[s] -> qs[s+1] (qs (n, 2N)) not certified free with

@@ -23,10 +23,14 @@ from contiplan.kernels.shape_clearance import has_shapes, shape_clearances_into
 #: samples: a motion that clears by more everywhere is certified.
 CERTIFY_FLOOR = 0.05
 #: How far above the lowest clearance so far [mm] a gap is refined when a path is scanned
-#: for its lowest clearance (beyond the largest a cheap shape bound can be below the
-#: truth), and the golden-section rounds that then refine the lowest sample (the bracket
-#: shrinks to 0.618^rounds of two steps).
+#: for its lowest clearance (beyond the largest a cheap shape bound can be below the truth).
 REFINE_SPAN = 5.0
+#: The branch and bound of :func:`path_lowest`: its default tolerance [mm], its stack, the
+#: narrowest interval of the motion parameter it splits, and the golden-section rounds that
+#: then refine the lowest sample (the bracket shrinks to 0.618^rounds of two intervals).
+PATH_TOLERANCE = 0.05
+PATH_STACK = 128
+MIN_WIDTH = 1e-9
 GOLDEN_ROUNDS = 30
 
 
@@ -99,7 +103,7 @@ def motion_check(
     With ``stop_early`` the scan ends at the first sample that fails and the clearance
     returned is the lowest seen so far; without it, steps are also kept below
     ``(c_i - lowest) / B_i``, so the true minimum is at least the returned one minus
-    ``resolution / 2`` (:func:`path_lowest` refines it).
+    ``resolution / 2`` (:func:`path_lowest` finds it).
     """
     clear = np.empty(model.body.lengths.shape[0])
     start = segment_clearances_at(qa, model, work, clear, 0.5 * resolution + extra_margin)
@@ -172,30 +176,75 @@ def _advance(
 
 
 @jit
-def path_lowest(qs: NDArray, resolution: float, model: Model, work: Work) -> float:
+def path_lowest(qs: NDArray, tolerance: float, model: Model, work: Work) -> float:
     """The lowest clearance [mm] along the straight motions qs[0] -> qs[1] -> ... (qs (n,
-    2N)).
+    2N)): at most ``tolerance`` [mm] above the true one (and a shape refinement's
+    tolerance), in practice equal to it.
 
-    The path is scanned as :func:`motion_check` does without stopping, every gap that could
-    be the lowest refined (the true minimum is at least the lowest sample less
-    ``resolution / 2``); then the clearance around the lowest sample is minimised by
-    golden-section search between its neighbours, ``GOLDEN_ROUNDS`` rounds, which finds a
+    Branch and bound on each motion's parameter t in [0, 1]: along the motion segment i's
+    clearance changes by at most its rate B_i per unit of t (:func:`segment_rates_into`), so
+    over an interval of width w whose ends clear by a_i and b_i it stays above ``(a_i + b_i
+    - B_i w) / 2``. An interval whose bound (the least over the segments) is within the
+    tolerance of the lowest clearance found is done; any other is split at its midpoint.
+    Samples refine the shape gaps below the lowest found (a cheap gap is a lower bound, so
+    it only tightens the bound where it could set the minimum). Last, a golden-section
+    search between the neighbours of the lowest sample, ``GOLDEN_ROUNDS`` rounds, finds a
     smooth minimum to well under 0.001 mm.
     """
     n = model.body.lengths.shape[0]
+    m = qs.shape[0]
+    ends = np.empty((m, n))
     clear = np.empty(n)
-    bracket = np.empty(3)
-    best = segment_clearances_at(qs[0], model, work, clear, np.inf)
-    where, lo, hi = -1, 0.0, 0.0
-    for s in range(qs.shape[0] - 1):
-        _, low = _advance(qs[s], qs[s + 1], resolution, model, work, False, 0.0, clear,
-                          clear.min(), bracket)  # fmt: skip
-        if low < best:
-            best, where, lo, hi = low, s, bracket[0], bracket[2]
-    if where < 0 or hi <= lo:
-        return best
+    best = np.inf
+    for s in range(m):
+        best = min(best, segment_clearances_at(qs[s], model, work, clear, best))
+        ends[s] = clear
+    rates = np.empty(n)
     q = np.empty(qs.shape[1])
-    qa, qb = qs[where], qs[where + 1]
+    lo = np.empty(PATH_STACK)
+    hi = np.empty(PATH_STACK)
+    c_lo = np.empty((PATH_STACK, n))
+    c_hi = np.empty((PATH_STACK, n))
+    body = model.body
+    where, near, width = -1, 0.0, 0.0  # the motion, parameter and bracket of the lowest
+    for s in range(m - 1):
+        qa, qb = qs[s], qs[s + 1]
+        segment_rates_into(qa, qb, body.lengths, body.chain, body.half, body.whole, rates)
+        lo[0], hi[0] = 0.0, 1.0
+        c_lo[0], c_hi[0] = ends[s], ends[s + 1]
+        top = 1
+        while top > 0:
+            top -= 1
+            a, b = lo[top], hi[top]
+            if _interval_lower(c_lo[top], c_hi[top], rates, b - a) >= best - tolerance:
+                continue
+            if top + 2 > PATH_STACK:
+                continue  # cannot happen: the depth is at most PATH_STACK / 2
+            mid = 0.5 * (a + b)
+            for j in range(qa.shape[0]):
+                q[j] = qa[j] + mid * (qb[j] - qa[j])
+            c = segment_clearances_at(q, model, work, clear, best)
+            if c < best:
+                best, where, near, width = c, s, mid, 0.5 * (b - a)
+            if b - a <= MIN_WIDTH:
+                continue
+            lo[top + 1] = mid  # [a, mid] stays at top, [mid, b] goes above it
+            hi[top + 1] = b
+            c_lo[top + 1] = clear
+            c_hi[top + 1] = c_hi[top]
+            hi[top] = mid
+            c_hi[top] = clear
+            top += 2
+    if where < 0:
+        return best
+    return min(best, _golden(qs[where], qs[where + 1], max(0.0, near - width),
+                             min(1.0, near + width), model, work, clear, q, best))  # fmt: skip
+
+
+@jit
+def _golden(qa, qb, lo, hi, model, work, clear, q, best):
+    """The lowest clearance [mm] found by golden-section search of the motion qa -> qb
+    between parameters lo and hi, ``GOLDEN_ROUNDS`` rounds."""
     ratio = 0.6180339887498949
     x1, x2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
     f1 = _clearance_along(qa, qb, x1, model, work, clear, q, best)
@@ -209,7 +258,7 @@ def path_lowest(qs: NDArray, resolution: float, model: Model, work: Work) -> flo
             lo, x1, f1 = x1, x2, f2
             x2 = lo + ratio * (hi - lo)
             f2 = _clearance_along(qa, qb, x2, model, work, clear, q, best)
-    return min(best, f1, f2)
+    return min(f1, f2)
 
 
 @jit
@@ -218,6 +267,16 @@ def _clearance_along(qa, qb, t, model, work, clear, q, best):
     for j in range(qa.shape[0]):
         q[j] = qa[j] + t * (qb[j] - qa[j])
     return segment_clearances_at(q, model, work, clear, best + REFINE_SPAN)
+
+
+@jit
+def _interval_lower(c_a: NDArray, c_b: NDArray, rates: NDArray, width: float) -> float:
+    """The least clearance [mm] over an interval of the motion parameter of this width whose
+    ends clear by c_a and c_b (N,), segment i changing at most ``rates[i]`` per unit."""
+    lower = np.inf
+    for i in range(c_a.shape[0]):
+        lower = min(lower, 0.5 * (c_a[i] + c_b[i] - rates[i] * width))
+    return lower
 
 
 @jit

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
 from contiplan.kernels.kernel import Kernel
+from contiplan.kernels.motion import CERTIFY_FLOOR, PATH_TOLERANCE
 from contiplan.planning.potential import PotentialField
 from contiplan.planning.stage_limit import shaft_limit
 from contiplan.robot.kinematics import Robot
@@ -201,19 +202,26 @@ class Problem:
         return self.path_clearance(np.stack([self._q(q_from), self._q(q_to)]))
 
     def path_clearance(self, waypoints: ArrayLike) -> float:
-        """Lowest clearance [mm] along a waypoint path (n, 2N), edges included: the lowest
-        sample of a full scan, refined by a local search around it (the true minimum is at
-        least the value less half the resolution; shapes packed as grids: their error)."""
+        """Lowest clearance [mm] along a waypoint path (n, 2N), edges included: found by
+        branch and bound along each motion and a local search around the lowest sample (the
+        true minimum is at least the value less 0.05 mm, in practice equal to it; shapes
+        packed as grids: less their error)."""
         path = np.atleast_2d(self._q(waypoints))
         if len(path) == 1:
             return self.clearance(path[0])
-        return self.kernel.path_lowest(path, self.resolution) + self.margin
+        return self.kernel.path_lowest(path) + self.margin
 
-    def path_is_free(self, waypoints: ArrayLike) -> bool:
-        """True if every edge of the path (n, 2N) is certified free and within the limits."""
+    def path_is_free(self, waypoints: ArrayLike, lowest: float | None = None) -> bool:
+        """True if every edge of the path (n, 2N) is certified free and within the limits.
+
+        ``lowest`` [mm] is the path's :meth:`path_clearance` when the caller has it: a path
+        that provably clears by more than the certification's floor needs no second scan.
+        """
         path = np.atleast_2d(self._q(waypoints))
         if not (np.all(path >= self.lower) and np.all(path <= self.upper)):
             return False
+        if lowest is not None and lowest - self.margin - PATH_TOLERANCE > CERTIFY_FLOOR:
+            return True
         if len(path) == 1:
             return self.is_free(path[0])
         return all(self.motion_is_free(a, b) for a, b in zip(path[:-1], path[1:], strict=True))
@@ -327,10 +335,11 @@ def finish(
     """
     path = np.atleast_2d(np.asarray(waypoints, dtype=float))
     error = problem.tip_error(path[-1])
+    lowest = float(problem.path_clearance(path))
     if status is Status.REACHED:
         if error > problem.tolerance:
             status, reason = Status.ITERATION_LIMIT, f"tip error {error:.4f} mm > tolerance"
-        elif not problem.path_is_free(path):
+        elif not problem.path_is_free(path, lowest):
             raise AssertionError(f"{planner} produced a path that fails the motion check")
     return PlanResult(
         status=status,
@@ -339,7 +348,7 @@ def finish(
         iterations=int(iterations),
         planning_time_s=float(seconds),
         tip_error_mm=float(error),
-        min_clearance_mm=float(problem.path_clearance(path)),
+        min_clearance_mm=lowest,
         planner=planner,
         history=history or {},
     )
