@@ -18,6 +18,7 @@ import os as _os
 import signal as _signal
 import sys as _sys
 import threading as _threading
+from typing import TYPE_CHECKING
 
 
 def _interrupted_early(signum: int, frame: object) -> None:
@@ -41,18 +42,65 @@ def _command_line() -> bool:
 if _command_line() and _threading.current_thread() is _threading.main_thread():
     _signal.signal(_signal.SIGINT, _interrupted_early)
 
-from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
-from contiplan.io.scenario import Goal, Scenario, Tracking
-from contiplan.io.scenario_files import (
-    builtin_names,
-    load_scenario,
-    save_scenario,
-    scenario_from_dict,
-)
-from contiplan.planning.potential import PotentialField
-from contiplan.robot.cables import cable_length_changes, hole_positions
-from contiplan.robot.kinematics import Robot, disk_centers, disk_frames, segment_transform, tip
-from contiplan.scene.obstacles import Obstacle, Scene
+if TYPE_CHECKING:  # the names below, for type checkers and editors; imported on first use
+    from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
+    from contiplan.io.scenario import Goal, Scenario, Tracking
+    from contiplan.io.scenario_files import (
+        builtin_names,
+        load_scenario,
+        save_scenario,
+        scenario_from_dict,
+    )
+    from contiplan.planning.potential import PotentialField
+    from contiplan.robot.cables import cable_length_changes, hole_positions
+    from contiplan.robot.kinematics import (
+        Robot,
+        disk_centers,
+        disk_frames,
+        segment_transform,
+        tip,
+    )
+    from contiplan.scene.obstacles import Obstacle, Scene
+
+#: Where each public name lives: ``import contiplan`` stays light (the command line's
+#: ``--help`` must not wait for numpy, scipy and numba) and each name is imported on first use.
+_HOMES = {
+    "contiplan.errors": ("ContiplanError", "InputError", "ScenarioNotFound"),
+    "contiplan.io.scenario": ("Goal", "Scenario", "Tracking"),
+    "contiplan.io.scenario_files": (
+        "builtin_names",
+        "load_scenario",
+        "save_scenario",
+        "scenario_from_dict",
+    ),  # fmt: skip
+    "contiplan.planning.potential": ("PotentialField",),
+    "contiplan.robot.cables": ("cable_length_changes", "hole_positions"),
+    "contiplan.robot.kinematics": (
+        "Robot",
+        "disk_centers",
+        "disk_frames",
+        "segment_transform",
+        "tip",
+    ),  # fmt: skip
+    "contiplan.scene.obstacles": ("Obstacle", "Scene"),
+}
+_HOME_OF = {name: module for module, names in _HOMES.items() for name in names}
+
+
+def __getattr__(name: str) -> object:
+    module = _HOME_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'contiplan' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 __all__ = [
     "ContiplanError",

@@ -27,8 +27,8 @@ from typing import Any, TextIO  # noqa: E402
 
 import click  # noqa: E402
 
-from contiplan.cli.common import fail  # noqa: E402
 from contiplan.errors import ContiplanError  # noqa: E402
+from contiplan.kernels import compile_listeners  # noqa: E402  (light: no numba)
 
 #: Every command: name -> "module:attribute" of a click command in this package.
 COMMANDS: dict[str, str] = {
@@ -51,6 +51,39 @@ COMMANDS: dict[str, str] = {
     "serve": "contiplan.cli.serve:serve",
 }
 
+#: Each command's one-line help as ``contiplan --help`` lists it, so that listing them
+#: imports none of them (tests check these against the commands' own help).
+SUMMARIES: dict[str, str] = {
+    "scenarios": "List the built-in scenarios.",
+    "show": (
+        "Summarise SCENARIO: robot, obstacles (every shape with its size, and its clearance at "
+        "the start and goal), goal, start and the straight robot."
+    ),
+    "fk": "Forward kinematics of one configuration of SCENARIO's robot.",
+    "plan": "Plan a collision-free motion of SCENARIO's robot to its goal.",
+    "track": "Reach SCENARIO's goal, then follow its [tracking] line with the tip.",
+    "ik": "Inverse kinematics: a free configuration of SCENARIO's robot with its tip at the goal.",
+    "suite": "Write a suite of random solvable scenarios, one scenario (as JSON) a line.",
+    "bench": "Run every planner on every scenario of SUITE and seed; verify and compare.",
+    "bench-kernels": "Time FK + clearance + potential and BAS-APF planning (medians, one process).",
+    "demo": (
+        "Plan the paper's scenarios with BAS-APF and traversal APF, track the line, and write a "
+        "report folder: figures (PNG, SVG), animation, data files and an interactive index.html."
+    ),
+    "plot": (
+        "Redraw the figures (PNG and SVG) of a plan saved by `contiplan plan --json` (or a "
+        "report's plan.json; a track.json beside it adds the tracking figure)."
+    ),
+    "export": "Write PLAN.json's cable-length commands at a control rate, within cable limits.",
+    "stream": "Stream PLAN.json's cable commands to a controller over a serial port.",
+    "controller-sim": (
+        "A simulated controller: serve one streaming session, then report the tracking error."
+    ),
+    "simulate": "Execute PLAN_JSON (saved by `contiplan plan --json`) on the simulated robot.",
+    "dynamic": "Run SCENARIO's robot in closed loop among its moving obstacles.",
+    "serve": "Serve planning over HTTP/JSON: /v1/plan answers what `plan --json` prints.",
+}
+
 
 class ContiplanGroup(click.Group):
     """A click group that turns ContiplanError into a one-line message and exit status 2,
@@ -69,6 +102,8 @@ class ContiplanGroup(click.Group):
         try:
             return super().invoke(ctx)
         except ContiplanError as exc:
+            from contiplan.cli.common import fail
+
             fail(exc)
         except KeyboardInterrupt:
             # only where Ctrl-C is a KeyboardInterrupt (contiplan.cli.interrupts.raising, or
@@ -78,6 +113,17 @@ class ContiplanGroup(click.Group):
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(name for name in COMMANDS if _module_exists(name))
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The commands and their :data:`SUMMARIES`, as click lists them, without loading
+        any command."""
+        names = self.list_commands(ctx)
+        if not names:
+            return
+        limit = formatter.width - 6 - max(len(name) for name in names)
+        rows = [(name, _shorten(SUMMARIES.get(name, ""), limit)) for name in names]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
 
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in COMMANDS or not _module_exists(name):
@@ -92,6 +138,19 @@ def show_warning(message: Warning | str, category: type[Warning], filename: str,
     location: the message names the field)."""
     text = " ".join(str(message).split())
     click.echo(f"contiplan: warning: {text}", err=True)
+
+
+def _shorten(text: str, limit: int) -> str:
+    """``text`` cut at a word to at most ``limit`` characters, "..." marking the cut."""
+    if len(text) <= limit:
+        return text
+    words, kept = text.split(), ""
+    for word in words:
+        longer = f"{kept} {word}" if kept else word
+        if len(longer) + 3 > limit:
+            break
+        kept = longer
+    return kept + "..."
 
 
 def _module_exists(name: str) -> bool:
@@ -110,3 +169,14 @@ def main() -> None:
     SCENARIO is a .toml/.json scenario file or a built-in name (see `contiplan scenarios`).
     Units are millimetres and radians. Bad input exits with status 2.
     """
+    compile_listeners.append(say_compiling)
+
+
+def say_compiling() -> None:
+    """Tell the user why the first run waits (numba compiles the kernels on first use and
+    caches them; once per install)."""
+    click.echo(f"contiplan: {COMPILING}", err=True)
+
+
+#: The notice printed on stderr when the kernels are being compiled.
+COMPILING = "compiling contiplan's kernels, once per install (a minute or two)"

@@ -198,7 +198,10 @@ def track_command(
     bound: float,
     as_json: bool,
 ) -> None:
-    """Reach SCENARIO's goal, then follow its [tracking] line with the tip (paper eq. 21)."""
+    """Reach SCENARIO's goal, then follow its [tracking] line with the tip.
+
+    The line is followed as in the paper's eq. 21: each reference point reached from the last.
+    """
     from contiplan.io.records import track_record
     from contiplan.pipeline import plan_scenario, track_scenario
 

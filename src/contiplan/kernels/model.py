@@ -27,8 +27,25 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import numba
+import numba.core.event
 import numpy as np
 from numpy.typing import NDArray
+
+from contiplan.kernels import compile_listeners
+
+
+class _CompileNotice(numba.core.event.Listener):
+    """Calls :data:`contiplan.kernels.compile_listeners` when numba starts compiling."""
+
+    def on_start(self, event: numba.core.event.Event) -> None:
+        while compile_listeners:
+            compile_listeners.pop(0)()
+
+    def on_end(self, event: numba.core.event.Event) -> None:
+        pass
+
+
+numba.core.event.register("numba:compile", _CompileNotice())
 
 # Typed as Any: numba's dispatchers take whatever their compiled signatures take.
 jit: Any = numba.njit(cache=True, fastmath=False, nogil=True)
