@@ -54,6 +54,16 @@ def test_the_listed_summary_is_the_command_s_own(name):
     assert SUMMARIES[name] == command.get_short_help_str(limit=10**6)
 
 
+def test_in_process_commands_add_the_compile_notice_once():
+    kernels.compile_listeners.clear()
+    for _ in range(3):
+        assert CliRunner().invoke(main, ["scenarios"]).exit_code == 0
+    try:
+        assert kernels.compile_listeners == [say_compiling]
+    finally:
+        kernels.compile_listeners.clear()
+
+
 def test_the_help_lists_every_command_with_its_summary():
     output = CliRunner().invoke(main, ["--help"], terminal_width=400).output
     for name in COMMANDS:
@@ -65,7 +75,7 @@ def test_a_compile_is_announced_once_on_stderr(capsys):
     """numba compiles a new function: the command line's listener says so, once."""
     import numba
 
-    kernels.compile_listeners.append(say_compiling)
+    kernels.compile_listeners[:] = [say_compiling]  # an in-process command may have added it
     try:
         first = numba.njit(lambda x: x + 1.0)
         second = numba.njit(lambda x: x * 2.0)

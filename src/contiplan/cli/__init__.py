@@ -169,7 +169,8 @@ def main() -> None:
     SCENARIO is a .toml/.json scenario file or a built-in name (see `contiplan scenarios`).
     Units are millimetres and radians. Bad input exits with status 2.
     """
-    compile_listeners.append(say_compiling)
+    if say_compiling not in compile_listeners:  # once, however often main() runs in-process
+        compile_listeners.append(say_compiling)
 
 
 def say_compiling() -> None:
