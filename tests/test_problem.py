@@ -95,3 +95,15 @@ def test_finish_does_not_let_a_planner_claim_what_is_not_so():
     through = np.array([np.zeros(4), [0.4, 0.0, 0.6, 0.0]])
     with pytest.raises(AssertionError):
         finish(p, "liar", through, 1, 0.0, Status.REACHED, "")
+
+
+@pytest.mark.parametrize("name", ["paper-double", "shelf", "vessel"])
+def test_the_batch_clearance_is_each_configuration_s(name):
+    """``Problem.clearances`` (one compiled call; numpy for grid shapes) gives exactly what
+    ``Problem.clearance`` gives configuration by configuration."""
+    scenario = load_scenario(name)
+    problem = Problem.from_scenario(scenario)
+    rng = np.random.default_rng(3)
+    qs = rng.uniform(problem.lower, problem.upper, size=(25, problem.robot.dof))
+    expected = np.array([problem.clearance(q) for q in qs])
+    np.testing.assert_array_equal(problem.clearances(qs), expected)

@@ -110,7 +110,7 @@ def trajectory_clearance(problem: Problem, trajectory: Trajectory) -> float:
     speed = float((rates if units is None else rates / units).max())
     fewest, most = CLEARANCE_SAMPLES
     samples = int(np.clip(np.ceil(speed * trajectory.duration / CLEARANCE_STEP) + 1, fewest, most))
-    return min(problem.clearance(q) for q in trajectory.angles(trajectory.times(samples)))
+    return float(problem.clearances(trajectory.angles(trajectory.times(samples))).min())
 
 
 def plan_scenario(

@@ -88,6 +88,17 @@ def _clearance_py(q, disks, segs, joints, *members):
 
 
 @jit
+def _clearances_py(qs, disks, segs, joints, *members):
+    model = assemble(*members)
+    work = Work(disks, segs, joints)
+    clear = np.empty(model.body.lengths.shape[0])
+    out = np.empty(qs.shape[0])
+    for row in range(qs.shape[0]):
+        out[row] = segment_clearances_at(qs[row], model, work, clear, np.inf)
+    return out
+
+
+@jit
 def _path_lowest_py(qs, tolerance, disks, segs, joints, *members):
     return path_lowest(qs, tolerance, assemble(*members), Work(disks, segs, joints))
 
@@ -237,6 +248,11 @@ class Kernel:
         a shape refined (within 0.001 mm of the true one for closed-form shapes, within a
         grid's error for shapes packed as grids)."""
         return float(_clearance_py(q, *self.work, *self.members))
+
+    def clearances(self, qs: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`clearance` of each configuration of qs (n, 2N), shape (n,), in one call."""
+        qs = np.ascontiguousarray(qs, dtype=np.float64)
+        return _clearances_py(qs, *self.work, *self.members)
 
     def evaluate_batch(self, qs: NDArray[np.float64]) -> NDArray[np.float64]:
         """(U, rho [mm], clearance [mm]) of configurations qs (n, 2N), shape (n, 3)."""

@@ -164,6 +164,13 @@ class Problem:
             return float(self.scene.clearance(self.robot, q))
         return self.kernel.clearance(q) + self.margin
 
+    def clearances(self, qs: ArrayLike) -> NDArray[np.float64]:
+        """:meth:`clearance` of each configuration of qs (n, dof), shape (n,)."""
+        qs = np.atleast_2d(self._q(qs))
+        if self._exact_in_numpy:
+            return np.array([self.scene.clearance(self.robot, q) for q in qs], dtype=float)
+        return self.kernel.clearances(qs) + self.margin
+
     @property
     def _exact_in_numpy(self) -> bool:
         """True when the compiled clearance is a bound only (grids, the stage's shaft)."""
