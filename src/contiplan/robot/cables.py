@@ -1,9 +1,9 @@
-"""Cable routing and cable-length changes (SPEC §3, paper eq. 6 corrected).
+"""Cable routing and cable-length changes (paper eq. 6 corrected).
 
 Each segment i carries n cables m = 1..n at radius r and angle
 ``psi_im = psi_1m + (i - 1) 2 pi / (n N)``, measured like gamma, where ``psi_1m`` are the
-robot's ``cable_angles`` (SPEC §14; by default n = 4 and ``psi_1m = (m - 1) pi / 2``, so
-``psi_im = (i - 1) pi / (2N) + (m - 1) pi / 2``, SPEC §3). A cable of segment i runs through
+robot's ``cable_angles`` (by default n = 4 and ``psi_1m = (m - 1) pi / 2``, so
+``psi_im = (i - 1) pi / (2N) + (m - 1) pi / 2``). A cable of segment i runs through
 the disks of segments 1..i and is straight between adjacent disks; the base counts as disk 0.
 Cable arrays are segment-major, shape (..., nN): cables 1..n of segment 1, then of segment 2,
 and so on.
@@ -34,12 +34,12 @@ def cable_angles(
     else:
         n_segments = int(robot)
     if holes_deg is None:
-        first = np.arange(4) * np.pi / 2  # exact multiples, as SPEC §3 writes them
+        first = np.arange(4) * np.pi / 2  # exact multiples of pi / 2
     else:
         first = np.radians(np.asarray(holes_deg, dtype=float))
     n = len(first)
     i = np.repeat(np.arange(n_segments), n)
-    # i 2pi / (nN): for n = 4 bit for bit the i pi / (2N) of SPEC §3 (scaling by 2 is exact)
+    # i 2pi / (nN): for n = 4 bit for bit the layout's i pi / (2N) (scaling by 2 is exact)
     return i * (2 * np.pi) / (n * n_segments) + np.tile(first, n_segments)
 
 
@@ -52,7 +52,7 @@ def cable_length_changes(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
     """Length change of every cable from the straight robot [mm], shape (..., nN).
 
     Positive when the cable is shortened (pulled): a cable on the inside of a bend shortens.
-    For configurations q of shape (..., dof) (the insertion stage moves no cable). SPEC §3:
+    For configurations q of shape (..., dof) (the insertion stage moves no cable):
     ``dl_im = sum_{n<=i} [L_n - k 2 sin(b_n/2k) (L_n(b_n)/b_n - r cos(g_n - psi_im))]``.
     Valid while every bend radius ``L_n / |b_n|`` exceeds r (a tighter bend would take the
     inner cable across the bending axis).
