@@ -116,7 +116,22 @@ class Clearances(TypedDict):
 ScenarioLike = str | os.PathLike[str] | Mapping[str, Any] | Any
 
 
-class Client:
+class _Closing:
+    """``with``: the object's ``close()`` runs when the block ends."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+class Client(_Closing):
     """A connection to a planning service.
 
     Args:
@@ -260,14 +275,6 @@ class Client:
             self._conn.close()
             self._conn = None
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
-
     def _json(self, method: str, path: str, body: Any = None) -> Any:
         status, headers, raw = self._request(method, path, body)
         _raise_for(status, headers, raw)
@@ -326,7 +333,7 @@ class Client:
         return body
 
 
-class DynamicSession:
+class DynamicSession(_Closing):
     """An online-loop session: send the robot's state and observations each tick, get the
     command (see docs/serve.md for the messages). Use it as a context manager."""
 
@@ -362,14 +369,6 @@ class DynamicSession:
 
     def close(self) -> None:
         self._connecting.__exit__(None, None, None)
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
     def _exchange(self, message: dict[str, Any]) -> dict[str, Any]:
         self._socket.send(json.dumps(message, allow_nan=False))

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from contiplan.bench.suites import read_jsonl
+from contiplan.bench.suites import draw_robot_and_ends, read_jsonl
 from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import scenario_from_dict
 from contiplan.planning.potential import PotentialField
@@ -102,15 +102,7 @@ def _problem(robot: Robot, scene: Scene) -> Problem:
 
 
 def _draw(spec: NarrowSpec, rng: np.random.Generator, name: str) -> Scenario | None:
-    n = int(rng.choice(spec.segments))
-    robot = Robot((spec.segment_length,) * n, spec.disks_per_segment, spec.body_radius,
-                  spec.cable_radius)  # fmt: skip
-    start = np.zeros(robot.dof)
-    start[0::2] = rng.uniform(-0.2, 0.2, n)
-    start[1::2] = rng.uniform(-math.pi, math.pi, n)
-    goal = np.zeros(robot.dof)
-    goal[0::2] = rng.uniform(0.3, spec.max_bend, n) * rng.choice([-1, 1], n)
-    goal[1::2] = rng.uniform(-math.pi, math.pi, n)
+    robot, start, goal = draw_robot_and_ends(spec, rng)
     wanted = int(rng.integers(spec.obstacles[0], spec.obstacles[1] + 1))
     shapes: list[Shape] = []
     for _ in range(4 * wanted):
@@ -125,8 +117,8 @@ def _draw(spec: NarrowSpec, rng: np.random.Generator, name: str) -> Scenario | N
         return None
     data = {
         "name": name,
-        "description": f"narrow passage, N = {n}, {len(shapes)} obstacles 0.3-2 mm from the "
-        "straight motion to goal.angles",
+        "description": f"narrow passage, N = {robot.n_segments}, {len(shapes)} obstacles "
+        "0.3-2 mm from the straight motion to goal.angles",
         "robot": {"segment_lengths": list(robot.segment_lengths),
                   "disks_per_segment": robot.disks_per_segment,
                   "body_radius": robot.body_radius, "cable_radius": robot.cable_radius},

@@ -17,8 +17,10 @@ import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from importlib import resources
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from contiplan.errors import ContiplanError, FileFormatError
 from contiplan.io.scenario import Scenario
@@ -115,9 +117,12 @@ def _scenarios(spec: SuiteSpec, count: int, seed: int) -> Iterator[Scenario]:
         yield scenario
 
 
-def draw_scenario(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | None:
-    """One scenario drawn as the module docstring says (not yet verified solvable); None
-    when too few obstacles could be placed."""
+def draw_robot_and_ends(spec: Any, rng: np.random.Generator) -> tuple[Robot, NDArray, NDArray]:
+    """A robot of ``spec.segments`` (one drawn) equal segments and its start and goal
+    configurations (dof,): the start nearly straight (|beta| <= 0.2 rad), the goal bent by
+    0.3 to ``spec.max_bend`` rad a segment, bend directions uniform. ``spec`` has the
+    fields of :class:`SuiteSpec`'s robot (segments, segment_length, disks_per_segment,
+    body_radius, cable_radius, max_bend)."""
     n = int(rng.choice(spec.segments))
     robot = Robot((spec.segment_length,) * n, spec.disks_per_segment, spec.body_radius,
                   spec.cable_radius)  # fmt: skip
@@ -127,6 +132,13 @@ def draw_scenario(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scena
     goal = np.zeros(robot.dof)
     goal[0::2] = rng.uniform(0.3, spec.max_bend, n) * rng.choice([-1, 1], n)
     goal[1::2] = rng.uniform(-np.pi, np.pi, n)
+    return robot, start, goal
+
+
+def draw_scenario(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scenario | None:
+    """One scenario drawn as the module docstring says (not yet verified solvable); None
+    when too few obstacles could be placed."""
+    robot, start, goal = draw_robot_and_ends(spec, rng)
     t = np.linspace(0.0, 1.0, 41)[:, None]
     sweep = backbone_samples(robot, start + t * (goal - start), 2).reshape(-1, 3)
     beside_goal = backbone_samples(robot, goal, 2)
@@ -156,7 +168,7 @@ def draw_scenario(spec: SuiteSpec, rng: np.random.Generator, name: str) -> Scena
         return None
     data = {
         "name": name,
-        "description": f"random suite scenario, N = {n}, {len(obstacles)} obstacles",
+        "description": f"random suite scenario, N = {robot.n_segments}, {len(obstacles)} obstacles",
         "robot": {
             "segment_lengths": list(robot.segment_lengths),
             "disks_per_segment": robot.disks_per_segment,

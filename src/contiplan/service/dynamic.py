@@ -28,7 +28,7 @@ import contextlib
 import json
 import math
 from multiprocessing.connection import Connection
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from contiplan.errors import ContiplanError, InputError
 from contiplan.service.bodies import DynamicStart, DynamicTick, parse_json, validate
@@ -38,6 +38,9 @@ if TYPE_CHECKING:
     from fastapi import WebSocket
 
     from contiplan.service.app import Service
+
+#: A session message's model (DynamicStart or DynamicTick).
+M = TypeVar("M", DynamicStart, DynamicTick)
 
 #: The longest wait [s] for a controller's next message before the session closes.
 IDLE_TIMEOUT = 60.0
@@ -67,11 +70,9 @@ async def serve_session(websocket: WebSocket, service: Service) -> None:
     try:
         raw = await asyncio.wait_for(websocket.receive_text(), IDLE_TIMEOUT)
         try:
-            start = validate(
-                DynamicStart, parse_json(raw.encode(), service.config.limits.max_depth)
+            start = _message(
+                raw, DynamicStart, "start", 'the first message must be "start"', service
             )
-            if start.type != "start":
-                raise InputError("type", start.type, 'the first message must be "start"')
             resolved = service.store.resolve(start)
         except ContiplanError as exc:
             await _error_close(websocket, POLICY, str(exc), getattr(exc, "field", None))
@@ -91,11 +92,7 @@ async def serve_session(websocket: WebSocket, service: Service) -> None:
         while True:
             raw = await asyncio.wait_for(websocket.receive_text(), IDLE_TIMEOUT)
             try:
-                tick = validate(
-                    DynamicTick, parse_json(raw.encode(), service.config.limits.max_depth)
-                )
-                if tick.type != "tick":
-                    raise InputError("type", tick.type, 'must be "tick"')
+                tick = _message(raw, DynamicTick, "tick", 'must be "tick"', service)
             except ContiplanError as exc:
                 await websocket.send_text(_error(str(exc), getattr(exc, "field", None)))
                 continue
@@ -116,6 +113,19 @@ async def serve_session(websocket: WebSocket, service: Service) -> None:
         service.sessions -= 1
         if child is not None:
             child.kill()
+
+
+def _message(raw: str, model: type[M], kind: str, wrong_type: str, service: Service) -> M:
+    """A session message of ``kind`` ("start" or "tick"), parsed and validated.
+
+    Raises:
+        InputError: not JSON, not valid for ``model``, or of another type (``wrong_type``
+            says why).
+    """
+    message = validate(model, parse_json(raw.encode(), service.config.limits.max_depth))
+    if message.type != kind:
+        raise InputError("type", message.type, wrong_type)
+    return message
 
 
 async def _error_close(
