@@ -3,10 +3,10 @@
 A :class:`Problem` joins a robot, a scene and a potential field with a start configuration
 and a goal position. Planners ask it ``is_free``, ``clearance``, ``potential`` and ``tip`` for
 single configurations (compiled, see :mod:`contiplan.kernels`) and ``motion_is_free`` for the
-straight joint-space motion between two configurations. A safety margin
-grows every obstacle's envelope: "free" then means clear by more than the margin, while the
-clearances reported stay those against ``D + d``. A planner result is a
-:class:`PlanResult` whatever happens: failure is a status, not an exception.
+straight joint-space motion between two configurations. A safety margin grows every
+obstacle's envelope: "free" then means clear by more than the margin, while the clearances
+reported stay those against ``D + d``. A planner result is a :class:`PlanResult` whatever
+happens: failure is a status, not an exception.
 """
 
 from __future__ import annotations
