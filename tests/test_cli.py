@@ -236,7 +236,7 @@ def test_jsonable_writes_non_finite_as_null(capsys):
     }
     assert jsonable(value) == {"a": [1.0, None, None, None], "b": 2.5, "c": [3]}
     echo_json({"x": math.nan, "ok": np.bool_(True)})
-    assert capsys.readouterr().out == '{"x": null, "ok": true}\n'
+    assert capsys.readouterr().out == '{"x":null,"ok":true}\n'
 
 
 # --------------------------------------------------------------------------------------------

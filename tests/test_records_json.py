@@ -1,5 +1,6 @@
-"""Records are written by the C JSON encoder when they can be: the text must be exactly
-what the walk of ``jsonable`` gives."""
+"""Records are written by orjson when they can be: the text must hold exactly the document
+the walk of ``jsonable`` gives (same keys in the same order, same types, every float the
+same number), on one line without spaces."""
 
 from __future__ import annotations
 
@@ -38,12 +39,22 @@ VALUES = st.recursive(
 @settings(max_examples=300)
 @given(VALUES)
 def test_dumps_writes_what_jsonable_gives(value):
-    assert dumps(value) == json.dumps(jsonable(value), allow_nan=False)
+    _assert_same_document(dumps(value), value)
+
+
+def _assert_same_document(text, value):
+    """``text`` is one line and, read back and written by Python's encoder, the
+    very text of ``jsonable(value)`` (a float written in another spelling reads back as
+    the same number; an int written for a float, or a reordered key, would show)."""
+    assert "\n" not in text
+    assert json.dumps(json.loads(text)) == json.dumps(jsonable(value), allow_nan=False)
 
 
 def test_a_plan_record_is_written_the_same_both_ways(plan_path):
     record = json.loads(plan_path.read_text())
-    record["min_clearance_mm"] = float("inf")  # the slow walk, for the non-finite number
-    assert dumps(record) == json.dumps(jsonable(record), allow_nan=False)
+    record["min_clearance_mm"] = float("inf")
+    _assert_same_document(dumps(record), record)
     record["min_clearance_mm"] = 1.5
-    assert dumps(record) == json.dumps(jsonable(record), allow_nan=False)
+    _assert_same_document(dumps(record), record)
+    record["iterations"] = 2**70  # beyond orjson: the walk of jsonable
+    _assert_same_document(dumps(record), record)

@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import orjson
 from numpy.typing import NDArray
 
 from contiplan.errors import InputError
@@ -56,21 +57,22 @@ def jsonable(value: Any) -> Any:
 
 
 def dumps(value: Any) -> str:
-    """``value`` as one line of JSON: exactly ``json.dumps(jsonable(value), allow_nan=False)``.
+    """``value`` as one line of compact JSON (no spaces), non-finite numbers as ``null``:
+    the document ``json.dumps(jsonable(value), allow_nan=False)`` holds, each float written
+    as its shortest round-trip form.
 
-    Records are mostly plain lists of finite floats, which the C encoder writes directly
-    (numpy arrays and scalars through ``default``); only a value with a non-finite number
-    takes the slower walk of :func:`jsonable` (a plan record's 70 kB: 3 ms instead of 12).
-    Mapping keys are expected to be strings, as they are in every record.
+    orjson writes it (a plan record's 70 kB in 0.3 ms where Python's encoder takes 3 ms),
+    numpy arrays and scalars through ``default``; a value orjson refuses (an integer beyond
+    64 bits, a mapping with other keys than strings) takes the walk of :func:`jsonable`.
     """
     try:
-        return json.dumps(value, allow_nan=False, default=_plain)
-    except (ValueError, TypeError):
-        return json.dumps(jsonable(value), allow_nan=False)
+        return orjson.dumps(value, default=_plain).decode()
+    except TypeError:  # orjson.JSONEncodeError is a TypeError
+        return json.dumps(jsonable(value), allow_nan=False, separators=(",", ":"))
 
 
 def _plain(value: Any) -> Any:
-    """What the JSON encoder cannot write itself: numpy arrays and scalars, other mappings."""
+    """What orjson cannot write itself: numpy arrays and scalars, other mappings."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
