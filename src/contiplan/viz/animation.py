@@ -144,4 +144,6 @@ def write_animation(
                     trace.set_data_3d(tips[: f + 1, 0], tips[: f + 1, 1], tips[: f + 1, 2])
                     title.set_text(f"{scenario.name}: {motion.phase[f]}, t = {motion.t[f]:6.2f} s")
                     writer.grab_frame()
+                    if f == 0:  # the layout is the first frame's: laying it out again
+                        fig.set_layout_engine("none")  # every frame took a third of it
     return [path for _, path in writers]
