@@ -54,6 +54,10 @@ COLLISION_LABELS = {
 }
 
 
+def _radius(value: float | tuple[float, ...]) -> str:
+    return vec(value) if isinstance(value, tuple) else num(value)
+
+
 def summary(scenario: Scenario) -> list[str]:
     """Lines of a readable summary of the scenario (the ``show`` command)."""
     robot, scene, goal = scenario.robot, scenario.scene, scenario.goal
@@ -68,7 +72,8 @@ def summary(scenario: Scenario) -> list[str]:
         f"  robot      N = {n} segments, k = {robot.disks_per_segment} disks each, "
         f"L = {vec(robot.segment_lengths)} mm (total {num(robot.total_length)} mm)",
         f"             body radius d = {num(robot.body_radius)} mm, "
-        f"cable radius r = {num(robot.cable_radius)} mm, model {model}",
+        f"cable radius r = {_radius(robot.cable_radius)} mm, model {model}"
+        + ("" if robot.hole_turn is None else f", holes turned {vec(robot.hole_turn)} deg"),
         f"  collision  {COLLISION_LABELS[robot.collision]}"
         + ("; non-adjacent segments with each other" if robot.self_collision else "")
         + (f"; safety margin {num(scenario.safety.margin)} mm" if scenario.safety.margin else ""),

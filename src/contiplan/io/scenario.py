@@ -13,6 +13,8 @@ A scenario is a TOML or JSON document with one structure::
     [planner]    name, seed, planner options             (optional, kept as given)
     [tracking]   direction, step, steps, step_time       (optional)
     [physics]    anything                                (optional, kept as given)
+    [calibration] base_position, base_rotation, level   (optional: where the robot stands
+                                                          in the frame its tip is measured in)
 
 Validation has two layers. pydantic checks structure and types (missing keys, wrong types,
 unknown keys inside the tables, NaN and infinities); the dataclasses (:class:`Robot`,
@@ -33,6 +35,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import (
     InputError,
@@ -136,6 +139,63 @@ class Safety:
 
 
 @dataclass(frozen=True)
+class Calibration:
+    """Where the robot stands in the frame its tip is measured in (``[calibration]``).
+
+    A tracker (optical, electromagnetic) measures the tip in a frame of its own; planning,
+    obstacles and the physics model stay in the robot's base frame. A point ``p`` of the
+    base frame is at ``R p + base_position`` in the measuring frame, ``R`` the rotation of
+    ``base_rotation``. ``contiplan calibrate`` fits the position and the base's tilt (the
+    rotation about the base's x and y axes); the turn about its z axis is taken as given,
+    since turning every segment's holes (``robot.hole_turn``) looks the same to a tracker.
+
+    Attributes:
+        base_position: the base frame's origin in the measuring frame [mm], 3 values.
+        base_rotation: the base frame's orientation in the measuring frame, a unit
+            quaternion [w, x, y, z] (normalised here).
+        level: True when the measuring frame's z axis points straight up: then a tilt of
+            the base is a tilt against gravity too, and calibration turns
+            ``physics.gravity`` (given in the base frame) with it. False (the default):
+            the measuring frame's orientation says nothing about gravity.
+    """
+
+    base_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    base_rotation: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    level: bool = False
+
+    def __post_init__(self) -> None:
+        position = vector("base_position", self.base_position)
+        if len(position) != 3:
+            raise InputError("base_position", list(position), "needs 3 values [mm]")
+        object.__setattr__(self, "base_position", position)
+        rotation = vector("base_rotation", self.base_rotation)
+        norm = math.sqrt(sum(v * v for v in rotation))
+        if len(rotation) != 4 or abs(norm - 1.0) > 1e-6:
+            raise InputError("base_rotation", list(rotation),
+                             "must be a unit quaternion [w, x, y, z]")  # fmt: skip
+        if abs(norm - 1.0) > 1e-12:
+            rotation = tuple(v / norm for v in rotation)
+        object.__setattr__(self, "base_rotation", rotation)
+        if not isinstance(self.level, bool | np.bool_):
+            raise InputError("level", self.level, "must be true or false")
+        object.__setattr__(self, "level", bool(self.level))
+
+    @property
+    def rotation(self) -> NDArray[np.float64]:
+        """``R``, the base frame's axes in the measuring frame, shape (3, 3)."""
+        w, x, y, z = self.base_rotation
+        return np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ])  # fmt: skip
+
+    def to_measuring(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Points [mm] of the base frame, shape (..., 3), in the measuring frame."""
+        return np.asarray(points, dtype=float) @ self.rotation.T + np.asarray(self.base_position)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete planning scenario: robot, start, goal, obstacles and settings (SPEC §10).
 
@@ -155,6 +215,8 @@ class Scenario:
         source: the file path, or the built-in scenario's name, or ``"<dict>"``.
         description: an optional one-line description.
         safety: the ``[safety]`` table (the safety margin).
+        calibration: the ``[calibration]`` table (where the robot stands in the frame its
+            tip is measured in), or None.
     """
 
     name: str
@@ -169,6 +231,7 @@ class Scenario:
     source: str
     description: str = ""
     safety: Safety = Safety()
+    calibration: Calibration | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -184,6 +247,8 @@ class Scenario:
                 raise InputError(attr, getattr(self, attr), f"must be a {kind.__name__}")
         if self.tracking is not None and not isinstance(self.tracking, Tracking):
             raise InputError("tracking", self.tracking, "must be a Tracking or None")
+        if self.calibration is not None and not isinstance(self.calibration, Calibration):
+            raise InputError("calibration", self.calibration, "must be a Calibration or None")
         start = self._configuration("start.angles", self.start)
         object.__setattr__(self, "start", start)
         if self.goal.angles is not None:

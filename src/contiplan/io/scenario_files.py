@@ -24,7 +24,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from contiplan.errors import FileFormatError, InputError, MissingField, ScenarioNotFound, within
-from contiplan.io.scenario import SUFFIXES, Goal, Safety, Scenario, Tracking
+from contiplan.io.scenario import SUFFIXES, Calibration, Goal, Safety, Scenario, Tracking
 from contiplan.io.schema import (
     ObstacleTable,
     RobotTable,
@@ -136,6 +136,11 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
     safety = Safety()
     if doc.safety is not None:
         safety = within("safety", lambda: Safety(doc.safety.margin))  # type: ignore[union-attr]
+    calibration = None
+    if doc.calibration is not None:
+        c = doc.calibration
+        calibration = within("calibration", lambda: Calibration(
+            tuple(c.base_position), tuple(c.base_rotation), c.level))  # type: ignore[arg-type]  # fmt: skip
     try:
         return Scenario(
             name=doc.name,
@@ -150,6 +155,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
             source=source,
             description=doc.description,
             safety=safety,
+            calibration=calibration,
         )
     except InputError as exc:
         if goal_angles_key != "goal.angles" and exc.field.startswith("goal.angles"):
@@ -170,12 +176,13 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         "segment_lengths": [float(v) for v in r.segment_lengths],
         "disks_per_segment": int(r.disks_per_segment),
         "body_radius": float(r.body_radius),
-        "cable_radius": float(r.cable_radius),
+        "cable_radius": _radius(r.cable_radius),
         "model": r.model,
         "collision": r.collision,
         **({"self_collision": True} if r.self_collision else {}),
         **({} if r.cable_angles is None else {"cable_angles": list(r.cable_angles)}),
         **({} if r.insertion is None else {"insertion": list(r.insertion)}),
+        **({} if r.hole_turn is None else {"hole_turn": list(r.hole_turn)}),
     }
     if r.disk_half_spacing is not None:
         robot["disk_half_spacing"] = float(r.disk_half_spacing)
@@ -219,7 +226,16 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         }
     if scenario.physics:
         out["physics"] = copy.deepcopy(scenario.physics)
+    if scenario.calibration is not None:
+        c = scenario.calibration
+        out["calibration"] = {"base_position": list(c.base_position),
+                              "base_rotation": list(c.base_rotation), "level": c.level}  # fmt: skip
     return out
+
+
+def _radius(value: float | tuple[float, ...]) -> float | list[float]:
+    """``cable_radius`` as written: a number, or one per segment."""
+    return [float(v) for v in value] if isinstance(value, tuple) else float(value)
 
 
 def save_scenario(scenario: Scenario, path: str | os.PathLike[str]) -> None:
@@ -328,7 +344,9 @@ def _build_robot(table: RobotTable) -> Robot:
         segment_lengths=tuple(lengths),
         disks_per_segment=k,
         body_radius=table.body_radius,
-        cable_radius=table.cable_radius,
+        cable_radius=tuple(table.cable_radius)
+        if isinstance(table.cable_radius, list)
+        else table.cable_radius,
         model=table.model,  # type: ignore[arg-type]
         disk_half_spacing=spacing,
         angle_min=None if table.angle_min is None else tuple(table.angle_min),
@@ -337,6 +355,7 @@ def _build_robot(table: RobotTable) -> Robot:
         self_collision=table.self_collision,
         cable_angles=None if table.cable_angles is None else tuple(table.cable_angles),
         insertion=None if table.insertion is None else tuple(table.insertion),  # type: ignore[arg-type]
+        hole_turn=None if table.hole_turn is None else tuple(table.hole_turn),
     )
     if chain:
         # The disk-chain kinematics use 2*k*l as the straight length and would silently

@@ -38,7 +38,7 @@ class RobotTable(Table):
     segments: Int | None = None
     disks_per_segment: Int
     body_radius: Num
-    cable_radius: Num
+    cable_radius: Num | list[Num]  # [mm], one for all cables or one per segment
     model: Str = "fixed-arc"
     disk_half_spacing: Num | None = None
     angle_min: list[Num] | None = None
@@ -47,6 +47,7 @@ class RobotTable(Table):
     self_collision: Annotated[bool, Strict()] = False
     cable_angles: list[Num] | None = None  # [deg], segment 1's holes (SPEC §14)
     insertion: list[Num] | None = None  # [mm], the stage's [min, max] (SPEC §14)
+    hole_turn: list[Num] | None = None  # [deg], per segment: its cables' holes turned
 
 
 class StartTable(Table):
@@ -107,6 +108,12 @@ class TrackingTable(Table):
     step_time: Num | None = None
 
 
+class CalibrationTable(Table):
+    base_position: list[Num] = [0.0, 0.0, 0.0]
+    base_rotation: list[Num] = [1.0, 0.0, 0.0, 0.0]
+    level: Annotated[bool, Strict()] = False
+
+
 class ScenarioDocument(BaseModel):
     # Unknown top-level keys are allowed (notes for other tools), so no extra="forbid".
     model_config = ConfigDict(extra="ignore", frozen=True)
@@ -122,6 +129,7 @@ class ScenarioDocument(BaseModel):
     tracking: TrackingTable | None = None
     safety: SafetyTable | None = None
     physics: dict[str, Any] | None = None
+    calibration: CalibrationTable | None = None
 
 
 TABLES: dict[str, type[BaseModel]] = {
@@ -132,6 +140,7 @@ TABLES: dict[str, type[BaseModel]] = {
     "potential": PotentialTable,
     "tracking": TrackingTable,
     "safety": SafetyTable,
+    "calibration": CalibrationTable,
 }
 
 

@@ -3,7 +3,11 @@
 Each segment i carries n cables m = 1..n at radius r and angle
 ``psi_im = psi_1m + (i - 1) 2 pi / (n N)``, measured like gamma, where ``psi_1m`` are the
 robot's ``cable_angles`` (SPEC §14; by default n = 4 and ``psi_1m = (m - 1) pi / 2``, so
-``psi_im = (i - 1) pi / (2N) + (m - 1) pi / 2``, SPEC §3). A cable of segment i runs through
+``psi_im = (i - 1) pi / (2N) + (m - 1) pi / 2``, SPEC §3). A calibrated robot may run the
+cables of segment i at a radius ``r_i`` of their own (``cable_radius`` as N values) and
+turn their holes by ``tau_i`` (``hole_turn`` [deg]); a cable keeps its radius and angle on
+every disk it passes, so the formulas below hold cable by cable with ``r_i`` and
+``psi_im + tau_i``. A cable of segment i runs through
 the disks of segments 1..i and is straight between adjacent disks; the base counts as disk 0.
 Cable arrays are segment-major, shape (..., nN): cables 1..n of segment 1, then of segment 2,
 and so on.
@@ -29,8 +33,9 @@ def cable_angles(
         holes_deg: with N given, segment 1's hole angles [deg]; None means the paper's four
             (0, 90, 180, 270). Ignored when ``robot`` is a Robot.
     """
+    turn = None
     if isinstance(robot, Robot):
-        n_segments, holes_deg = robot.n_segments, robot.cable_angles
+        n_segments, holes_deg, turn = robot.n_segments, robot.cable_angles, robot.hole_turn
     else:
         n_segments = int(robot)
     if holes_deg is None:
@@ -40,7 +45,15 @@ def cable_angles(
     n = len(first)
     i = np.repeat(np.arange(n_segments), n)
     # i 2pi / (nN): for n = 4 bit for bit the i pi / (2N) of SPEC §3 (scaling by 2 is exact)
-    return i * (2 * np.pi) / (n * n_segments) + np.tile(first, n_segments)
+    out = i * (2 * np.pi) / (n * n_segments) + np.tile(first, n_segments)
+    if turn is not None:
+        out = out + np.radians(np.repeat(np.asarray(turn, dtype=float), n))
+    return out
+
+
+def cable_radii(robot: Robot) -> NDArray[np.float64]:
+    """Hole radius [mm] of every cable, shape (nN,), segment-major (``r_i`` of its segment)."""
+    return np.repeat(robot.segment_cable_radii, robot.cables_per_segment)
 
 
 def cable_segments(robot: Robot) -> NDArray[np.intp]:
@@ -58,7 +71,7 @@ def cable_length_changes(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
     inner cable across the bending axis).
     """
     q = robot.check_configuration(q)
-    n, k, r = robot.n_segments, robot.disks_per_segment, robot.cable_radius
+    n, k, r = robot.n_segments, robot.disks_per_segment, cable_radii(robot)
     angles = robot.angles(q)
     beta, gamma = angles[..., 0::2], angles[..., 1::2]  # (..., N)
     x = beta / (2 * k)
@@ -89,7 +102,8 @@ def hole_positions(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
     base = np.broadcast_to(np.eye(4), q.shape[:-1] + (1, 4, 4))
     frames = np.concatenate([base, frames], axis=-3)  # (..., N*k+1, 4, 4)
     psi = cable_angles(robot)
-    local = robot.cable_radius * np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], -1)
+    r = cable_radii(robot)[:, None]
+    local = r * np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], -1)
     rot, origin = frames[..., :3, :3], frames[..., :3, 3]
     return origin[..., None, :] + np.einsum("...ij,cj->...ci", rot, local)
 

@@ -49,7 +49,9 @@ class Robot:
             ``disk_half_spacing`` when omitted.
         disks_per_segment: spacer disks ``k`` per segment (the last closes the segment).
         body_radius: radius ``d`` of the tubular body [mm], added to each obstacle (SPEC §4).
-        cable_radius: distance ``r`` of the cable holes from the disk centre [mm].
+        cable_radius: distance ``r`` of the cable holes from the disk centre [mm]: one
+            number for every cable, or N numbers, ``r_i`` for the cables of segment i (which
+            run at that radius through every disk they pass).
         model: ``"fixed-arc"`` (constant arc length) or ``"disk-chain"`` (paper eq. 1-3: the
             arc length varies with the bend, ``L(beta) = beta l / tan(beta / 2k)``).
         disk_half_spacing: ``l`` [mm], half the distance between adjacent disks; required by
@@ -71,12 +73,16 @@ class Robot:
             axis, in front of the segments (SPEC §14): the configuration then starts with
             ``s``, and the rigid shaft from ``(0, 0, min)`` to the segments' base
             ``(0, 0, s)`` is part of the body. None (the default): no stage.
+        hole_turn: N angles [deg], ``tau_i``: the holes of segment i's cables are turned by
+            ``tau_i`` about the disk axis from where ``cable_angles`` puts them (a robot
+            whose holes were drilled or assembled a few degrees off; measured by
+            calibration). None (the default) means no turn.
     """
 
     segment_lengths: tuple[float, ...]
     disks_per_segment: int
     body_radius: float
-    cable_radius: float
+    cable_radius: float | tuple[float, ...]
     model: Model = "fixed-arc"
     disk_half_spacing: float | None = None
     angle_min: tuple[float, ...] | None = field(default=None)
@@ -85,6 +91,7 @@ class Robot:
     self_collision: bool = False
     cable_angles: tuple[float, ...] | None = None
     insertion: tuple[float, float] | None = None
+    hole_turn: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         lengths = _float_tuple("segment_lengths", self.segment_lengths)
@@ -98,7 +105,7 @@ class Robot:
             raise InputError("disks_per_segment", k, "must be an integer >= 1")
         object.__setattr__(self, "disks_per_segment", int(k))
         _check_positive("body_radius", self.body_radius, allow_zero=True)
-        _check_positive("cable_radius", self.cable_radius, allow_zero=True)
+        object.__setattr__(self, "cable_radius", _radii(self.cable_radius, len(lengths)))
         if self.model not in MODELS:
             raise InputError("model", self.model, f"must be one of {', '.join(MODELS)}")
         if not isinstance(self.self_collision, bool | np.bool_):
@@ -130,6 +137,13 @@ class Robot:
             object.__setattr__(self, "cable_angles", _hole_angles(self.cable_angles))
         if self.insertion is not None:
             object.__setattr__(self, "insertion", _stage_range(self.insertion))
+        if self.hole_turn is not None:
+            object.__setattr__(self, "hole_turn", _per_segment("hole_turn", self.hole_turn, n))
+
+    @property
+    def segment_cable_radii(self) -> NDArray[np.float64]:
+        """The hole radius ``r_i`` [mm] of each segment's cables, shape (N,)."""
+        return np.broadcast_to(np.asarray(self.cable_radius, dtype=float), (self.n_segments,))
 
     @property
     def n_segments(self) -> int:
@@ -398,6 +412,27 @@ def _hole_angles(values: object) -> tuple[float, ...]:
                     f"is the same hole as cable_angles[{i}] = {items[i]:g} (modulo 360)",
                 )
     return normal
+
+
+def _radii(values: object, n: int) -> float | tuple[float, ...]:
+    """``cable_radius`` as a number >= 0 [mm], or as N of them, or InputError."""
+    if isinstance(values, str | bytes) or not hasattr(values, "__iter__"):
+        _check_positive("cable_radius", values, allow_zero=True)
+        return values  # type: ignore[return-value]  # a number, kept as given
+    items = _per_segment("cable_radius", values, n)
+    for i, v in enumerate(items):
+        _check_positive(f"cable_radius[{i}]", v, allow_zero=True)
+    return items
+
+
+def _per_segment(name: str, values: object, n: int) -> tuple[float, ...]:
+    """N finite numbers, one per segment, or InputError naming ``name``."""
+    if isinstance(values, str | bytes) or not hasattr(values, "__iter__"):
+        raise InputError(name, values, f"must be a list of {n} numbers (one per segment)")
+    items = _float_tuple(name, values)
+    if len(items) != n:
+        raise InputError(name, list(items), f"needs {n} values (one per segment, N = {n})")
+    return items
 
 
 def _stage_range(values: object) -> tuple[float, float]:

@@ -38,7 +38,12 @@ from scipy.linalg import null_space
 
 from contiplan.errors import ContiplanError, InputError
 from contiplan.io.scenario import Scenario
-from contiplan.robot.cables import cable_angles, cable_length_changes, straight_cable_lengths
+from contiplan.robot.cables import (
+    cable_angles,
+    cable_length_changes,
+    cable_radii,
+    straight_cable_lengths,
+)
 from contiplan.robot.kinematics import Robot
 from contiplan.scene.obstacles import Scene
 from contiplan.sim.geometry import (
@@ -196,7 +201,8 @@ class RobotModel:
         """
         o = self.options
         pre = o.pretension / o.cable_stiffness
-        return self.straight_lengths - np.asarray(changes, dtype=float) - pre + o.cable_slack
+        slack = o.slack_of(len(self.straight_lengths))
+        return self.straight_lengths - np.asarray(changes, dtype=float) - pre + slack
 
     def tensions(self, data: Any) -> NDArray[np.float64]:
         """Cable tensions [N], shape (nN,), >= 0 (the servos' pulling force)."""
@@ -246,6 +252,7 @@ def build_model(
     """
     if options is None:
         options = PhysicsOptions.from_table(scenario.physics)
+    options.slack_of(scenario.robot.n_cables)  # a list for another robot fails here
     period = 1.0 / options.control_rate
     count = max(1, math.ceil(period / MAX_AUTO_STEP - 1e-9))  # steps of the first trial
     if not check_step:
@@ -453,13 +460,13 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
     if step is None:
         raise ValueError("the timestep has not been chosen yet (see build_model)")
     k, n_disks = robot.disks_per_segment, robot.n_disks
-    d, r = robot.body_radius * M, robot.cable_radius * M
+    d, radii = robot.body_radius * M, cable_radii(robot) * M
     links = gap_links(robot, o.reference_angles)[gap_segments(robot)] * M  # (N*k, 2): a, w
     per_gap = joints_per_gap(robot)
     psi = cable_angles(robot)
     per = robot.cables_per_segment
     cables = _cable_names(robot)
-    holes = [(r * np.cos(p), r * np.sin(p)) for p in psi]
+    holes = [(r * np.cos(p), r * np.sin(p)) for r, p in zip(radii, psi, strict=True)]
     axes = HINGE_AXES[o.joint]
     # Bending stiffness per joint: each of a gap's G joints stands for 1/G of the backbone
     # between two disks, K = EI G / gap [N m/rad]. A cv joint's bend vector is (2u, v) for

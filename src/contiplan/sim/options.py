@@ -36,6 +36,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from contiplan.errors import InputError
 from contiplan.sim.geometry import JOINTS, Joint
 
@@ -64,7 +67,9 @@ class PhysicsOptions:
             shortened by ``pretension / cable_stiffness``), so that no cable goes slack.
         max_tension: the drives' force limit [N]; cables never push.
         cable_slack: extra length [mm] added to every command: uncalibrated, slack cables
-            (the paper names them as an error source); 0 for calibrated cables.
+            (the paper names them as an error source); 0 for calibrated cables. One number
+            (>= 0) for every cable, or nN numbers, one per cable in SPEC §9 order, as
+            calibration measures them (a negative one is a cable shorter than nominal).
         settle_time: time [s] the robot holds the start commands before the motion, so the
             error at t = 0 is the start pose's sag, not a transient.
         hold_time: time [s] the robot holds the last commands after the motion.
@@ -88,7 +93,7 @@ class PhysicsOptions:
     cable_damping: float = 0.05
     pretension: float = 20.0
     max_tension: float = 200.0
-    cable_slack: float = 0.0
+    cable_slack: float | tuple[float, ...] = 0.0
     settle_time: float = 1.0
     hold_time: float = 1.0
     joint: Joint = "cv"
@@ -107,9 +112,10 @@ class PhysicsOptions:
                     "cable_stiffness", "max_tension", "contact_timeconst")  # fmt: skip
         for name in positive:
             object.__setattr__(self, name, _number(name, getattr(self, name), strict=True))
-        for name in ("bending_damping", "cable_damping", "pretension", "cable_slack",
-                     "settle_time", "hold_time"):  # fmt: skip
+        for name in ("bending_damping", "cable_damping", "pretension", "settle_time",
+                     "hold_time"):  # fmt: skip
             object.__setattr__(self, name, _number(name, getattr(self, name), strict=False))
+        object.__setattr__(self, "cable_slack", _slack(self.cable_slack))
         if self.timestep is not None:
             step = _number("timestep", self.timestep, strict=True)
             object.__setattr__(self, "timestep", step)
@@ -138,6 +144,15 @@ class PhysicsOptions:
         if self.joint not in JOINTS:
             raise InputError("physics.joint", self.joint, f"must be one of {', '.join(JOINTS)}")
 
+    def slack_of(self, n_cables: int) -> NDArray[np.float64]:
+        """Every cable's slack [mm], shape (n_cables,); InputError when the list form has
+        another length (a table written for a robot with another cable count)."""
+        slack = np.asarray(self.cable_slack, dtype=float)
+        if slack.ndim and len(slack) != n_cables:
+            raise InputError("physics.cable_slack", list(self.cable_slack),  # type: ignore[arg-type]
+                             f"needs {n_cables} values, one per cable")  # fmt: skip
+        return np.broadcast_to(slack, (n_cables,)).copy()
+
     @property
     def steps_per_command(self) -> int:
         """Physics steps between two command updates (the timestep must be resolved)."""
@@ -160,6 +175,23 @@ class PhysicsOptions:
         options = cls(**dict(table))
         changes = {k: v for k, v in overrides.items() if v is not None}
         return replace(options, **changes) if changes else options
+
+
+def _slack(value: object) -> float | tuple[float, ...]:
+    """``cable_slack``: a number >= 0, or a list of finite numbers (one per cable)."""
+    if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
+        return _number("cable_slack", value, strict=False)
+    items = tuple(value)  # type: ignore[arg-type]
+    if not items:
+        raise InputError("physics.cable_slack", [], "needs one value per cable [mm]")
+    out = []
+    for i, v in enumerate(items):
+        if isinstance(v, bool) or not isinstance(v, int | float | np.number):
+            raise InputError(f"physics.cable_slack[{i}]", v, "must be a number [mm]")
+        if not math.isfinite(float(v)):
+            raise InputError(f"physics.cable_slack[{i}]", v, "must be finite [mm]")
+        out.append(float(v))
+    return tuple(out)
 
 
 def _number(name: str, value: object, strict: bool) -> float:
