@@ -1,0 +1,473 @@
+"""Fitting the parameters to measured tips: robust least squares, identifiability, errors.
+
+:func:`calibrate` works in three steps, in each parameter's scale (:mod:`.parameters`):
+
+1. **Every parameter, weakly held.** A robust least-squares fit (scipy's ``least_squares``,
+   trust-region reflective within the bounds, soft-L1 loss) of the predicted tips to the
+   measured ones on EXPLORE_SAMPLES samples, every parameter free but each held towards
+   the file's value by a weak prior (a deviation of one scale costs as much as one
+   coordinate off by PRIOR_MM): it gets near the answer while the data cannot push what
+   they do not see. It starts from the file and from looser cables (LOOSE), and keeps
+   the best end (the file's on a tie).
+2. **Identifiability.** At that point the fit's Jacobian J and the residuals' spread s give
+   the parameters' covariance ``s^2 (J^T J)^-1``. While a parameter's standard error exceeds
+   IDENTIFIABLE of its scale, the worst one is held at the file's value (it is not
+   identifiable: the data cannot tell it from the others, or do not see it) and the others'
+   errors are worked out again.
+3. **The identifiable ones.** The fit again, without the prior, of the identifiable
+   parameters alone (the others at the file's values), with a Huber loss at
+   ROBUST_SIGMAS times the residuals' spread, so that a tracker's glitch does not pull.
+   The standard errors and correlations come from the Jacobian there, on the samples
+   within the loss's quadratic zone.
+
+The measurements are split first: a tenth of the samples, in VALIDATION_BLOCKS blocks
+spread over each file, are kept out of the fit and only predicted; of the rest, at most
+FIT_SAMPLES evenly spread ones are fitted (the prediction of every sample is reported).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from contiplan.errors import InputError
+from contiplan.io.scenario import Scenario
+from contiplan.robot.cables import cable_angles
+from contiplan.sim.calibration.measurements import MIN_MEASURED, Recording
+from contiplan.sim.calibration.parameters import GROUPS, Candidate, Parameter, candidate, parameters
+from contiplan.sim.calibration.prediction import Predictor, Samples
+
+#: Samples fitted at most (evenly spread over the fitting part); the exploration of step 1
+#: uses fewer, and the fitting part's reported errors are of at most REPORT_SAMPLES.
+FIT_SAMPLES = 300
+EXPLORE_SAMPLES = 100
+REPORT_SAMPLES = 1000
+#: Where step 1's other starts put every cable's slack [scales]: half loose (a quarter of
+#: its tension at rest gone), loose. A cable that is taut everywhere shows only its slack's
+#: difference from the others', so a fit from taut cables cannot find out that some are
+#: slack; from loose ones it tightens those that the data say are taut.
+LOOSE = (0.5, 1.0)
+#: The exploration's tolerance (its result is only a start).
+EXPLORE_TOLERANCE = 1e-4
+#: The validation part: one sample in VALIDATION_EVERY, in blocks: the samples of each file
+#: are cut into VALIDATION_BLOCKS * VALIDATION_EVERY pieces and one in VALIDATION_EVERY is
+#: kept out.
+VALIDATION_EVERY = 10
+VALIDATION_BLOCKS = 5
+#: The prior of step 1 [mm per scale].
+PRIOR_MM = 0.2
+#: The loss of step 1: soft-L1 at this residual [mm].
+FIRST_SCALE_MM = 2.0
+#: The samples' residuals are taken as correlated over this fraction of the fitted samples
+#: (a sixtieth: a second of a minute's excitation) in the standard errors.
+CORRELATION_LAGS = 1 / 60
+#: A parameter whose standard error exceeds this fraction of its scale is not identifiable.
+IDENTIFIABLE = 0.5
+#: The loss of step 3: Huber at this many times the residuals' spread.
+ROBUST_SIGMAS = 3.0
+#: Evaluations of each least-squares fit at most, and its tolerances (in scales).
+MAX_EVALUATIONS = 25
+TOLERANCE = 1e-5
+
+
+#: Why a cable of an opposite pair is not identifiable when the pair is taut everywhere.
+PAIR_REASON = ("its cable and {mate} are taut everywhere: only the difference of their slacks "
+               "shows, the slack they share is the file's")  # fmt: skip
+#: How far back to the file's a pair's shared slack is tried (fractions of the way).
+PLATEAU_STEPS = (1.0, 0.5, 0.25)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One parameter's result.
+
+    Attributes:
+        parameter: the parameter (its name, unit, file value, scale, bounds).
+        value: the calibrated value (the file's when not identifiable).
+        std: its standard error [its unit]: of the fit when identifiable, else the one that
+            made it unidentifiable.
+        identifiable: whether the data determine it (it was fitted).
+        correlated_with: the parameter it is most correlated with ("" if none), and
+        correlation: that correlation (-1..1).
+        reason: why it is not identifiable, "" when it is.
+    """
+
+    parameter: Parameter
+    value: float
+    std: float
+    identifiable: bool
+    correlated_with: str
+    correlation: float
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class Errors:
+    """Prediction errors [mm] of one part of the samples (|predicted - measured| tips)."""
+
+    rms_before: float
+    rms_after: float
+    max_before: float
+    max_after: float
+    samples: int
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """What :func:`calibrate` found.
+
+    Attributes:
+        estimates: every parameter considered, in order.
+        candidate: the calibrated robot, physics and tracker frame.
+        fit, validation: prediction errors on the fitted part and on the held-out part.
+        noise_mm: the residuals' spread per coordinate after the fit [mm] (1.4826 MAD).
+        fitted_samples: samples the least squares used.
+        warnings: one line for every parameter the data could not identify, and others.
+        evaluations: model evaluations of the fits; seconds: wall time.
+    """
+
+    estimates: tuple[Estimate, ...]
+    candidate: Candidate
+    fit: Errors
+    validation: Errors
+    noise_mm: float
+    fitted_samples: int
+    warnings: tuple[str, ...]
+    evaluations: int
+    seconds: float
+
+
+def split(recordings: Sequence[Recording]) -> tuple[Samples, NDArray, Samples, NDArray]:
+    """The measured samples of all files as (fitting samples, their tips (n, 3), validation
+    samples, their tips), validation as the module docstring says."""
+    fit_rows: list[tuple[Recording, NDArray]] = []
+    check_rows: list[tuple[Recording, NDArray]] = []
+    for recording in recordings:
+        rows = np.flatnonzero(recording.measured)
+        pieces = VALIDATION_BLOCKS * VALIDATION_EVERY
+        piece = (np.arange(len(rows)) * pieces) // max(len(rows), 1)
+        held = piece % VALIDATION_EVERY == VALIDATION_EVERY // 2
+        fit_rows.append((recording, rows[~held]))
+        check_rows.append((recording, rows[held]))
+
+    def gather(parts: list[tuple[Recording, NDArray]]) -> tuple[Samples, NDArray]:
+        changes = np.concatenate([r.changes[i] for r, i in parts])
+        angles = np.concatenate([r.angles[i] for r, i in parts])
+        tips = np.concatenate([r.tip[i] for r, i in parts])
+        return Samples(changes, angles), tips
+
+    fitting, fit_tips = gather(fit_rows)
+    checking, check_tips = gather(check_rows)
+    return fitting, fit_tips, checking, check_tips
+
+
+def calibrate(
+    scenario: Scenario, recordings: Sequence[Recording], groups: Sequence[str] = GROUPS
+) -> CalibrationResult:
+    """Fit the scenario's robot to measurement files (see the module docstring).
+
+    Raises:
+        InputError: too few measured tips, or measurements that identify nothing.
+    """
+    started = time.perf_counter()
+    measured = sum(int(r.measured.sum()) for r in recordings)
+    if measured < MIN_MEASURED:
+        files = ", ".join(r.path for r in recordings)
+        raise InputError(f"{files}: tip_x_mm, tip_y_mm, tip_z_mm", f"{measured} measured",
+                         f"too few samples to identify anything (at least {MIN_MEASURED} "
+                         "measured tips)")  # fmt: skip
+    considered = parameters(scenario, groups)
+    everything = [p for p in considered if not p.fixed]
+    fitting, fit_tips, checking, check_tips = split(recordings)
+    samples, tips = _spread_out(fitting, fit_tips, FIT_SAMPLES)
+    nominal = np.array([p.nominal for p in everything])
+    scale = np.array([p.scale for p in everything])
+    count = [0]
+
+    # 1. every parameter, weakly held towards the file, from the file and from loose cables
+    few, few_tips = _spread_out(samples, tips, EXPLORE_SAMPLES)
+    explore = Predictor(scenario, everything, few)
+    slack = np.array(["cable_slack" in p.name for p in everything], dtype=float)
+    starts = [np.zeros(len(everything))] + [level * slack for level in LOOSE if np.any(slack)]
+    found = []
+    for begin in starts:
+        explore.forget()
+        z = _fit(explore, few_tips, nominal, scale, begin, PRIOR_MM, "soft_l1",
+                 FIRST_SCALE_MM, count, EXPLORE_TOLERANCE)  # fmt: skip
+        found.append((_cost(explore, few_tips, nominal + scale * z, z), len(found), z))
+    # the file's start wins a tie: what the data do not see stays as the file has it
+    z = min(found, key=lambda item: (item[0] * (1.0 + 1e-3 * item[1]), item[1]))[2]
+    first = Predictor(scenario, everything, samples)
+    x = nominal + scale * z
+    residual = first.tips(x) - tips
+    jac = first.jacobian(x) * scale  # (S, 3, P)
+
+    # 2. which parameters the data identify
+    free = list(range(len(everything)))
+    held: dict[int, tuple[float, str, float, str]] = {}
+    while free:
+        cov, std = _covariance(jac[:, :, free], residual)
+        worst = int(np.argmax(std))
+        if std[worst] <= IDENTIFIABLE:
+            break
+        k = free[worst]
+        other, corr = _worst_correlation(cov, worst)
+        partner = everything[free[other]].name if other >= 0 else ""
+        held[k] = (float(std[worst] * scale[k]), partner, corr, _reason(std[worst], corr, partner))
+        free.pop(worst)
+    if not free:
+        raise InputError("measurements", f"{measured} measured tips",
+                         "identify none of the parameters: record a longer, wider excitation "
+                         "(contiplan excite)")  # fmt: skip
+
+    # 3. the identifiable parameters alone
+    chosen = [everything[k] for k in free]
+    final = Predictor(scenario, chosen, samples)
+    zf = _fit(final, tips, nominal[free], scale[free], z[free], 0.0, "huber",
+              ROBUST_SIGMAS * _spread(residual), count)  # fmt: skip
+    xf = nominal[free] + scale[free] * zf
+    residual = final.tips(xf) - tips
+    spread = _spread(residual)
+    inside = np.all(np.abs(residual) <= ROBUST_SIGMAS * spread, axis=1)
+    jac = final.jacobian(xf) * scale[free]
+    cov, std = _covariance(jac[inside], residual[inside])
+    # the parameters held at the file's values are uncertain by their scale: what that does
+    # to the fitted ones counts in their errors
+    others = [p for p in considered if p.propagate and p not in chosen]
+    if others:
+        cov = cov + _held_uncertainty(scenario, chosen, xf, others, final, inside)
+        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    level = np.sum(residual[inside] ** 2) / spread**2
+    loose_pairs = _plateaus(final, tips, xf, level)
+
+    estimates = []
+    for parameter in considered:
+        if parameter.fixed:
+            estimates.append(Estimate(parameter, parameter.nominal, parameter.scale, False, "",
+                                      0.0, parameter.fixed))  # fmt: skip
+            continue
+        k = everything.index(parameter)
+        if k in held:
+            error, partner, corr, why = held[k]
+            estimates.append(Estimate(parameter, parameter.nominal, error, False, partner,
+                                      corr, why))  # fmt: skip
+            continue
+        j = free.index(k)
+        other, corr = _worst_correlation(cov, j)
+        partner = chosen[other].name if other >= 0 else ""
+        value = float(loose_pairs[0][j])
+        if j in loose_pairs[1]:
+            mate = chosen[loose_pairs[1][j]].name
+            estimates.append(Estimate(parameter, value, parameter.scale, False, mate,
+                                      corr, PAIR_REASON.format(mate=mate)))  # fmt: skip
+            continue
+        estimates.append(Estimate(parameter, value, float(std[j] * scale[k]), True, partner,
+                                  corr))  # fmt: skip
+    made = candidate(scenario, chosen, loose_pairs[0])
+    warnings = tuple(
+        f"{e.parameter.name} is not identifiable from these measurements ({e.reason}): "
+        f"{'kept at' if e.value == e.parameter.nominal else 'set to'} {e.value:g} "
+        f"{e.parameter.unit}"
+        for e in estimates if not e.identifiable
+    )  # fmt: skip
+    fit_errors = _errors(scenario, chosen, loose_pairs[0],
+                         *_spread_out(fitting, fit_tips, REPORT_SAMPLES))  # fmt: skip
+    check_errors = _errors(scenario, chosen, loose_pairs[0], checking, check_tips)
+    return CalibrationResult(tuple(estimates), made, fit_errors, check_errors, float(spread),
+                             len(samples), warnings, count[0],
+                             time.perf_counter() - started)  # fmt: skip
+
+
+def _held_uncertainty(
+    scenario: Scenario,
+    chosen: list[Parameter],
+    values: NDArray,
+    others: list[Parameter],
+    final: Predictor,
+    inside: NDArray,
+) -> NDArray[np.float64]:
+    """The covariance (in the chosen parameters' scales) that the held parameters' own
+    uncertainty (one scale each) adds: the fit would move by ``D = -(J^T J)^-1 J^T J_h``
+    per scale of each held parameter."""
+    every = [*chosen, *others]
+    both = np.concatenate([values, [p.nominal for p in others]])
+    all_scales = np.array([p.scale for p in every])
+    jac = (Predictor(scenario, every, final.samples).jacobian(both) * all_scales)[inside]
+    flat = jac.reshape(-1, len(every))
+    fitted, nuisance = flat[:, : len(chosen)], flat[:, len(chosen) :]
+    shift = -np.linalg.lstsq(fitted, nuisance, rcond=None)[0]  # (p, h)
+    return shift @ shift.T
+
+
+def _plateaus(
+    final: Predictor, tips: NDArray, values: NDArray, level: float
+) -> tuple[NDArray[np.float64], dict[int, int]]:
+    """Opposite cables of a segment (holes 180 degrees apart) that the fit found taut
+    everywhere show only the difference of their slacks: the slack they share can go down
+    to the file's without changing the fit. Moves every such pair's shared slack back
+    towards the file's as far as the fit's cost stays within one unit of its chi-square
+    ``level`` (PLATEAU_STEPS of the way), and returns the values and, for each cable of a
+    pair moved, its mate's index among the fitted parameters."""
+    fitted = final.fitted
+    names = [p.name for p in fitted]
+    robot = final.scenario.robot
+    psi = cable_angles(robot)
+    per = robot.cables_per_segment
+    values = values.copy()
+    pairs: dict[int, int] = {}
+    scale_sq = level / max(len(tips) * 3, 1)  # the residuals' variance [mm^2]
+
+    def cost(v: NDArray) -> float:
+        return float(np.sum((final.tips(v) - tips) ** 2) / scale_sq)
+
+    base = cost(values)
+    for a in range(robot.n_cables):
+        for b in range(a + 1, (a // per + 1) * per):
+            turn = np.angle(np.exp(1j * (psi[b] - psi[a] - np.pi)))
+            ia, ib = f"physics.cable_slack[{a}]", f"physics.cable_slack[{b}]"
+            if abs(turn) > 1e-6 or ia not in names or ib not in names:
+                continue
+            ja, jb = names.index(ia), names.index(ib)
+            shared = 0.5 * (values[ja] - fitted[ja].nominal + values[jb] - fitted[jb].nominal)
+            for fraction in PLATEAU_STEPS:
+                trial = values.copy()
+                trial[[ja, jb]] -= fraction * shared
+                if cost(trial) <= base + 1.0:
+                    values = trial
+                    pairs[ja], pairs[jb] = jb, ja
+                    break
+    return values, pairs
+
+
+def _spread_out(samples: Samples, tips: NDArray, most: int) -> tuple[Samples, NDArray]:
+    """At most ``most`` of the samples, evenly spread (all when there are fewer)."""
+    rows = np.unique(np.linspace(0, len(samples) - 1, min(most, len(samples))).astype(int))
+    return samples.take(rows), tips[rows]
+
+
+def _cost(predictor: Predictor, tips: NDArray, values: NDArray, z: NDArray) -> float:
+    """The exploration's objective: squared tip errors [mm^2] and the prior's."""
+    return float(np.sum((predictor.tips(values) - tips) ** 2) + np.sum((PRIOR_MM * z) ** 2))
+
+
+def _fit(
+    predictor: Predictor,
+    tips: NDArray,
+    nominal: NDArray,
+    scale: NDArray,
+    start: NDArray,
+    prior: float,
+    loss: str,
+    f_scale: float,
+    count: list[int],
+    tolerance: float = TOLERANCE,
+) -> NDArray[np.float64]:
+    """The scaled parameters z (x = nominal + scale z) that fit the tips, by robust least
+    squares within the parameters' bounds, with a prior of ``prior`` [mm per scale]."""
+    fitted = predictor.fitted
+    lower = np.array([(p.lower - p.nominal) / p.scale for p in fitted])
+    upper = np.array([(p.upper - p.nominal) / p.scale for p in fitted])
+
+    def residuals(z: NDArray) -> NDArray:
+        count[0] += 1
+        data = (predictor.tips(nominal + scale * z) - tips).reshape(-1)
+        return np.concatenate([data, prior * z]) if prior else data
+
+    def jacobian(z: NDArray) -> NDArray:
+        data = (predictor.jacobian(nominal + scale * z) * scale).reshape(-1, len(z))
+        return np.vstack([data, prior * np.eye(len(z))]) if prior else data
+
+    done = least_squares(residuals, np.clip(start, lower, upper), jac=jacobian,  # type: ignore[arg-type]
+                         bounds=(lower, upper), loss=loss, f_scale=max(f_scale, 1e-6),
+                         x_scale=1.0, xtol=tolerance, ftol=tolerance, gtol=tolerance,
+                         max_nfev=MAX_EVALUATIONS)  # fmt: skip
+    return np.asarray(done.x, dtype=float)
+
+
+def _spread(residual: NDArray) -> float:
+    """A robust spread of residuals [mm]: 1.4826 times their median absolute deviation."""
+    return float(1.4826 * np.median(np.abs(residual - np.median(residual)))) or 1e-6
+
+
+def _rms(values: NDArray) -> float:
+    """Root mean square of the rows' norms of ``values`` (n, 3), or of numbers (n,)."""
+    if not len(values):
+        return 0.0
+    squares = np.square(values) if values.ndim == 1 else np.sum(np.square(values), axis=1)
+    return float(np.sqrt(np.mean(squares)))
+
+
+def _covariance(jac: NDArray, residual: NDArray) -> tuple[NDArray, NDArray]:
+    """Covariance (scaled units) of least-squares parameters, and their standard errors,
+    from the Jacobian (S, 3, p) and the residuals (S, 3) [mm] of samples in time order.
+
+    The residuals are not only the tracker's noise: what the model does not describe
+    (the robot's own motion, a tracker's drift) is smooth in time and does not average
+    out as noise does. The covariance is therefore the sandwich
+    ``(J^T J)^-1 (sum_l w_l sum_t g_t g_(t+l)^T) (J^T J)^-1`` with the samples' scores
+    ``g_t = J_t^T r_t`` correlated up to CORRELATION_LAGS of the samples (Bartlett weights
+    ``w_l = 1 - l / (L + 1)``, Newey and West); for white residuals it is the usual
+    ``s^2 (J^T J)^-1``. A direction the data do not see gets an infinite error.
+    """
+    samples, _, p = jac.shape
+    flat = jac.reshape(-1, p)
+    _, values, vt = np.linalg.svd(flat, full_matrices=False)
+    tiny = values <= 1e-10 * values.max(initial=1.0)
+    inverse = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, values) ** 2)
+    bread = (vt.T * inverse) @ vt  # (J^T J)^-1
+    scores = np.einsum("sap,sa->sp", jac, residual)  # (S, p)
+    lags = max(1, int(samples * CORRELATION_LAGS))
+    meat = scores.T @ scores
+    for lag in range(1, min(lags, samples - 1) + 1):
+        cross = scores[lag:].T @ scores[:-lag]
+        meat += (1.0 - lag / (lags + 1)) * (cross + cross.T)
+    dof = samples * 3 / max(samples * 3 - p, 1)
+    cov = dof * bread @ meat @ bread
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    if np.any(tiny):  # a direction without information: the parameters along it are free
+        blind = np.any(np.abs(vt[tiny]) > 1e-6, axis=0)
+        std = np.where(blind, np.inf, std)
+    return cov, std
+
+
+def _worst_correlation(cov: NDArray, j: int) -> tuple[int, float]:
+    """The parameter most correlated with parameter j and that correlation (-1, 0.0 alone)."""
+    if len(cov) < 2:
+        return -1, 0.0
+    d = np.sqrt(np.maximum(np.diag(cov), 1e-300))
+    row = cov[j] / (d[j] * d)
+    row[j] = 0.0
+    k = int(np.argmax(np.abs(row)))
+    return k, float(np.clip(row[k], -1.0, 1.0))
+
+
+def _reason(std: float, correlation: float, partner: str) -> str:
+    """Why a parameter with this standard error (in scales) is not identifiable."""
+    if not np.isfinite(std):
+        return "the measurements do not depend on it"
+    if abs(correlation) > 0.95 and partner:
+        return (
+            f"standard error {std:.2g} of its typical spread; it acts like {partner} "
+            f"(correlation {correlation:+.3f})"
+        )
+    return f"standard error {std:.2g} of its typical spread"
+
+
+def _errors(
+    scenario: Scenario, fitted: Sequence[Parameter], values: NDArray, samples: Samples,
+    tips: NDArray,
+) -> Errors:  # fmt: skip
+    """Prediction errors of the file's robot and of the calibrated one on samples."""
+    if not len(samples):
+        return Errors(0.0, 0.0, 0.0, 0.0, 0)
+    predictor = Predictor(scenario, fitted, samples)
+    nominal = np.array([p.nominal for p in fitted])
+    before = np.linalg.norm(predictor.tips(nominal) - tips, axis=1)
+    after = np.linalg.norm(predictor.tips(values) - tips, axis=1)
+    return Errors(_rms(before), _rms(after), float(before.max()), float(after.max()),
+                  len(samples))  # fmt: skip
