@@ -38,6 +38,8 @@ COMMANDS: dict[str, str] = {
     "controller-sim": "contiplan.cli.control:controller_sim",
     "simulate": "contiplan.cli.simulate:simulate",
     "dynamic": "contiplan.cli.dynamic:dynamic",
+    "excite": "contiplan.cli.calibrate:excite",
+    "calibrate": "contiplan.cli.calibrate:calibrate",
 }
 
 

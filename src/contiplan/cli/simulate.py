@@ -35,8 +35,13 @@ EXIT_DIVERGED = 1
 
 
 @click.command(name="simulate")
-@click.argument("plan_file", metavar="PLAN_JSON",
+@click.argument("plan_file", metavar="PLAN_JSON | SCENARIO",
                 type=click.Path(dir_okay=False, path_type=Path))  # fmt: skip
+@click.option("--commands", "commands_file", default=None, metavar="FILE.csv",
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Run the cable commands of FILE.csv (the export convention, e.g. "
+                   "`contiplan excite`'s) on SCENARIO's robot instead of a plan, and "
+                   "report the tip at the file's times (against its measured tip).")  # fmt: skip
 @click.option("--gravity/--no-gravity", default=None,
               help="Gravity on or off (default: the plan scenario's [physics] table, "
                    "else on, along -z).")  # fmt: skip
@@ -54,6 +59,7 @@ EXIT_DIVERGED = 1
 @force_option
 def simulate(
     plan_file: Path,
+    commands_file: Path | None,
     gravity: bool | None,
     rate: float | None,
     max_cable_speed: float | None,
@@ -73,6 +79,10 @@ def simulate(
     ratio to the robot's length (the paper's Figs. 16-17), the contacts with obstacles and
     the real-time factor (and the stage's error, on a stage).
 
+    With --commands FILE.csv, the argument is a SCENARIO (file or built-in name) and the
+    file's commands are run instead, at the file's rate: the replay to compare the model
+    with a recording (docs/calibration.md).
+
     Exit status 0 when the simulation ran (contacts are a result, not an error), 1 when
     it became unstable, 2 for bad input or when the optional mujoco is not installed.
     """
@@ -80,6 +90,10 @@ def simulate(
     from contiplan.sim.model import require_mujoco
 
     require_mujoco()  # the one-line install hint before any work
+    if commands_file is not None:
+        _replay(str(plan_file), commands_file, gravity, rate, physics, compensate, out,
+                as_json, max_cable_speed, max_cable_accel)  # fmt: skip
+        return
     if rate is not None:
         positive("--rate", rate, "Hz")
     limits = cable_limits(max_cable_speed, max_cable_accel)
@@ -104,6 +118,51 @@ def simulate(
         click.echo(f"contiplan: warning: the plan did not reach its goal "
                    f"({record.get('reason') or 'no reason given'})", err=True)  # fmt: skip
     if result.status != "completed":
+        raise SystemExit(EXIT_DIVERGED)
+
+
+def _replay(
+    scenario_name: str,
+    commands_file: Path,
+    gravity: bool | None,
+    rate: float | None,
+    physics: tuple[str, ...],
+    compensate: bool,
+    out: Path | None,
+    as_json: bool,
+    max_cable_speed: float | None,
+    max_cable_accel: float | None,
+) -> None:
+    """``simulate --commands``: the file's commands on the scenario's robot."""
+    from contiplan.errors import InputError
+    from contiplan.io.scenario_files import load_scenario
+    from contiplan.sim.calibration.replay import replay, replay_record
+
+    for flag, given in (("--compensate", compensate), ("--out", out is not None),
+                        ("--rate", rate is not None), ("--max-cable-speed", max_cable_speed),
+                        ("--max-cable-accel", max_cable_accel)):  # fmt: skip
+        if given:
+            raise InputError(flag, "with --commands",
+                             "applies to a plan; the file's commands run as they are")  # fmt: skip
+    scenario = load_scenario(scenario_name)
+    done = replay(scenario, commands_file, gravity, key_values("--physics", physics))
+    record = {**replay_record(scenario, done), "commands": str(commands_file),
+              "scenario": scenario.name}  # fmt: skip
+    if as_json:
+        echo_json(record)
+    else:
+        summary = done.result.summary()
+        text = [f"{scenario.name}: {summary['status']} - {len(done.t)} commands of "
+                f"{commands_file} run on the physics model (gravity "
+                f"{'on' if any(summary['gravity_mm_s2']) else 'off'})",
+                f"  tip vs the commands' configuration: max {summary['max_error_mm']:.3f} mm",
+                f"  contacts          {summary['contacts']}"]  # fmt: skip
+        if "measured" in record:
+            m = record["measured"]
+            text.append(f"  tip vs the file's measured tip: RMS {m['rms_error_mm']:.3f} mm, "
+                        f"max {m['max_error_mm']:.3f} mm ({m['samples']} samples)")  # fmt: skip
+        click.echo("\n".join(text))
+    if done.result.status != "completed":
         raise SystemExit(EXIT_DIVERGED)
 
 

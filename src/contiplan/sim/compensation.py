@@ -5,10 +5,11 @@
 
 1. Statics, about HOLDING_RATE times a second along the plan: the tensions that hold the
    planned configuration under gravity (:func:`contiplan.sim.statics.holding_tensions`)
-   give each command the cables' extra stretch; what those tensions cannot balance (gravity
-   bends a segment unevenly, its cables bend it evenly) makes the chain sag, and the
-   linearised statics (:func:`contiplan.sim.statics.command_response`) give the change of
-   the commands that best undoes the sag, the tip weighted most.
+   give each command the cables' extra stretch (and a cable's known slack, ``[physics]
+   cable_slack``, is taken up: its command is that much shorter); what those tensions
+   cannot balance (gravity bends a segment unevenly, its cables bend it evenly) makes the
+   chain sag, and the linearised statics (:func:`contiplan.sim.statics.command_response`)
+   give the change of the commands that best undoes the sag, the tip weighted most.
 2. Learning: the plan is run on the model, the disks' measured error after each command is
    turned into a command correction with the same linearised response, and the run is
    repeated, a few times, keeping the best.
@@ -81,6 +82,9 @@ def compensate(
     q = commands.angles
     picked = _picked(len(q), o.control_rate)
     gains, static = [], []
+    # a cable known to be slack by s is commanded s shorter, so that it carries the
+    # tension that holds the plan (nothing added for the usual taut cables)
+    slack = o.slack_of(len(model.tendons))
     for i in picked:
         loaded = holding_tensions(model, q[i], True)
         unloaded = holding_tensions(model, q[i], False)
@@ -90,6 +94,8 @@ def compensate(
         static.append((loaded - unloaded) / o.cable_stiffness - correction(sag, gain))
     changes: NDArray[np.float64] = commands.changes + _interpolate(picked, np.array(static),
                                                                    len(q))  # fmt: skip
+    if np.any(slack):
+        changes = changes + slack
     errors: list[float] = []
     contacts: list[int] = []
     best: tuple[float, CableCommands, SimulationResult] | None = None

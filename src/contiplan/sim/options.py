@@ -68,8 +68,9 @@ class PhysicsOptions:
         max_tension: the drives' force limit [N]; cables never push.
         cable_slack: extra length [mm] added to every command: uncalibrated, slack cables
             (the paper names them as an error source); 0 for calibrated cables. One number
-            (>= 0) for every cable, or nN numbers, one per cable in SPEC §9 order, as
-            calibration measures them (a negative one is a cable shorter than nominal).
+            (>= 0) for every cable, or nN numbers, one per cable segment by segment (the
+            order of the commands' columns), as calibration measures them (a negative one
+            is a cable shorter than nominal).
         settle_time: time [s] the robot holds the start commands before the motion, so the
             error at t = 0 is the start pose's sag, not a transient.
         hold_time: time [s] the robot holds the last commands after the motion.

@@ -51,7 +51,7 @@ WAYPOINT_SPACING_S = 0.5
 #: down to the duration (a uniform slow-down keeps the curve, and so its verification).
 FIT_SPEED = 1.0
 #: The largest bend [rad] of a segment, and the smallest, as a fraction of it, it swings to.
-BEND_AMPLITUDE = 0.6
+BEND_AMPLITUDE = 0.8
 BEND_LOW = 0.15
 #: The part of the duration over which the motion grows from the start and shrinks back.
 RAMP = 0.1

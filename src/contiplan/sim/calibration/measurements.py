@@ -59,7 +59,7 @@ class Recording:
     Attributes:
         path: where it was read from.
         t: command times [s], shape (n,).
-        changes: commanded cable-length changes [mm], shape (n, nN), SPEC §9 order.
+        changes: commanded cable-length changes [mm], shape (n, nN), in the order of the columns.
         angles: the configuration each command was made for, shape (n, dof) (the file's
             beta/gamma columns, or worked out from the commands).
         tip: measured tip [mm] in the tracker's frame, shape (n, 3), NaN where not measured.

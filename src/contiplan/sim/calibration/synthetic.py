@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from contiplan.control.commands import CommandTrajectory, column_names
-from contiplan.io.scenario import Scenario
+from contiplan.io.scenario import Calibration, Scenario
 from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
 from contiplan.sim.calibration.measurements import TIP_COLUMNS
 from contiplan.sim.run import CableCommands, physics_options, simulate
@@ -150,3 +150,56 @@ def measurement_csv(commands: CommandTrajectory, tips: NDArray[np.float64],
         cells += ["" if not math.isfinite(v) else repr(float(v)) for v in point]
         lines.append(",".join(cells))
     return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class Execution:
+    """A plan made and compensated with one model, executed on the hidden robot.
+
+    Attributes:
+        planned: whether the model's plan reached its goal (the rest is empty if not).
+        max_error_mm: the largest distance [mm] between the tip the model planned and the
+            executed tip, both where the tracker sees them (the plan through the model's
+            ``[calibration]`` table, the hidden robot's tip through its own), over the
+            motion and the hold after it: the error a tracker measures.
+        base_max_error_mm: the same in the base frame (the model's base taken for the
+            hidden robot's: a base pose the model has slightly off counts too).
+        contacts: contacts of the hidden robot's body with the obstacles.
+        predicted_max_error_mm: what the model predicted for its compensated commands.
+    """
+
+    planned: bool
+    max_error_mm: float
+    base_max_error_mm: float
+    contacts: int
+    predicted_max_error_mm: float
+
+
+def execute_plan(model: Scenario, hidden: Scenario, seed: int = 0) -> Execution:
+    """Plan ``model``'s problem with BAS-APF, correct the commands for gravity with
+    ``model``'s physics (``simulate --compensate``), run them on the ``hidden`` robot (its
+    own geometry, physics and gravity), and compare its tip with the planned one."""
+    from contiplan.pipeline import plan_scenario
+    from contiplan.robot.kinematics import tip
+    from contiplan.sim.compensation import compensate
+    from contiplan.sim.run import plan_commands
+
+    outcome = plan_scenario(model, seed=seed)
+    if not outcome.reached:
+        return Execution(False, math.nan, math.nan, 0, math.nan)
+    options = physics_options(model, gravity=True)
+    commands = plan_commands(model, outcome.trajectory, options.control_rate)
+    done = compensate(model, commands, options)
+    truth = simulate(hidden, done.commands, physics_options(hidden, gravity=True))
+    index = np.clip(np.rint(truth.t * options.control_rate).astype(int), 0,
+                    len(commands.t) - 1)  # fmt: skip
+    planned = tip(model.robot, commands.angles[index])[truth.moving]
+    executed = truth.tip[truth.moving]
+    base = np.linalg.norm(executed - planned, axis=1)
+    seen = _frame(hidden).to_measuring(executed) - _frame(model).to_measuring(planned)
+    return Execution(True, float(np.linalg.norm(seen, axis=1).max()), float(base.max()),
+                     truth.contacts, float(min(done.round_errors)))  # fmt: skip
+
+
+def _frame(scenario: Scenario) -> Calibration:
+    return scenario.calibration or Calibration()
