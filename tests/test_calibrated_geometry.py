@@ -30,7 +30,9 @@ def lengths_between_holes(robot: Robot, radii, turns, q: np.ndarray) -> np.ndarr
     out = []
     for c in range(robot.n_cables):
         i = c // per
-        psi = (c % per) * math.pi / 2 + i * math.pi / (2 * robot.n_segments) + math.radians(turns[i])
+        psi = (
+            (c % per) * math.pi / 2 + i * math.pi / (2 * robot.n_segments) + math.radians(turns[i])
+        )
         local = np.array([radii[i] * math.cos(psi), radii[i] * math.sin(psi), 0.0, 1.0])
         holes = [(f @ local)[:3] for f in frames[: (i + 1) * k + 1]]
         out.append(sum(np.linalg.norm(b - a) for a, b in zip(holes, holes[1:], strict=False)))
@@ -45,8 +47,12 @@ def test_changes_with_radii_and_turns_per_segment_equal_hole_to_hole_distances(d
     radii = tuple(data.draw(st.floats(1.0, 25.0)) for _ in range(n))
     turns = tuple(data.draw(st.floats(-20.0, 20.0)) for _ in range(n))
     robot = Robot(lengths, k, 10.0, radii, hole_turn=turns)
-    q = np.array([data.draw(st.floats(-1.2, 1.2)) if j % 2 == 0 else
-                  data.draw(st.floats(-3.1, 3.1)) for j in range(2 * n)])  # fmt: skip
+    q = np.array(
+        [
+            data.draw(st.floats(-1.2, 1.2)) if j % 2 == 0 else data.draw(st.floats(-3.1, 3.1))
+            for j in range(2 * n)
+        ]
+    )
     assume(np.all(np.abs(q[0::2]) * max(radii) < 0.99 * np.asarray(lengths)))
     measured = straight_cable_lengths(robot) - lengths_between_holes(robot, radii, turns, q)
     np.testing.assert_allclose(cable_length_changes(robot, q), measured, atol=1e-9)
@@ -75,8 +81,11 @@ def test_the_physics_models_tendons_follow_the_holes():
     xml = mjcf(turned, scene, options)
     psi = math.pi / 2 + math.pi / 4 + math.radians(-2.0)  # segment 2, cable 2: turned -2 deg
     site = xml.split('<site name="cable2_2@0" pos="')[1].split('"')[0]
-    np.testing.assert_allclose([float(v) for v in site.split()],
-                               [0.018 * math.cos(psi), 0.018 * math.sin(psi), 0.0], atol=1e-15)  # fmt: skip
+    np.testing.assert_allclose(
+        [float(v) for v in site.split()],
+        [0.018 * math.cos(psi), 0.018 * math.sin(psi), 0.0],
+        atol=1e-15,
+    )
 
 
 def test_files_without_the_new_fields_write_as_before():
@@ -92,8 +101,11 @@ def test_calibrated_fields_read_and_write_back():
     data["robot"] |= {"cable_radius": [19.5, 20.25], "hole_turn": [1.5, -3.0]}
     data["physics"] = {"cable_slack": [0.1, 0.0, -0.05, 0.2, 0.0, 0.3, 0.0, 0.01]}
     turn = Rotation.from_euler("XY", [0.7, -0.3], degrees=True)
-    data["calibration"] = {"base_position": [12.0, -3.0, 40.0],
-                           "base_rotation": np.roll(turn.as_quat(), 1).tolist(), "level": True}  # fmt: skip
+    data["calibration"] = {
+        "base_position": [12.0, -3.0, 40.0],
+        "base_rotation": np.roll(turn.as_quat(), 1).tolist(),
+        "level": True,
+    }
     scenario = scenario_from_dict(data)
     again = scenario_from_dict(tomllib.loads(to_toml(scenario_to_dict(scenario))))
     assert scenario_to_dict(again) == scenario_to_dict(scenario)

@@ -37,13 +37,17 @@ def scenario_with(robot: dict | None = None, physics: dict | None = None):
 
 CASES = {
     "paper": scenario_with(),
-    "calibrated": scenario_with({"segment_lengths": [245.0, 256.0], "cable_radius": [19.0, 21.0],
-                                 "hole_turn": [4.0, -3.0]},
-                                {"cable_slack": [0.3, 0.0, 0.1, 0.0, 0.5, 0.2, 0.0, 0.1],
-                                 "gravity": [300.0, -200.0, -9800.0]}),  # fmt: skip
+    "calibrated": scenario_with(
+        {"segment_lengths": [245.0, 256.0], "cable_radius": [19.0, 21.0], "hole_turn": [4.0, -3.0]},
+        {
+            "cable_slack": [0.3, 0.0, 0.1, 0.0, 0.5, 0.2, 0.0, 0.1],
+            "gravity": [300.0, -200.0, -9800.0],
+        },
+    ),
     "hooke": scenario_with(physics={"joint": "hooke"}),
-    "disk-chain": scenario_with({"segment_lengths": [250.0, 250.0], "model": "disk-chain",
-                                 "disk_half_spacing": 25.0}),  # fmt: skip
+    "disk-chain": scenario_with(
+        {"segment_lengths": [250.0, 250.0], "model": "disk-chain", "disk_half_spacing": 25.0}
+    ),
 }
 
 
@@ -60,7 +64,9 @@ def test_the_chains_forces_are_mujocos(case):
         theta = chain.free_angles(BEND * rng.uniform(0.3, 1.2))[None]
         theta = theta + rng.normal(0.0, 0.02, theta.shape)
         data = model.data_at(BEND)
-        data.qpos[model.stage_qpos + 1 if model.stage_qpos >= 0 else 0 :] = (theta @ chain.expand.T)[0]
+        data.qpos[model.stage_qpos + 1 if model.stage_qpos >= 0 else 0 :] = (
+            theta @ chain.expand.T
+        )[0]
         mujoco.mj_fwdPosition(model.model, data)
         stretch = rng.uniform(-0.2, 1.5, scenario.robot.n_cables) * (1 + 3 * (trial == 2))
         targets = model.cable_lengths(data) - stretch
@@ -69,11 +75,15 @@ def test_the_chains_forces_are_mujocos(case):
         state = forces(chain, theta, targets[None])
         np.testing.assert_allclose(state.lengths[0], model.cable_lengths(data), atol=1e-9)
         np.testing.assert_allclose(state.tensions[0], model.tensions(data), atol=1e-6)
-        np.testing.assert_allclose(pose(chain, theta).origins[0, 1:],
-                                   np.asarray(data.xpos)[model.disk_bodies] / M, atol=1e-9)  # fmt: skip
+        np.testing.assert_allclose(
+            pose(chain, theta).origins[0, 1:],
+            np.asarray(data.xpos)[model.disk_bodies] / M,
+            atol=1e-9,
+        )
         force = (data.qfrc_passive + data.qfrc_actuator - data.qfrc_bias) / M  # N mm
-        np.testing.assert_allclose(state.gradient[0], -(force @ chain.expand),
-                                   atol=1e-7 * np.abs(force).max())  # fmt: skip
+        np.testing.assert_allclose(
+            state.gradient[0], -(force @ chain.expand), atol=1e-7 * np.abs(force).max()
+        )
         h, f = 1e-6, chain.n_free
         numeric = np.empty((f, f))
         for j in range(f):
@@ -116,8 +126,9 @@ def test_the_drives_holding_tensions_are_the_physics_models(case):
 
 
 def test_the_predictions_derivatives_are_its_differences():
-    scenario = scenario_from_dict({**scenario_to_dict(CASES["calibrated"]),
-                                   "calibration": {"level": True}})  # fmt: skip
+    scenario = scenario_from_dict(
+        {**scenario_to_dict(CASES["calibrated"]), "calibration": {"level": True}}
+    )
     rng = np.random.default_rng(5)
     q = BEND * rng.uniform(0.2, 1.3, (12, 1))
     samples = Samples(cable_length_changes(scenario.robot, q), q)
@@ -129,8 +140,10 @@ def test_the_predictions_derivatives_are_its_differences():
         up, down = values.copy(), values.copy()
         up[k] += h
         down[k] -= h
-        numeric = (Predictor(scenario, fitted, samples).tips(up)
-                   - Predictor(scenario, fitted, samples).tips(down)) / (2 * h)  # fmt: skip
+        numeric = (
+            Predictor(scenario, fitted, samples).tips(up)
+            - Predictor(scenario, fitted, samples).tips(down)
+        ) / (2 * h)
         size = max(np.abs(numeric).max(), 1e-9)
         assert np.abs(jac[:, :, k] - numeric).max() <= 1e-4 * size + 1e-9, parameter.name
 
@@ -147,7 +160,8 @@ def test_slow_excitations_are_quasi_static():
     executed = run.tip[run.moving][: len(c.t)]
     rows = np.arange(0, len(c.t), 30)
     predicted = Predictor(scenario, [], Samples(c.changes[rows], c.angles[rows])).base_tips(
-        np.zeros(0))  # fmt: skip
+        np.zeros(0)
+    )
     error = np.linalg.norm(executed[rows] - predicted, axis=1)
     assert np.sqrt(np.mean(error**2)) < 0.1 and error.max() < 0.6
     np.testing.assert_allclose(predicted[0], tip(scenario.robot, c.angles[0]), atol=1e-9)
@@ -156,10 +170,15 @@ def test_slow_excitations_are_quasi_static():
 def test_a_robot_on_a_stage_rests_on_its_stage():
     robot = Robot((100.0, 100.0), 5, 5.0, 4.0, insertion=(0.0, 150.0))
     data = scenario_to_dict(load_scenario("paper-single"))
-    data["robot"] = {**scenario_to_dict(load_scenario("paper-single"))["robot"],
-                     "segment_lengths": [100.0, 100.0], "body_radius": 5.0,
-                     "cable_radius": 4.0, "insertion": [0.0, 150.0],
-                     "angle_min": list(robot.angle_min), "angle_max": list(robot.angle_max)}  # fmt: skip
+    data["robot"] = {
+        **scenario_to_dict(load_scenario("paper-single"))["robot"],
+        "segment_lengths": [100.0, 100.0],
+        "body_radius": 5.0,
+        "cable_radius": 4.0,
+        "insertion": [0.0, 150.0],
+        "angle_min": list(robot.angle_min),
+        "angle_max": list(robot.angle_max),
+    }
     data["start"] = {"angles": [20.0, 0.0, 0.0, 0.0, 0.0]}
     data["goal"] = {"position": [0.0, 0.0, 250.0]}
     data["obstacles"] = []
