@@ -12,7 +12,7 @@ at every instant (the model's prediction is quasi-static). :func:`excitation` ma
    ``BEND_LOW`` and 1 of the segment's amplitude (``BEND_AMPLITUDE`` rad, or less where
    the joint limits say so) ``i + 1.5`` times; the bending vectors
    ``beta_i (cos gamma_i, sin gamma_i)`` grow from the scenario's start configuration
-   and shrink back to it under a smooth envelope.
+   and shrink back to it under a smooth envelope, after and before HOLD_S at rest there.
 2. **Certified.** Every waypoint is pulled towards the start until the straight motion
    from the start to it is certified free by the margin, the pull smoothed over its
    neighbours (SMOOTHING) so that the motion stays smooth; where the straight motion from
@@ -55,6 +55,9 @@ BEND_AMPLITUDE = 0.8
 BEND_LOW = 0.15
 #: The part of the duration over which the motion grows from the start and shrinks back.
 RAMP = 0.1
+#: How long [s] the robot rests at the start configuration before the motion and after it
+#: (a tenth of the duration at most): the tracker sees it settled.
+HOLD_S = 3.0
 #: How much of the gamma range (a fraction of its half width) the sweep covers.
 GAMMA_SWEEP = 0.95
 #: Clearance [mm] the excitation keeps from the obstacles beyond the scenario's margin: an
@@ -67,7 +70,7 @@ SHRINK = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
 MAX_REFITS = 12
 REFIT_PULL = 0.7
 #: Waypoints over which the reach towards the targets is smoothed (each side).
-SMOOTHING = 3
+SMOOTHING = 6
 
 
 @dataclass(frozen=True)
@@ -134,7 +137,8 @@ def lissajous(scenario: Scenario, duration: float) -> NDArray[np.float64]:
     gamma = np.clip(first[1::2] + room * np.sin(sign * math.pi * (i + 2) * t),
                     low[1::2], high[1::2])  # fmt: skip
     beta = amplitude * (BEND_LOW + (1 - BEND_LOW) * np.sin(math.pi * (i + 1.5) * t) ** 2)
-    ramp = np.clip(np.minimum(t, 1 - t) / RAMP, 0.0, 1.0)
+    rest = min(HOLD_S / duration, 0.1)  # at rest at the start and at the end
+    ramp = np.clip((np.minimum(t, 1 - t) - rest) / RAMP, 0.0, 1.0)
     envelope = ramp**3 * (10 - 15 * ramp + 6 * ramp**2)  # from rest, to rest
     # the bends grow from the start's: blend the bending vectors beta (cos gamma, sin gamma)
     own = first[0::2, None] * np.stack([np.cos(first[1::2]), np.sin(first[1::2])], axis=-1)

@@ -2,23 +2,23 @@
 
 :func:`calibrate` works in three steps, in each parameter's scale (:mod:`.parameters`):
 
-1. **Every parameter, weakly held.** A robust least-squares fit (scipy's ``least_squares``,
-   trust-region reflective within the bounds, soft-L1 loss) of the predicted tips to the
-   measured ones on EXPLORE_SAMPLES samples, every parameter free but each held towards
-   the file's value by a weak prior (a deviation of one scale costs as much as one
-   coordinate off by PRIOR_MM): it gets near the answer while the data cannot push what
-   they do not see. It starts from the file and from looser cables (LOOSE), and keeps
-   the best end (the file's on a tie).
-2. **Identifiability.** At that point the fit's Jacobian J and the residuals' spread s give
-   the parameters' covariance ``s^2 (J^T J)^-1``. While a parameter's standard error exceeds
-   IDENTIFIABLE of its scale, the worst one is held at the file's value (it is not
-   identifiable: the data cannot tell it from the others, or do not see it) and the others'
-   errors are worked out again.
-3. **The identifiable ones.** The fit again, without the prior, of the identifiable
-   parameters alone (the others at the file's values), with a Huber loss at
-   ROBUST_SIGMAS times the residuals' spread, so that a tracker's glitch does not pull.
-   The standard errors and correlations come from the Jacobian there, on the samples
-   within the loss's quadratic zone.
+1. **Exploration.** A robust least-squares fit (scipy's ``least_squares``, trust-region
+   reflective within the bounds, soft-L1 loss) of the predicted tips to the measured ones
+   on EXPLORE_SAMPLES samples, every parameter but the tensions' scale (EXPLORE_HELD) free
+   and each held towards the file's value by a weak prior (a deviation of one scale costs
+   as much as one coordinate off by PRIOR_MM): it gets near the answer while the data
+   cannot push what they do not see. It starts from the file and from looser cables
+   (LOOSE), and keeps the end that fits the FIT_SAMPLES best (the file's on a tie).
+2. **Every parameter, held by its scale.** The fit again from there, on FIT_SAMPLES
+   samples, with a Huber loss at ROBUST_SIGMAS times the residuals' spread s (a tracker's
+   glitch does not pull), each parameter held towards the file's value by a prior of one
+   scale (a deviation of one scale costs as much as one coordinate off by s): what the
+   data determine, they determine; what they do not see stays as the file has it.
+3. **Identifiability.** The parameters' covariance at the end (:func:`_covariance`: the
+   posterior of the fit, with the residuals' correlation in time); a parameter whose
+   standard error stays above IDENTIFIABLE of its scale is not identifiable: the data
+   cannot tell it from the others, or do not see it. The correlations come from the same
+   covariance.
 
 The measurements are split first: a tenth of the samples, in VALIDATION_BLOCKS blocks
 spread over each file, are kept out of the fit and only predicted; of the rest, at most
@@ -52,6 +52,9 @@ REPORT_SAMPLES = 1000
 #: difference from the others', so a fit from taut cables cannot find out that some are
 #: slack; from loose ones it tightens those that the data say are taut.
 LOOSE = (0.5, 1.0)
+#: What the exploration keeps at the file's values: the scale of the tensions. With the
+#: cables' slack free they can trade with it, and a fit of both from far away wanders.
+EXPLORE_HELD = ("physics.cable_stiffness", "physics.pretension")
 #: The exploration's tolerance (its result is only a start).
 EXPLORE_TOLERANCE = 1e-4
 #: The validation part: one sample in VALIDATION_EVERY, in blocks: the samples of each file
@@ -64,14 +67,14 @@ PRIOR_MM = 0.2
 #: The loss of step 1: soft-L1 at this residual [mm].
 FIRST_SCALE_MM = 2.0
 #: The samples' residuals are taken as correlated over this fraction of the fitted samples
-#: (a sixtieth: a second of a minute's excitation) in the standard errors.
-CORRELATION_LAGS = 1 / 60
+#: (a thirtieth: two seconds of a minute's excitation) in the standard errors.
+CORRELATION_LAGS = 1 / 30
 #: A parameter whose standard error exceeds this fraction of its scale is not identifiable.
 IDENTIFIABLE = 0.5
 #: The loss of step 3: Huber at this many times the residuals' spread.
 ROBUST_SIGMAS = 3.0
 #: Evaluations of each least-squares fit at most, and its tolerances (in scales).
-MAX_EVALUATIONS = 25
+MAX_EVALUATIONS = 30
 TOLERANCE = 1e-5
 
 
@@ -189,119 +192,73 @@ def calibrate(
     scale = np.array([p.scale for p in everything])
     count = [0]
 
-    # 1. every parameter, weakly held towards the file, from the file and from loose cables
+    # 1. the parameters but the tensions' scale, weakly held towards the file, from the file
+    # and from looser cables; the best end on the fitting samples goes on
     few, few_tips = _spread_out(samples, tips, EXPLORE_SAMPLES)
-    explore = Predictor(scenario, everything, few)
-    slack = np.array(["cable_slack" in p.name for p in everything], dtype=float)
-    starts = [np.zeros(len(everything))] + [level * slack for level in LOOSE if np.any(slack)]
+    moving = [k for k, p in enumerate(everything) if p.name not in EXPLORE_HELD]
+    explore = Predictor(scenario, [everything[k] for k in moving], few)
+    slack = np.array(["cable_slack" in everything[k].name for k in moving], dtype=float)
+    starts = [np.zeros(len(moving))] + [level * slack for level in LOOSE if np.any(slack)]
+    final = Predictor(scenario, everything, samples)
     found = []
     for begin in starts:
         explore.forget()
-        z = _fit(explore, few_tips, nominal, scale, begin, PRIOR_MM, "soft_l1",
-                 FIRST_SCALE_MM, count, EXPLORE_TOLERANCE)  # fmt: skip
-        found.append((_cost(explore, few_tips, nominal + scale * z, z), len(found), z))
+        zs = _fit(explore, few_tips, nominal[moving], scale[moving], begin, PRIOR_MM, "soft_l1",
+                  FIRST_SCALE_MM, count, EXPLORE_TOLERANCE)  # fmt: skip
+        z = np.zeros(len(everything))
+        z[moving] = zs
+        final.forget()
+        found.append((_cost(final, tips, nominal + scale * z, z), len(found), z))
     # the file's start wins a tie: what the data do not see stays as the file has it
     z = min(found, key=lambda item: (item[0] * (1.0 + 1e-3 * item[1]), item[1]))[2]
-    first = Predictor(scenario, everything, samples)
-    x = nominal + scale * z
-    residual = first.tips(x) - tips
-    jac = first.jacobian(x) * scale  # (S, 3, P)
 
-    # 2. which parameters the data identify
-    free = list(range(len(everything)))
-    held: dict[int, tuple[float, str, float, str]] = {}
-    while free:
-        cov, std = _covariance(jac[:, :, free], residual)
-        worst = int(np.argmax(std))
-        if std[worst] <= IDENTIFIABLE:
-            break
-        k = free[worst]
-        other, corr = _worst_correlation(cov, worst)
-        partner = everything[free[other]].name if other >= 0 else ""
-        held[k] = (float(std[worst] * scale[k]), partner, corr, _reason(std[worst], corr, partner))
-        free.pop(worst)
-    if not free:
-        raise InputError("measurements", f"{measured} measured tips",
-                         "identify none of the parameters: record a longer, wider excitation "
-                         "(contiplan excite)")  # fmt: skip
-
-    # 3. the identifiable parameters alone
-    chosen = [everything[k] for k in free]
-    final = Predictor(scenario, chosen, samples)
-    zf = _fit(final, tips, nominal[free], scale[free], z[free], 0.0, "huber",
-              ROBUST_SIGMAS * _spread(residual), count)  # fmt: skip
-    xf = nominal[free] + scale[free] * zf
+    # 2. every parameter again, on more samples, each held towards the file by its scale
+    final.forget()
+    spread = _spread(final.tips(nominal + scale * z) - tips)
+    z = _fit(final, tips, nominal, scale, z, spread, "huber", ROBUST_SIGMAS * spread, count)
+    xf = nominal + scale * z
     residual = final.tips(xf) - tips
     spread = _spread(residual)
     inside = np.all(np.abs(residual) <= ROBUST_SIGMAS * spread, axis=1)
-    jac = final.jacobian(xf) * scale[free]
-    cov, std = _covariance(jac[inside], residual[inside])
-    # the parameters held at the file's values are uncertain by their scale: what that does
-    # to the fitted ones counts in their errors
-    others = [p for p in considered if p.propagate and p not in chosen]
-    if others:
-        cov = cov + _held_uncertainty(scenario, chosen, xf, others, final, inside)
-        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    jac = final.jacobian(xf) * scale
+    cov, std = _covariance(jac[inside], residual[inside], spread**2)
+    # 3. what the data identify
     level = np.sum(residual[inside] ** 2) / spread**2
-    loose_pairs = _plateaus(final, tips, xf, level)
-
+    values, pairs = _plateaus(final, tips, xf, level)
+    chosen = everything
     estimates = []
     for parameter in considered:
         if parameter.fixed:
             estimates.append(Estimate(parameter, parameter.nominal, parameter.scale, False, "",
                                       0.0, parameter.fixed))  # fmt: skip
             continue
-        k = everything.index(parameter)
-        if k in held:
-            error, partner, corr, why = held[k]
-            estimates.append(Estimate(parameter, parameter.nominal, error, False, partner,
-                                      corr, why))  # fmt: skip
-            continue
-        j = free.index(k)
+        j = everything.index(parameter)
         other, corr = _worst_correlation(cov, j)
-        partner = chosen[other].name if other >= 0 else ""
-        value = float(loose_pairs[0][j])
-        if j in loose_pairs[1]:
-            mate = chosen[loose_pairs[1][j]].name
-            estimates.append(Estimate(parameter, value, parameter.scale, False, mate,
-                                      corr, PAIR_REASON.format(mate=mate)))  # fmt: skip
-            continue
-        estimates.append(Estimate(parameter, value, float(std[j] * scale[k]), True, partner,
-                                  corr))  # fmt: skip
-    made = candidate(scenario, chosen, loose_pairs[0])
+        partner = everything[other].name if other >= 0 else ""
+        error = float(std[j] * scale[j])
+        if j in pairs:
+            mate = everything[pairs[j]].name
+            estimates.append(Estimate(parameter, float(values[j]), error, False, mate, corr,
+                                      PAIR_REASON.format(mate=mate)))  # fmt: skip
+        elif std[j] > IDENTIFIABLE:
+            estimates.append(Estimate(parameter, float(values[j]), error, False, partner, corr,
+                                      _reason(std[j], corr, partner)))  # fmt: skip
+        else:
+            estimates.append(Estimate(parameter, float(values[j]), error, True, partner, corr))
+    made = candidate(scenario, chosen, values)
     warnings = tuple(
         f"{e.parameter.name} is not identifiable from these measurements ({e.reason}): "
-        f"{'kept at' if e.value == e.parameter.nominal else 'set to'} {e.value:g} "
-        f"{e.parameter.unit}"
+        + (f"kept at {e.value:g} {e.parameter.unit}" if e.value == e.parameter.nominal else
+           f"{e.value:g} {e.parameter.unit}, the file's {e.parameter.nominal:g} moved only as "
+           "far as the measurements ask")
         for e in estimates if not e.identifiable
     )  # fmt: skip
-    fit_errors = _errors(scenario, chosen, loose_pairs[0],
+    fit_errors = _errors(scenario, chosen, values,
                          *_spread_out(fitting, fit_tips, REPORT_SAMPLES))  # fmt: skip
-    check_errors = _errors(scenario, chosen, loose_pairs[0], checking, check_tips)
+    check_errors = _errors(scenario, chosen, values, checking, check_tips)
     return CalibrationResult(tuple(estimates), made, fit_errors, check_errors, float(spread),
                              len(samples), warnings, count[0],
                              time.perf_counter() - started)  # fmt: skip
-
-
-def _held_uncertainty(
-    scenario: Scenario,
-    chosen: list[Parameter],
-    values: NDArray,
-    others: list[Parameter],
-    final: Predictor,
-    inside: NDArray,
-) -> NDArray[np.float64]:
-    """The covariance (in the chosen parameters' scales) that the held parameters' own
-    uncertainty (one scale each) adds: the fit would move by ``D = -(J^T J)^-1 J^T J_h``
-    per scale of each held parameter."""
-    every = [*chosen, *others]
-    both = np.concatenate([values, [p.nominal for p in others]])
-    all_scales = np.array([p.scale for p in every])
-    jac = (Predictor(scenario, every, final.samples).jacobian(both) * all_scales)[inside]
-    flat = jac.reshape(-1, len(every))
-    fitted, nuisance = flat[:, : len(chosen)], flat[:, len(chosen) :]
-    shift = -np.linalg.lstsq(fitted, nuisance, rcond=None)[0]  # (p, h)
-    return shift @ shift.T
 
 
 def _plateaus(
@@ -402,24 +359,24 @@ def _rms(values: NDArray) -> float:
     return float(np.sqrt(np.mean(squares)))
 
 
-def _covariance(jac: NDArray, residual: NDArray) -> tuple[NDArray, NDArray]:
-    """Covariance (scaled units) of least-squares parameters, and their standard errors,
-    from the Jacobian (S, 3, p) and the residuals (S, 3) [mm] of samples in time order.
+def _covariance(jac: NDArray, residual: NDArray, prior: float) -> tuple[NDArray, NDArray]:
+    """Covariance (scaled units) of the fitted parameters, and their standard errors, from
+    the Jacobian (S, 3, p) and the residuals (S, 3) [mm] of samples in time order, with the
+    prior of the fit (``prior`` [mm^2] per scale^2: each parameter held towards the file by
+    one scale).
 
     The residuals are not only the tracker's noise: what the model does not describe
-    (the robot's own motion, a tracker's drift) is smooth in time and does not average
-    out as noise does. The covariance is therefore the sandwich
-    ``(J^T J)^-1 (sum_l w_l sum_t g_t g_(t+l)^T) (J^T J)^-1`` with the samples' scores
-    ``g_t = J_t^T r_t`` correlated up to CORRELATION_LAGS of the samples (Bartlett weights
-    ``w_l = 1 - l / (L + 1)``, Newey and West); for white residuals it is the usual
-    ``s^2 (J^T J)^-1``. A direction the data do not see gets an infinite error.
+    (the robot's own motion, a tracker's drift) is smooth in time and does not average out
+    as noise does. The covariance is therefore the sandwich ``B M B`` with
+    ``B = (J^T J + prior I)^-1`` and ``M = sum_l w_l sum_t g_t g_(t+l)^T + prior^2 I``, the
+    samples' scores ``g_t = J_t^T r_t`` correlated up to CORRELATION_LAGS of the samples
+    (Bartlett weights ``w_l = 1 - l / (L + 1)``, Newey and West). For white residuals of
+    variance ``prior`` it is the posterior ``prior B``: a parameter the data do not see
+    keeps the prior's error, one scale.
     """
     samples, _, p = jac.shape
     flat = jac.reshape(-1, p)
-    _, values, vt = np.linalg.svd(flat, full_matrices=False)
-    tiny = values <= 1e-10 * values.max(initial=1.0)
-    inverse = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, values) ** 2)
-    bread = (vt.T * inverse) @ vt  # (J^T J)^-1
+    bread = np.linalg.inv(flat.T @ flat + prior * np.eye(p))
     scores = np.einsum("sap,sa->sp", jac, residual)  # (S, p)
     lags = max(1, int(samples * CORRELATION_LAGS))
     meat = scores.T @ scores
@@ -427,12 +384,8 @@ def _covariance(jac: NDArray, residual: NDArray) -> tuple[NDArray, NDArray]:
         cross = scores[lag:].T @ scores[:-lag]
         meat += (1.0 - lag / (lags + 1)) * (cross + cross.T)
     dof = samples * 3 / max(samples * 3 - p, 1)
-    cov = dof * bread @ meat @ bread
-    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    if np.any(tiny):  # a direction without information: the parameters along it are free
-        blind = np.any(np.abs(vt[tiny]) > 1e-6, axis=0)
-        std = np.where(blind, np.inf, std)
-    return cov, std
+    cov = bread @ (dof * meat + prior**2 * np.eye(p)) @ bread
+    return cov, np.sqrt(np.maximum(np.diag(cov), 0.0))
 
 
 def _worst_correlation(cov: NDArray, j: int) -> tuple[int, float]:

@@ -7,12 +7,11 @@ Every parameter is named by where it lives in the scenario file, with its unit:
   [deg] per segment, and the base's pose in the tracker's frame,
   ``calibration.base_position[0..2]`` [mm] and ``calibration.base_tilt[0..1]`` [deg] (a turn
   of the base about its own x, then y axis, after the file's ``base_rotation``);
-* physics: ``physics.bending_stiffness`` [N mm^2], ``physics.cable_stiffness`` [N/mm] and
-  ``physics.cable_slack[c]`` [mm] per cable. Two more are reported but kept as the file has
-  them: the disk mass ``physics.disk_mass`` [kg], the unit of the forces (only the ratios of
-  the weight, the stiffnesses and the pretension show in the tip), and the pretension
-  ``physics.pretension`` [N] (the tip shows each cable's tension at rest, which pretension
-  and slack set together).
+* physics: ``physics.bending_stiffness`` [N mm^2], ``physics.cable_stiffness`` [N/mm],
+  ``physics.pretension`` [N] and ``physics.cable_slack[c]`` [mm] per cable. The disk mass
+  ``physics.disk_mass`` [kg] is reported but kept as the file has it: it is the unit of the
+  forces (only the ratios of the weight, the stiffnesses and the pretension show in the
+  tip).
 
 Each has a *scale*, how far a real robot typically is from its drawing (2 % of a length,
 5 % of a hole radius, 5 degrees of a hole's turn, a degree of tilt, 30 % of a stiffness or a
@@ -43,13 +42,6 @@ GROUPS = ("geometry", "physics")
 #: by one factor leaves every rest pose as it is.
 MASS_REASON = ("the tip shows the weight only against the stiffnesses and the pretension; "
                "they are fitted relative to the file's disk mass (weigh a disk)")  # fmt: skip
-#: Why the pretension is never fitted: it and the slacks set each cable's tension at rest
-#: together, and a cable's tension at rest is what the tip shows.
-PRETENSION_REASON = ("what the tip shows is each cable's tension at rest, which the "
-                     "pretension and the cable's slack set together: the slacks are fitted "
-                     "with the file's pretension")  # fmt: skip
-
-
 @dataclass(frozen=True)
 class Parameter:
     """One fitted quantity.
@@ -64,9 +56,7 @@ class Parameter:
         moves_chain: whether it changes the chain's mechanics (False: only where the
             tracker sees the tip).
         fixed: why it is never fitted ("" when it is): the measurements cannot tell it
-            from the others together (see :data:`MASS_REASON`, :data:`PRETENSION_REASON`).
-        propagate: whether the uncertainty of a fixed parameter (its scale) is counted in
-            the others' standard errors (False for the disk mass, the unit of the forces).
+            from the others together (:data:`MASS_REASON`).
     """
 
     name: str
@@ -78,7 +68,6 @@ class Parameter:
     upper: float
     moves_chain: bool = True
     fixed: str = ""
-    propagate: bool = True
 
 
 def parameters(scenario: Scenario, groups: Sequence[str] = GROUPS) -> tuple[Parameter, ...]:
@@ -125,15 +114,14 @@ def parameters(scenario: Scenario, groups: Sequence[str] = GROUPS) -> tuple[Para
         if o.pretension > 0:
             top = min(4.0 * o.pretension, 0.95 * o.max_tension)
             out.append(Parameter("physics.pretension", "physics", "N", o.pretension,
-                                 0.3 * o.pretension, 0.25 * o.pretension, top,
-                                 fixed=PRETENSION_REASON))  # fmt: skip
+                                 0.3 * o.pretension, 0.25 * o.pretension, top))  # fmt: skip
         for c, slack in enumerate(o.slack_of(robot.n_cables)):
             out.append(Parameter(f"physics.cable_slack[{c}]", "physics", "mm", float(slack),
                                  0.5, float(slack) - 2.0, float(slack) + 3.0))  # fmt: skip
         if any(o.gravity):
             out.append(Parameter("physics.disk_mass", "physics", "kg", o.disk_mass,
                                  0.3 * o.disk_mass, 0.2 * o.disk_mass, 5.0 * o.disk_mass,
-                                 fixed=MASS_REASON, propagate=False))  # fmt: skip
+                                 fixed=MASS_REASON))  # fmt: skip
     return tuple(out)
 
 

@@ -11,7 +11,7 @@ the hidden truth.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,9 @@ SPREAD: dict[str, float] = {
 }
 #: The tracker's noise [mm], per coordinate.
 NOISE_MM = 0.2
+#: How long [s] the hidden robot rests on the first command before the recording: a real
+#: robot is at rest when its recording starts.
+SETTLE_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -123,7 +126,7 @@ def measure(
     (n, 3), one row per command: the physics model run dynamically at the commands' rate
     (gravity as the hidden scenario has it), its tip in the tracker's frame
     (``[calibration]``) plus Gaussian noise of ``noise`` [mm] per coordinate."""
-    options = physics_options(hidden, rate=commands.rate_hz)
+    options = replace(physics_options(hidden, rate=commands.rate_hz), settle_time=SETTLE_S)
     given = CableCommands(commands.t, commands.changes, commands.angles, "export",
                           commands.time_scale)  # fmt: skip
     result = simulate(hidden, given, options)
