@@ -43,7 +43,8 @@ def calibrated(tmp_path_factory):
     hidden = hidden_robot(scenario, rng)
     made = excitation(scenario, 60.0)
     measured = folder / "measured.csv"
-    measured.write_text(measurement_csv(made.commands, measure(hidden.scenario, made.commands, rng)))
+    tips = measure(hidden.scenario, made.commands, rng)
+    measured.write_text(measurement_csv(made.commands, tips))
     out = folder / "calibrated.toml"
     done = CliRunner().invoke(
         main, ["calibrate", str(file), str(measured), "--out", str(out), "--json"]

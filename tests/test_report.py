@@ -25,6 +25,7 @@ from contiplan.cli import main
 from contiplan.io.outputs import MANIFEST
 from contiplan.io.records import TIMING_FIELDS, plan_record, record_json, trajectory_of
 from contiplan.pipeline import plan_scenario
+from contiplan.sim import mujoco_available
 from contiplan.viz import backbone, motion_samples
 from contiplan.viz import figures as figs
 from contiplan.viz.animation import FRAME_DPI, FRAME_SIZE, has_ffmpeg
@@ -61,7 +62,9 @@ def invoke(*args: str):
 def demo(tmp_path_factory):
     """``contiplan demo --out DIR --frames 6 --json``: (folder, printed JSON)."""
     out = tmp_path_factory.mktemp("demo") / "report"
-    result = invoke("demo", "--out", str(out), "--frames", str(FRAMES), "--json")
+    result = invoke(
+        "demo", "--out", str(out), "--frames", str(FRAMES), "--json", "--no-calibration"
+    )  # the calibration section: below
     assert result.exit_code == 0, result.output + result.stderr
     return out, json.loads(result.stdout)
 
@@ -143,6 +146,7 @@ def test_demo_results(demo):
 def test_demo_prints_where_the_report_is_and_a_table(tmp_path, monkeypatch):
     monkeypatch.setattr("contiplan.cli.demo.DEMO_SCENARIOS", ("paper-single",))
     monkeypatch.setattr("contiplan.cli.report.DEMO_SCENARIOS", ("paper-single",))
+    monkeypatch.setattr("contiplan.cli.demo_calibration.EXCITATION_S", 20.0)  # a short one
     out = tmp_path / "d"
     result = invoke("demo", "--out", str(out), "--frames", "2")
     assert result.exit_code == 0, result.stderr
@@ -154,6 +158,15 @@ def test_demo_prints_where_the_report_is_and_a_table(tmp_path, monkeypatch):
                  "tip error", "min clear", "tip path", "tracking max", "[ms]"):  # fmt: skip
         assert word in text, word
     assert "━" in result.stderr or "done" in result.stderr  # the progress bar, on stderr
+    if mujoco_available():  # the calibration section: files, page, summary, printed line
+        for name in ("robot.toml", "measured.csv", "calibrated.toml", "calibrate.json",
+                     "hidden-robot.toml", "errors.png"):  # fmt: skip
+            assert (out / "calibration" / name).stat().st_size > 300, name
+        summary = json.loads((out / "summary.json").read_text())["calibration"]
+        assert summary["validation_rms_after_mm"] < summary["validation_rms_before_mm"]
+        assert "calibration/calibrated.toml" in (out / "index.html").read_text()
+        assert "calibration: held-out tip prediction RMS" in result.stdout
+        load_scenario(out / "calibration" / "calibrated.toml")
 
 
 def test_plan_json_is_the_plan_command_json(demo):

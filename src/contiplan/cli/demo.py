@@ -66,22 +66,28 @@ def run_scenario(
 
 @dataclass(frozen=True)
 class DemoResult:
-    """What :func:`write_demo` wrote: the folder, the summary rows, the seconds it took."""
+    """What :func:`write_demo` wrote: the folder, the summary rows, the seconds it took, and
+    the calibration section's summary (None without it)."""
 
     path: Path
     rows: list[dict[str, Any]]
     seconds: float
+    calibration: dict[str, Any] | None = None
 
 
 def demo_steps(
-    scenarios: Sequence[str] = DEMO_SCENARIOS, planners: Sequence[str] = DEMO_PLANNERS
+    scenarios: Sequence[str] = DEMO_SCENARIOS,
+    planners: Sequence[str] = DEMO_PLANNERS,
+    calibration: bool = True,
 ) -> int:
     """How many times :func:`write_demo` calls its progress callback (for a progress bar)."""
+    from contiplan.cli.demo_calibration import STEPS
     from contiplan.sim import mujoco_available
 
     # plans, tracking, figures, animation, page, and the physics run when mujoco is there
     per_scenario = len(planners) + 1 + 3 + len(SIMULATIONS) * int(mujoco_available())
-    return len(scenarios) * per_scenario + 1  # + the overview page
+    extra = STEPS if calibration and mujoco_available() else 0
+    return len(scenarios) * per_scenario + 1 + extra  # + the overview page
 
 
 #: The physics runs of the demo: folder, columns of the results table, compensated?
@@ -126,12 +132,16 @@ def write_demo(
     frames: int = FRAMES,
     progress: Progress = quiet,
     force: bool = False,
+    calibration: bool = True,
 ) -> DemoResult:
     """Plan, track and report the paper's scenarios: ``contiplan demo``.
 
     Each scenario is planned with every planner (the first is the primary, tracked and
     animated) and gets a scenario report in ``out/<name>/``; ``out/index.html`` shows them
     all on one page, ``out/summary.json`` and ``out/summary.csv`` hold the results table.
+    With ``calibration`` (and mujoco) the page gains the calibration section
+    (:mod:`contiplan.cli.demo_calibration`), its files in ``out/calibration/`` and its
+    figures in ``summary.json``'s ``calibration``.
 
     Args:
         out: the report folder (replaced atomically, see
@@ -142,9 +152,11 @@ def write_demo(
         seed: seed of the planners' generators.
         frames: animation (and viewer) frames per scenario.
         progress: called with a description as each step starts (:func:`demo_steps` of them).
+        calibration: add the calibration section.
     """
     import time
 
+    from contiplan.sim import mujoco_available
     from contiplan.viz.viewer import page
 
     started = time.perf_counter()
@@ -165,18 +177,31 @@ def write_demo(
             scenario_rows[0] |= simulated
             rows += scenario_rows
             runs.append((run, folder))
+        calibrated: dict[str, Any] | None = None
+        if calibration and mujoco_available():
+            from contiplan.cli.demo_calibration import write_calibration
+
+            (building / "calibration").mkdir()
+            calibration_section, calibrated = write_calibration(building / "calibration",
+                                                                progress)  # fmt: skip
         progress("overview page")
         for run, folder in runs:
             sections.append(section(run, folder, f"{folder.name}/", frames))
+        if calibrated is not None:
+            sections.append(calibration_section)
+            content["calibration"] = calibrated
         (building / "index.html").write_text(
             page("contiplan demo: BAS-APF vs traversal APF (Ding et al. 2024)", rows, sections),
             encoding="utf-8",
         )
-        (building / "summary.json").write_text(record_json({"results": rows}), encoding="utf-8")
+        summary: dict[str, Any] = {"results": rows}
+        if calibrated is not None:
+            summary["calibration"] = calibrated
+        (building / "summary.json").write_text(record_json(summary), encoding="utf-8")
         with (building / "summary.csv").open("w", newline="", encoding="utf-8") as handle:
             writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else ["scenario"])
             writer.writeheader()
             writer.writerows(rows)
         content["scenarios"] = [run.scenario.name for run, _ in runs]
         content["summary"] = rows
-    return DemoResult(Path(out).absolute(), rows, time.perf_counter() - started)
+    return DemoResult(Path(out).absolute(), rows, time.perf_counter() - started, calibrated)

@@ -74,8 +74,13 @@ def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
               help="Seed of the planners' random generators.")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
               help="Print the results as one JSON object instead of the table.")  # fmt: skip
+@click.option("--calibration/--no-calibration", default=True, show_default=True,
+              help="Add the calibration section: a robot that differs from its file, "
+                   "measured, calibrated, a plan run on it before and after (needs "
+                   "mujoco; about two minutes more).")  # fmt: skip
 @force_option
-def demo(out: Path, frames: int, seed: int, as_json: bool, force: bool) -> None:
+def demo(out: Path, frames: int, seed: int, as_json: bool, calibration: bool,
+         force: bool) -> None:  # fmt: skip
     """Plan the paper's scenarios with BAS-APF and traversal APF, track the line, and write a
     report folder: figures (PNG, SVG), animation, data files and an interactive index.html.
 
@@ -95,7 +100,7 @@ def demo(out: Path, frames: int, seed: int, as_json: bool, force: bool) -> None:
     from contiplan.cli.demo import demo_steps, write_demo
 
     files.check_folder(out, "--out", force)
-    total = demo_steps(DEMO_SCENARIOS, DEMO_PLANNERS)
+    total = demo_steps(DEMO_SCENARIOS, DEMO_PLANNERS, calibration)
     columns = (SpinnerColumn(), TextColumn("{task.description:<44}"), BarColumn(),
                MofNCompleteColumn(), TimeElapsedColumn())  # fmt: skip
     with Progress(*columns, console=Console(stderr=True)) as bar:
@@ -109,15 +114,26 @@ def demo(out: Path, frames: int, seed: int, as_json: bool, force: bool) -> None:
             bar.update(task, description=description)
             begun = True
 
-        result = write_demo(out, DEMO_SCENARIOS, DEMO_PLANNERS, seed, frames, step, force)
+        result = write_demo(out, DEMO_SCENARIOS, DEMO_PLANNERS, seed, frames, step, force,
+                            calibration)  # fmt: skip
         bar.update(task, completed=total, description="done")
     if as_json:
+        extra = {"calibration": result.calibration} if result.calibration else {}
         echo_json({"report": str(result.path), "seconds": result.seconds,
-                   "results": result.rows})  # fmt: skip
+                   "results": result.rows, **extra})  # fmt: skip
         return
     index = result.path / "index.html"
     click.echo(f"report: {result.path}  (open {index}; {result.seconds:.1f} s)")
     print_results(result.rows, "contiplan demo")
+    c = result.calibration
+    if c is not None:
+        click.echo(
+            f"calibration: held-out tip prediction RMS {c['validation_rms_before_mm']:.2f} -> "
+            f"{c['validation_rms_after_mm']:.3f} mm; a new compensated plan on the hidden "
+            f"robot {c['plan_before']['max_error_mm']:.2f} -> "
+            f"{c['plan_after']['max_error_mm']:.2f} mm, contacts "
+            f"{c['plan_before']['contacts']} -> {c['plan_after']['contacts']}"
+        )
 
 
 @click.command(name="plot")

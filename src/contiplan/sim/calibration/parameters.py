@@ -42,6 +42,8 @@ GROUPS = ("geometry", "physics")
 #: by one factor leaves every rest pose as it is.
 MASS_REASON = ("the tip shows the weight only against the stiffnesses and the pretension; "
                "they are fitted relative to the file's disk mass (weigh a disk)")  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Parameter:
     """One fitted quantity.
