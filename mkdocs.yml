@@ -13,6 +13,7 @@ nav:
       - Driving a robot (protocol and files): protocol.md
       - Moving obstacles (online replanning): dynamic.md
       - Insertion and follow-the-leader: follow-the-leader.md
+      - Calibration (fit the model to the robot): calibration.md
   - API reference:
       - Robot and body: api/robot.md
       - Obstacles and potential: api/scene.md
@@ -22,6 +23,7 @@ nav:
       - Benchmarks: api/bench.md
       - Controllers and physics: api/control.md
       - Moving obstacles: api/dynamic.md
+      - Calibration: api/calibration.md
 plugins:
   - search
   - mkdocstrings:

@@ -72,14 +72,15 @@ def write_calibration(folder: Path, progress: Progress = quiet) -> tuple[Any, di
     after = execute_plan(calibrated, hidden.scenario)
     figure = folder / "errors.png"
     _draw(scenario, calibrated, recording, figure)
-    summary = {
+    unidentified = [e.parameter.name for e in result.estimates if not e.identifiable]
+    summary: dict[str, Any] = {
         "validation_rms_before_mm": result.validation.rms_before,
         "validation_rms_after_mm": result.validation.rms_after,
         "rms_before_mm": result.fit.rms_before,
         "rms_after_mm": result.fit.rms_after,
         "plan_before": vars(before),
         "plan_after": vars(after),
-        "not_identifiable": [e.parameter.name for e in result.estimates if not e.identifiable],
+        "not_identifiable": unidentified,
     }
     lines = [
         f"A {SCENARIO} robot whose hidden parameters differ from its file (segment lengths, "

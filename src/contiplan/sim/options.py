@@ -182,7 +182,7 @@ def _slack(value: object) -> float | tuple[float, ...]:
     """``cable_slack``: a number >= 0, or a list of finite numbers (one per cable)."""
     if isinstance(value, str | bytes) or not hasattr(value, "__iter__"):
         return _number("cable_slack", value, strict=False)
-    items = tuple(value)  # type: ignore[arg-type]
+    items = tuple(value)
     if not items:
         raise InputError("physics.cable_slack", [], "needs one value per cable [mm]")
     out = []

@@ -200,7 +200,7 @@ def calibrate(
     slack = np.array(["cable_slack" in everything[k].name for k in moving], dtype=float)
     starts = [np.zeros(len(moving))] + [level * slack for level in LOOSE if np.any(slack)]
     final = Predictor(scenario, everything, samples)
-    found = []
+    found: list[tuple[float, int, NDArray[np.float64]]] = []
     for begin in starts:
         explore.forget()
         zs = _fit(explore, few_tips, nominal[moving], scale[moving], begin, PRIOR_MM, "soft_l1",
@@ -339,7 +339,7 @@ def _fit(
         data = (predictor.jacobian(nominal + scale * z) * scale).reshape(-1, len(z))
         return np.vstack([data, prior * np.eye(len(z))]) if prior else data
 
-    done = least_squares(residuals, np.clip(start, lower, upper), jac=jacobian,  # type: ignore[arg-type]
+    done = least_squares(residuals, np.clip(start, lower, upper), jac=jacobian,
                          bounds=(lower, upper), loss=loss, f_scale=max(f_scale, 1e-6),
                          x_scale=1.0, xtol=tolerance, ftol=tolerance, gtol=tolerance,
                          max_nfev=MAX_EVALUATIONS)  # fmt: skip
