@@ -17,22 +17,22 @@ def calibrated_scenario(
     scenario: Scenario, result: CalibrationResult
 ) -> tuple[Scenario, list[str]]:
     """The scenario with the calibrated robot, ``[physics]`` values and ``[calibration]``
-    table, in the same format, and notes on what else had to change (the goal's hint
-    ``goal.angles`` is dropped when the calibrated robot's tip misses the goal with it)."""
+    table, in the same format: every value the calibration moved (the identifiable ones,
+    and those the fit's prior let the measurements move a little), the rest as the file
+    has it, so that the file's values are the reported ones; and notes on what else had to
+    change (the goal's hint ``goal.angles`` is dropped when the calibrated robot's tip
+    misses the goal with it)."""
     made = result.candidate
-    fitted = {e.parameter.name for e in result.estimates if e.identifiable}
+    moved = {e.parameter.name for e in result.estimates if e.value != e.parameter.nominal}
     physics = copy.deepcopy(scenario.physics)
     o = made.options
-    for key in ("bending_stiffness", "cable_stiffness"):
-        if f"physics.{key}" in fitted:
+    for key in ("bending_stiffness", "cable_stiffness", "pretension"):
+        if f"physics.{key}" in moved:
             physics[key] = float(getattr(o, key))
-    if any(name.startswith("physics.cable_slack") for name in fitted) or any(
-        e.parameter.name.startswith("physics.cable_slack") and e.value != e.parameter.nominal
-        for e in result.estimates
-    ):  # fmt: skip
+    if any(name.startswith("physics.cable_slack") for name in moved):
         physics["cable_slack"] = [float(v) for v in o.slack_of(scenario.robot.n_cables)]
     frame = made.frame
-    if frame.level and any(n.startswith("calibration.base_tilt") for n in fitted):
+    if frame.level and any(n.startswith("calibration.base_tilt") for n in moved):
         physics["gravity"] = [float(v) for v in o.gravity]
     notes: list[str] = []
     goal = scenario.goal
