@@ -65,11 +65,11 @@ def test_the_calibrated_model_predicts_the_held_out_tips(calibrated):
 
 def test_identifiable_parameters_are_recovered_within_three_standard_errors(calibrated):
     """The forces come out relative to the file's disk mass (only their ratios show), so the
-    truth's stiffnesses are compared in the file's unit of force."""
+    truth's stiffnesses and pretension are compared in the file's unit of force."""
     scenario, hidden, _, record, _, _ = calibrated
     truth = dict(hidden.truth)
     unit = load_scenario("paper-double").physics.get("disk_mass", 0.03) / truth["physics.disk_mass"]
-    for name in ("physics.bending_stiffness", "physics.cable_stiffness"):
+    for name in ("physics.bending_stiffness", "physics.cable_stiffness", "physics.pretension"):
         truth[name] *= unit
     checked = 0
     for name, p in record["parameters"].items():
@@ -85,13 +85,17 @@ def test_identifiable_parameters_are_recovered_within_three_standard_errors(cali
 
 def test_what_the_tip_cannot_show_is_kept_and_said(calibrated):
     scenario, _, _, record, stderr, _ = calibrated
-    for name in ("physics.disk_mass", "physics.pretension"):
+    mass = record["parameters"]["physics.disk_mass"]
+    assert not mass["identifiable"] and mass["value"] == mass["before"] and mass["reason"]
+    unidentified = [n for n, p in record["parameters"].items() if not p["identifiable"]]
+    for name in unidentified:
         p = record["parameters"][name]
-        assert not p["identifiable"] and p["value"] == p["before"] and p["reason"]
-        assert f"warning: {name} is not identifiable" in stderr
-    assert len(record["warnings"]) == sum(
-        not p["identifiable"] for p in record["parameters"].values()
-    )
+        assert f"warning: {name} is not identifiable" in stderr and p["reason"]
+        # kept as the file has it, but for a pair of cables whose slacks' difference shows
+        mate = p["worst_correlation"]["with"]
+        assert p["value"] == p["before"] or ("taut everywhere" in p["reason"] and mate in
+                                             unidentified), name  # fmt: skip
+    assert len(record["warnings"]) == len(unidentified)
 
 
 def test_the_calibrated_file_is_a_scenario_like_any(calibrated):
