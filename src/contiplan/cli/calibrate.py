@@ -136,7 +136,8 @@ def calibrate(
     is kept out and only predicted. Reported: the tip errors before and after, on the
     fitted part and on the held-out part, every parameter with its standard error and the
     parameter it is most correlated with, and a warning for every one the measurements
-    cannot identify (those keep the file's value). --out writes the calibrated scenario.
+    cannot identify (those stay near the file's value, moved only as far as the
+    measurements ask). --out writes the calibrated scenario.
     """
     from contiplan.sim.calibration.fit import calibrate as fit
     from contiplan.sim.calibration.measurements import read_recording
@@ -196,7 +197,8 @@ def _print(record: dict[str, Any]) -> None:
         "  parameter                              before          after   std error",
     ]
     for name, p in record["parameters"].items():
-        mark = "" if p["identifiable"] else "  (not identifiable: kept)"
+        kept = "kept" if p["value"] == p["before"] else "moved little"
+        mark = "" if p["identifiable"] else f"  (not identifiable: {kept})"
         lines.append(f"  {name:36s} {p['before']:12.6g} {p['value']:14.6g} {p['std']:11.3g} "
                      f"{p['unit']}{mark}")  # fmt: skip
     if record["out"]:
