@@ -8,11 +8,16 @@ theme:
   name: mkdocs
 nav:
   - Home: index.md
+  - Reference:
+      - The scenario format: scenario-format.md
+      - Commands (options, JSON output, exit statuses): commands.md
   - Guides:
       - Executing a plan (body, margin, compensation): compensation.md
       - Driving a robot (protocol and files): protocol.md
       - Moving obstacles (online replanning): dynamic.md
       - Insertion and follow-the-leader: follow-the-leader.md
+      - Extending contiplan (shapes, planners, potential terms): extending.md
+      - Planning as a service (contiplan serve): serve.md
       - Calibration (fit the model to the robot): calibration.md
   - API reference:
       - Robot and body: api/robot.md
@@ -23,6 +28,7 @@ nav:
       - Benchmarks: api/bench.md
       - Controllers and physics: api/control.md
       - Moving obstacles: api/dynamic.md
+      - Planning service and client: api/service.md
       - Calibration: api/calibration.md
 plugins:
   - search

@@ -69,7 +69,7 @@ def test_a_radius_for_every_segment_alike_is_the_one_radius():
 
 def test_the_physics_models_tendons_follow_the_holes():
     pytest.importorskip("mujoco")
-    from contiplan.sim.model import mjcf
+    from contiplan.sim.mjcf import mjcf
     from contiplan.sim.options import PhysicsOptions
 
     scene = load_scenario("paper-single").scene

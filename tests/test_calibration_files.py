@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from contiplan import load_scenario
 from contiplan.cli import main
-from contiplan.control.commands import read_csv
+from contiplan.control.command_files import read_csv
 from contiplan.planning.problem import Problem
 from contiplan.planning.smoothing import first_collision
 from contiplan.robot.cables import cable_length_changes

@@ -112,7 +112,9 @@ def test_bad_scenario_file_exits_2_naming_the_field(tmp_path):
     )
     result = run("fk", str(path), "--angles", "0,0,0,0", "--json")
     assert result.returncode == 2 and result.stdout == ""
-    assert result.stderr == "contiplan: error: robot.segment_lengths[1] = -5.0: must be > 0\n"
+    assert result.stderr == (
+        "contiplan: error: robot.segment_lengths[1] = -5.0: must be a finite number > 0 [mm]\n"
+    )
 
 
 def test_usage_error_exits_2():
@@ -174,7 +176,9 @@ def test_scenarios_lists_builtins_with_descriptions():
     names = [line.split()[0] for line in lines]
     assert names == ["paper-double", "paper-single", "shelf", "vessel", "vessel-cloud"]
     assert all("Ding et al." in line for line in lines[:2])
-    assert all("SPEC §13" in line for line in lines[2:])
+    shapes = ["boxes", "mesh", "point cloud"]
+    assert all(w in line for w, line in zip(shapes, lines[2:], strict=True))
+    assert all("SPEC" not in line for line in lines)  # users have no such document
 
 
 def test_show_paper_single():

@@ -12,15 +12,16 @@ from click.testing import CliRunner
 
 from contiplan import load_scenario
 from contiplan.cli import main
-from contiplan.control.commands import read_csv
+from contiplan.control.command_files import read_csv
 from contiplan.io.records import plan_record
 from contiplan.pipeline import plan_scenario
 
 mujoco = pytest.importorskip("mujoco")
 
 from contiplan.sim import physics_options, simulate_trajectory  # noqa: E402
-from contiplan.sim.model import build_model, free_basis, tendon_jacobian  # noqa: E402
+from contiplan.sim.model import build_model  # noqa: E402
 from contiplan.sim.run import CableCommands, simulate  # noqa: E402
+from contiplan.sim.stability import free_basis, tendon_jacobian  # noqa: E402
 from contiplan.sim.statics import holding_tensions  # noqa: E402
 
 BEND = np.array([0.4, 0.3, 0.6, -0.2])

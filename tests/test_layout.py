@@ -121,8 +121,8 @@ def test_leaf_modules_stay_leaves():
 
 
 #: The top-level packages and modules, lowest first: each may import only those before it.
-LAYERS = ("errors", "validate", "robot", "scene", "kernels", "planning", "io", "pipeline",
-          "control", "dynamic", "sim", "bench", "viz", "cli")  # fmt: skip
+LAYERS = ("errors", "validate", "robot", "scene", "kernels", "planning", "io", "client",
+          "pipeline", "control", "dynamic", "sim", "bench", "viz", "service", "cli")  # fmt: skip
 
 
 def _top(name: str) -> str:
@@ -145,16 +145,16 @@ def test_packages_depend_one_way():
 
 
 def test_the_top_level_is_a_short_list_of_concerns():
-    """At most a dozen concerns at the top (besides the front doors ``__init__`` and
+    """At most sixteen concerns at the top (besides the front doors ``__init__`` and
     ``__main__``), every one of them in LAYERS; data folders hold no code."""
     package = SOURCE / "contiplan"
     entries = {p.stem for p in package.iterdir()
                if (p.suffix == ".py" or (p / "__init__.py").exists())
                and p.stem not in ("__init__", "__main__")}  # fmt: skip
     assert entries == set(LAYERS)
-    assert len(entries) <= 14
+    assert len(entries) <= 16
     plain = {p.stem for p in package.glob("*.py")} - {"__init__", "__main__"}
-    assert plain == {"errors", "validate", "pipeline"}
+    assert plain == {"errors", "validate", "pipeline", "client"}
 
 
 #: The longest a module may be [lines]: past it, a module has more than one job.
@@ -177,6 +177,99 @@ def test_drawing_a_saved_plan_imports_no_planner_and_no_numba():
         "import contiplan.io.records, contiplan.viz.figures, contiplan.viz.report\n"
         "assert 'numba' not in sys.modules, 'numba'\n"
         "assert 'contiplan.planning.planners' not in sys.modules, 'planners'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+
+
+#: Names the compiled model and its parts go by in the planners and elsewhere.
+MODEL_NAMES = {"model", "shapes", "gains", "params", "work", "members", "args"}
+
+
+def test_no_index_into_the_compiled_model_outside_the_kernels():
+    """Outside ``contiplan.kernels`` the model is read by field (``model.body.lengths``),
+    never by position (``model[0]``, ``shapes[5]``)."""
+    found = []
+    for name, path in modules().items():
+        if name == "contiplan.kernels" or name.startswith("contiplan.kernels."):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not (
+                isinstance(node, ast.Subscript)
+                and isinstance(node.slice, ast.Constant)
+                and isinstance(node.ctx, ast.Load)
+            ):  # a shape's pack() writes its layout
+                continue
+            target = node.value
+            label = target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
+            if label in MODEL_NAMES and isinstance(node.slice.value, int):
+                found.append(f"{name}:{node.lineno} {label}[{node.slice.value}]")
+    assert found == []
+
+
+def test_each_shape_kind_code_is_defined_once_on_its_class():
+    """A kind code is an int given to ``kind`` in a shape's class body, nowhere else; the
+    compiled dispatch takes its codes from the classes; closed-form kinds are unique."""
+    from contiplan.scene import meshes, point_clouds  # noqa: F401  (register their classes)
+    from contiplan.scene.shapes import SHAPES, Shape
+
+    literal_kinds = []
+    for name, path in modules().items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ClassDef):
+                for item in node.body:
+                    if (
+                        isinstance(item, ast.AnnAssign)
+                        and isinstance(item.target, ast.Name)
+                        and item.target.id == "kind"
+                        and isinstance(item.value, ast.Constant)
+                    ):
+                        literal_kinds.append((item.value.value, f"{name}.{node.name}"))
+        for item in tree.body:  # no module-level int constants named like kinds
+            values = item.value.elts if isinstance(getattr(item, "value", None), ast.Tuple) else [
+                getattr(item, "value", None)]  # fmt: skip
+            if isinstance(item, ast.Assign) and all(isinstance(v, ast.Constant) for v in values):
+                names = [t.id for t in item.targets if isinstance(t, ast.Name)]
+                names += [e.id for t in item.targets if isinstance(t, ast.Tuple)
+                          for e in t.elts if isinstance(e, ast.Name)]  # fmt: skip
+                assert not {"CAPSULE", "BOX", "TUBE", "GRID"} & set(names), (name, names)
+    codes = [code for code, _ in literal_kinds]
+    assert len(codes) == len(set(codes)), literal_kinds
+    closed = [cls.kind for cls in SHAPES.values() if cls.kind != Shape.kind]
+    assert len(closed) == len(set(closed))
+
+
+def test_the_client_imports_no_planner_and_no_numba():
+    """A notebook imports the service's client: it must start fast."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import contiplan.client\n"
+        "assert 'numba' not in sys.modules, 'numba'\n"
+        "assert 'contiplan.planning.planners' not in sys.modules, 'planners'\n"
+        "assert 'fastapi' not in sys.modules, 'fastapi'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_command_line_starts_without_the_service():
+    """``contiplan --help`` imports neither FastAPI nor uvicorn."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from click.testing import CliRunner\n"
+        "from contiplan.cli import main\n"
+        "assert CliRunner().invoke(main, ['--help']).exit_code == 0\n"
+        "assert CliRunner().invoke(main, ['serve', '--help']).exit_code == 0\n"
+        "assert 'fastapi' not in sys.modules and 'uvicorn' not in sys.modules\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)  # fmt: skip

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,8 +11,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from contiplan import PotentialField, disk_centers, tip
-from contiplan.kernels.model import Kernel
-from contiplan.robot.kinematics import motion_bound
+from contiplan.kernels.kernel import Kernel
+from contiplan.kernels.refine import REFINE_TOLERANCE
+from contiplan.robot.kinematics import Robot, motion_bound
+from contiplan.scene.obstacles import Obstacle, Scene
+from contiplan.scene.shapes import Box, Capsule, Tube
 from tests.conftest import DOUBLE, PAPER_GOAL, PAPER_ROBOT, configurations, robots
 from tests.test_scene import scenes
 
@@ -125,3 +129,76 @@ def test_compiled_batch_equals_numpy(data):
     np.testing.assert_allclose(out[finite, 0], expected_u[finite], rtol=1e-9, atol=1e-9)
     if scene.obstacles:
         np.testing.assert_allclose(out[:, 2], scene.clearance(robot, qs), atol=1e-9)
+
+
+@st.composite
+def shape_scenes(draw) -> Scene:
+    """A few spheres and primitives (capsules, boxes; sometimes a tube around the origin's
+    z axis) within reach of the random robots."""
+    coordinate = st.floats(-300.0, 300.0)
+    point = st.tuples(coordinate, coordinate, st.floats(0.0, 600.0))
+    shapes: list = []
+    for _ in range(draw(st.integers(0, 3))):
+        kind = draw(st.sampled_from(["capsule", "box"]))
+        if kind == "capsule":
+            shapes.append(Capsule(draw(point), draw(point), draw(st.floats(1.0, 40.0))))
+        else:
+            axis = np.array([draw(st.floats(-1.0, 1.0)) for _ in range(3)]) + [0.0, 0.0, 1e-3]
+            angle = draw(st.floats(0.0, math.pi))
+            rotation = (math.cos(angle / 2), *(math.sin(angle / 2) * axis / np.linalg.norm(axis)))
+            half = tuple(draw(st.floats(1.0, 80.0)) for _ in range(3))
+            shapes.append(Box(draw(point), half, rotation))
+    if draw(st.booleans()):
+        shapes.append(Tube(np.array([[0.0, 0.0, -100.0], [0.0, 0.0, 900.0]]),
+                           draw(st.floats(60.0, 400.0))))  # fmt: skip
+    spheres = [Obstacle(draw(point), draw(st.floats(1.0, 40.0)))
+               for _ in range(draw(st.integers(0, 2)))]  # fmt: skip
+    return Scene(spheres, shapes)
+
+
+@given(st.data())
+def test_the_numpy_potential_covers_shapes_and_self_collision_as_compiled(data):
+    """Every shape the compiled potential knows, and self-collision, repel in the numpy
+    reference alike (the same samples and lower bounds, summed the same way)."""
+    robot = data.draw(robots(max_segments=4))
+    if data.draw(st.booleans()):
+        robot = dataclasses.replace(robot, self_collision=True)
+    scene = data.draw(shape_scenes())
+    field = PotentialField(d_0=data.draw(st.floats(10, 200)))
+    target = np.array([100.0, -50.0, 300.0])
+    q = data.draw(configurations(robot))
+    u, _, _ = Kernel.pack(robot, scene, field, target).evaluate(q)
+    expected = field.potential(robot, scene, target, q)
+    if math.isinf(expected):
+        assert math.isinf(u)
+        return
+    # A piece whose sampled gap shows no clearance is refined; the compiled refinement may
+    # report its gap up to REFINE_TOLERANCE below the true one, so U lies between the
+    # reference's with exact gaps and with those gaps that much lower (the same U when no
+    # piece needed refining).
+    exact = field._shape_repulsion(robot, scene, q)
+    shifted = expected - exact + field._shape_repulsion(robot, scene, q, REFINE_TOLERANCE)
+    # the two compute the samples' positions by different FK, equal but for the last bits,
+    # which a repulsion 1/gap amplifies near contact
+    assert u >= expected - (1e-6 * abs(expected) + 1e-9)
+    assert u <= shifted + (1e-6 * abs(shifted) + 1e-9)
+
+
+def test_a_free_body_whose_samples_show_no_clearance_is_refined_not_infinite():
+    """One disk per 20 mm segment: the samples' bound (2 - 1 - 10 mm) shows no clearance,
+    but the body is 1 mm from the capsule: both potentials refine the piece and stay finite,
+    and agree to the refinement's tolerance."""
+    robot = Robot((20.0,), disks_per_segment=1, body_radius=0.0, cable_radius=0.0)
+    scene = Scene([], [Capsule((0.0, 2.0, 0.0), (0.0, 2.0, 0.0), 1.0)])
+    field = PotentialField(d_0=10.0)
+    target = np.array([100.0, -50.0, 300.0])
+    q = np.zeros(2)
+    u, _, clearance = Kernel.pack(robot, scene, field, target).evaluate(q)
+    expected = field.potential(robot, scene, target, q)
+    assert math.isfinite(expected) and math.isfinite(u)
+    assert 1.0 - REFINE_TOLERANCE <= clearance <= 1.0
+    repulsion = field.k_r * (1.0 / 1.0 - 1.0 / 10.0)  # one piece, gap 1 mm, d = 0
+    assert expected - field.attractive(np.linalg.norm(tip(robot, q) - target)) == (
+        pytest.approx(repulsion, rel=1e-6)
+    )
+    assert abs(u - expected) <= field.k_r * (1.0 / (1.0 - REFINE_TOLERANCE) - 1.0)

@@ -1,14 +1,20 @@
-"""Scenario in, verified results out: the steps every front end (CLI, demo, bench) shares.
+"""Scenario in, verified results out: the steps every front end (CLI, demo, bench, the
+planning service) shares.
 
 ``plan_scenario`` turns a scenario into a problem, plans with the chosen planner and seed,
 and smooths the path into a verified trajectory; ``track_scenario`` then follows the
 scenario's line with the tip. Their JSON records are :mod:`contiplan.io.records`'.
+``fk_record`` and ``ik_record`` are the objects of ``contiplan fk --json`` and
+``contiplan ik --json``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,10 +22,14 @@ import numpy as np
 
 from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
+from contiplan.planning.ik import IKOptions, solve_ik
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import PlanResult, Problem
 from contiplan.planning.smoothing import TrackingResult, smooth_verified, track
-from contiplan.planning.trajectory import Trajectory
+from contiplan.planning.trajectory import Trajectory, joint_units
+from contiplan.robot.cables import cable_length_changes
+from contiplan.robot.kinematics import disk_centers
+from contiplan.validate import number
 
 DEFAULT_PLANNER = "bas-apf"
 #: Joint speed limit [rad/s] of the smoothed trajectory.
@@ -42,6 +52,10 @@ class PlanOutcome:
         trajectory_clear: True when the trajectory was verified collision-free.
         smoothing_time_s: wall time [s] of the shortcut, the smoothing and the trajectory's
             verification (after ``result.planning_time_s``).
+        max_joint_speed: the joint speed limit [rad/s] the trajectory was timed with: a
+            spline is stretched in time until its fastest joint peaks at exactly this speed;
+            rest-to-rest blends take each edge as fast as this speed and
+            :data:`~contiplan.planning.trajectory.MAX_BLEND_ACCEL` allow.
     """
 
     scenario: Scenario
@@ -53,6 +67,15 @@ class PlanOutcome:
     trajectory: Trajectory
     trajectory_clear: bool
     smoothing_time_s: float = 0.0
+    max_joint_speed: float = MAX_JOINT_SPEED
+
+    @functools.cached_property
+    def trajectory_min_clearance_mm(self) -> float:
+        """Lowest clearance [mm] along the delivered trajectory, sampled so that no joint
+        moves more than :data:`CLEARANCE_STEP` [rad] between samples (the verification
+        proved the whole trajectory clear; this is the figure to read). +inf without
+        obstacles."""
+        return trajectory_clearance(self.problem, self.trajectory)
 
     @property
     def reached(self) -> bool:
@@ -63,6 +86,24 @@ class PlanOutcome:
     def total_time_s(self) -> float:
         """Planning, smoothing and verification together [s]."""
         return self.result.planning_time_s + self.smoothing_time_s
+
+
+#: Largest joint move [rad] between the samples of :func:`trajectory_clearance`.
+CLEARANCE_STEP = 0.005
+#: Fewest and most samples of :func:`trajectory_clearance`.
+CLEARANCE_SAMPLES = (201, 4001)
+
+
+def trajectory_clearance(problem: Problem, trajectory: Trajectory) -> float:
+    """Lowest clearance [mm] of the trajectory's configurations, sampled every
+    :data:`CLEARANCE_STEP` rad of the fastest joint (a stage's s in robot lengths), within
+    :data:`CLEARANCE_SAMPLES`; +inf without obstacles."""
+    units = joint_units(problem.robot)
+    rates = np.abs(trajectory.velocity(trajectory.times(200)))
+    speed = float((rates if units is None else rates / units).max())
+    fewest, most = CLEARANCE_SAMPLES
+    samples = int(np.clip(np.ceil(speed * trajectory.duration / CLEARANCE_STEP) + 1, fewest, most))
+    return min(problem.clearance(q) for q in trajectory.angles(trajectory.times(samples)))
 
 
 def plan_scenario(
@@ -79,7 +120,7 @@ def plan_scenario(
         planner: planner name; default the table's ``name``, else ``bas-apf``.
         seed: seed of the planner's ``numpy.random.Generator``; default the table's, else 0.
         overrides: planner options that win over the table's.
-        margin: safety margin [mm] (SPEC §11); default the scenario's ``[safety]`` margin.
+        margin: safety margin [mm]; default the scenario's ``[safety]`` margin.
 
     The table's options are those of the table's planner: they apply only when that is the
     planner used (``--planner`` naming another one does not inherit them).
@@ -102,7 +143,7 @@ def plan_scenario(
                                         shortcut_first=spec.shortcut)  # fmt: skip
     smoothing = time.perf_counter() - started
     return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear,
-                       smoothing)  # fmt: skip
+                       smoothing, MAX_JOINT_SPEED)  # fmt: skip
 
 
 def track_scenario(outcome: PlanOutcome, bound: float = 0.2) -> TrackingResult | None:
@@ -131,3 +172,90 @@ def track_scenario(outcome: PlanOutcome, bound: float = 0.2) -> TrackingResult |
         solve=lambda sub: spec.plan(sub, options, rng),
         bound=bound,
     )
+
+
+def fk_record(scenario: Scenario, angles: Any, field: str = "--angles") -> dict[str, Any]:
+    """The object of ``contiplan fk --json`` for one configuration (2N,) [rad] of the
+    scenario's robot: tip and disk centres [mm], cable-length changes [mm], the clearance
+    [mm] of the body (None without obstacles) and of the disk centres alone.
+
+    Raises:
+        InputError: ``angles`` is not a configuration of the robot (its count), named
+            ``field``.
+    """
+    return fk_records(scenario, [angles], [field])[0]
+
+
+def fk_records(
+    scenario: Scenario, configurations: Sequence[Any], fields: Sequence[str]
+) -> list[dict[str, Any]]:
+    """:func:`fk_record` of each configuration, the problem built once; ``fields`` name
+    them in errors."""
+    robot = scenario.robot
+    qs = [robot.check_configuration(np.asarray(a, dtype=float), f)
+          for a, f in zip(configurations, fields, strict=True)]  # fmt: skip
+    problem = Problem.from_scenario(scenario)
+    disks_only = dataclasses.replace(robot, collision="disks", self_collision=False)
+    disks_problem = (
+        problem if disks_only == robot else dataclasses.replace(problem, robot=disks_only)
+    )
+    out = []
+    for q in qs:
+        centers = disk_centers(robot, q)
+        clearance = _finite(problem.clearance(q))
+        out.append({
+            "scenario": scenario.name,
+            "angles": q,
+            "within_limits": bool(np.all((q >= robot.lower) & (q <= robot.upper))),
+            "tip": centers[-1],
+            "disk_centers": centers,
+            "cable_length_changes": cable_length_changes(robot, q),
+            "clearance_mm": clearance,
+            "free": None if clearance is None else clearance > 0,
+            "collision": robot.collision,
+            "clearance_disks_mm": _finite(disks_problem.clearance(q)),
+        })  # fmt: skip
+    return out
+
+
+def ik_record(scenario: Scenario, seed: int | None, tolerance: float | None) -> dict[str, Any]:
+    """The object of ``contiplan ik --json``: a free configuration whose tip is at the goal.
+
+    Args:
+        scenario: the scenario (its goal and obstacles).
+        seed: seed of the random restarts; default the scenario's planner seed, else 0.
+        tolerance: largest tip error [mm]; default a tenth of the goal's tolerance.
+
+    Raises:
+        InputError: a tolerance that is not a finite number > 0, a bad planner seed.
+    """
+    number("--tolerance", tolerance, "mm", 0.0, allow_none=True)
+    if seed is None:
+        seed = scenario.planner.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise InputError("planner.seed", seed, "must be a whole number >= 0")
+    problem = Problem.from_scenario(scenario)
+    # load the compiled code first, so that time_s is the search's and not the loading's
+    solve_ik(problem, np.random.default_rng(0), IKOptions(max_iterations=1, restarts=1))
+    result = solve_ik(problem, np.random.default_rng(seed), IKOptions(tolerance=tolerance))
+    return {
+        "status": "reached" if result.success else "failed",
+        "reason": result.reason,
+        "angles": result.q,
+        "tip": problem.tip(result.q),
+        "tip_error_mm": result.tip_error_mm,
+        "clearance_mm": result.clearance_mm,
+        "iterations": result.iterations,
+        "time_s": result.time_s,
+        # extras
+        "scenario": scenario.name,
+        "seed": seed,
+        "restarts": result.restarts,
+        "goal": problem.goal,
+        "tolerance_mm": problem.tolerance / 10 if tolerance is None else tolerance,
+    }
+
+
+def _finite(value: float) -> float | None:
+    """A clearance [mm], or None when there is nothing to clear (+inf)."""
+    return float(value) if math.isfinite(value) else None

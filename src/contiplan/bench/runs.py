@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import statistics
+import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.bench.deploy_suites import DEPLOY_SUITES, deploy_suite
+from contiplan.bench.narrow_suites import NARROW_SUITES, narrow_suite
 from contiplan.bench.suites import BUILTIN_SUITES, builtin_suite, read_jsonl
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
 from contiplan.io.records import (
@@ -56,6 +58,8 @@ def load_suite(name: str | os.PathLike) -> list[Scenario]:
         return builtin_suite(text)
     if text in DEPLOY_SUITES:
         return deploy_suite(text)
+    if text in NARROW_SUITES:
+        return narrow_suite(text)
     if text.endswith(".jsonl"):
         if not os.path.isfile(text):
             raise InputError("SUITE", text, "no such file")
@@ -66,7 +70,7 @@ def load_suite(name: str | os.PathLike) -> list[Scenario]:
     try:
         return [load_scenario(text)]
     except ScenarioNotFound:
-        valid = ", ".join([*BUILTIN_SUITES, *DEPLOY_SUITES])
+        valid = ", ".join([*BUILTIN_SUITES, *DEPLOY_SUITES, *NARROW_SUITES])
         raise InputError(
             "SUITE", text, f"not a suite file (.jsonl), scenario or built-in suite ({valid})"
         ) from None
@@ -87,8 +91,8 @@ def tasks(
 
 
 def run_one(task: Task) -> dict[str, Any]:
-    """Plan, smooth and verify one task as ``contiplan plan`` does; a JSON-able record (SPEC
-    §10 ``runs``). Reached means the user gets a verified trajectory to the goal; the
+    """Plan, smooth and verify one task as ``contiplan plan`` does; a JSON-able record (an entry of
+    ``bench --json``'s ``runs``). Reached means the user gets a verified trajectory to the goal; the
     planner's own verdict is ``planner_reached``.
 
     Every reached run is re-verified here, apart from the planner's bookkeeping: its waypoint path
@@ -125,7 +129,7 @@ def run_one(task: Task) -> dict[str, Any]:
             verified=verified,
             wrong_answer=not verified,
         )
-    staged = deviation_fields(outcome)  # SPEC §14: how far the body strays from the trace
+    staged = deviation_fields(outcome)  # how far the body strays from the tip's trace
     if staged:
         fields.update(staged, robot_length_mm=problem.robot.total_length)
     reason = result.reason
@@ -200,13 +204,45 @@ def run_tasks(
                 progress(len(out))
         return out
     results: list[dict[str, Any] | None] = [None] * len(work)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=worker_setup,
+                               initargs=(os.getpid(),))  # fmt: skip
+    try:
         futures = {pool.submit(run_one, task): i for i, task in enumerate(work)}
         for done, future in enumerate(as_completed(futures), 1):
             results[futures[future]] = future.result()
             if progress:
                 progress(done)
+    except BaseException:
+        # Ctrl-C (or an error) in this process: the workers stop now, not after their runs
+        for process in list((getattr(pool, "_processes", None) or {}).values()):
+            process.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
     return [r for r in results if r is not None]
+
+
+#: Linux's prctl option: the signal a process gets when its parent ends.
+PR_SET_PDEATHSIG = 1
+
+
+def worker_setup(parent: int) -> None:
+    """Set up a local worker process of the process ``parent`` (its pid): Ctrl-C is the
+    parent's to answer (it stops its workers), and on Linux the worker dies with the parent,
+    however the parent ends."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        except (OSError, AttributeError):
+            pass
+        if os.getppid() != parent:  # the parent ended before the line above
+            os._exit(1)
 
 
 def _run_dask(work: Sequence[Task], scheduler: Any,
@@ -239,9 +275,9 @@ def _run_dask(work: Sequence[Task], scheduler: Any,
 
 
 def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dict[str, dict]:
-    """Per planner: SPEC §10's summary fields, plus ratios against the first planner.
+    """Per planner: ``bench --json``'s summary fields, plus ratios against the first planner.
 
-    Success and the times of SPEC §10 are those of the whole pipeline (``total_time_s``:
+    Success and the times are those of the whole pipeline (``total_time_s``:
     planning, smoothing, verification; a peer's IK and simplification are in its planning
     time); the planner's own figures are extra columns. ``median_tip_path_mm`` is the tip's
     path along the trajectory the user gets; ``median_raw_tip_path_mm`` along the planner's
@@ -298,7 +334,7 @@ def summarise(runs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dic
 
 
 def _deviations(reached: Sequence[Mapping[str, Any]]) -> dict[str, float]:
-    """Shape deviation (SPEC §14) over the reached runs of robots on a stage: the mean of
+    """Shape deviation over the reached runs of robots on a stage: the mean of
     their means and the largest maximum, in mm and in % of each robot's length."""
     staged = [r for r in reached if "shape_deviation_mm" in r]
     if not staged:
@@ -318,7 +354,7 @@ def _deviations(reached: Sequence[Mapping[str, Any]]) -> dict[str, float]:
 
 def bench_record(runs: Sequence[Mapping[str, Any]], planners: Sequence[str],
                  suite: str, seeds: int) -> dict[str, Any]:  # fmt: skip
-    """The JSON object of ``contiplan bench --json`` (SPEC §10)."""
+    """The JSON object of ``contiplan bench --json``."""
     return {
         "suite": suite,
         "seeds": seeds,

@@ -5,7 +5,7 @@ configuration; the goal position is the goal configuration's tip, and the config
 kept as the ``goal.angles`` hint. Obstacles are spheres placed across the body's sweep along
 the straight joint-space motion from start to goal, so that they get in the way of the
 obvious motion, and (``near_goal``) beside the goal configuration's body; every obstacle
-keeps the start and the goal configuration's whole body (SPEC §11) clear by ``margin``.
+keeps the start and the goal configuration's whole body clear by ``margin``.
 With ``verify`` each scenario is kept only once RRT-Connect, which owes nothing to the
 potential field, has found a certified path: the suite is then solvable by construction.
 """
@@ -94,14 +94,18 @@ SHIPPED = ("cluttered-200", "long-100")
 
 
 def generate(spec: SuiteSpec, count: int, seed: int) -> list[Scenario]:
-    """``count`` scenarios drawn with ``numpy.random.default_rng(seed)``."""
+    """``count`` scenarios, attempt a drawn with ``numpy.random.default_rng([seed, a])``."""
     return list(_scenarios(spec, count, seed))
 
 
 def _scenarios(spec: SuiteSpec, count: int, seed: int) -> Iterator[Scenario]:
-    rng = np.random.default_rng(seed)
-    made = 0
+    # Every attempt draws from a generator of its own, (seed, attempt): what one attempt's
+    # verification consumes cannot change the next attempt's scenario, so a change in the
+    # verifier changes which scenarios are kept, not what the others are.
+    made, attempt = 0, 0
     while made < count:
+        rng = np.random.default_rng([seed, attempt])
+        attempt += 1
         scenario = draw_scenario(spec, rng, f"suite-{seed}-{made:04d}")
         if scenario is None:
             continue
@@ -197,11 +201,11 @@ def draw_builtin(name: str, count: int | None = None) -> list[Scenario]:
 
 
 def write_jsonl(scenarios: Iterable[Scenario], path: str | os.PathLike) -> None:
-    """One SPEC §10 scenario object a line, after a ``# contiplan suite`` comment line
+    """One scenario object a line, after a ``# contiplan suite`` comment line
     (comment lines are skipped on reading; the line tells contiplan's files from others)."""
     items = list(scenarios)
     with open(path, "w", encoding="utf-8") as out:
-        out.write(f"# contiplan suite: {len(items)} scenarios, one SPEC §10 scenario a line\n")
+        out.write(f"# contiplan suite: {len(items)} scenarios, one scenario (as JSON) a line\n")
         for scenario in items:
             out.write(json.dumps(scenario_to_dict(scenario)) + "\n")
 

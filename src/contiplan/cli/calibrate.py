@@ -68,7 +68,7 @@ def excite(
     Run them on the robot while recording the tip, add the measured tip as columns
     tip_x_mm, tip_y_mm, tip_z_mm, and give the file to `contiplan calibrate`.
     """
-    from contiplan.control.commands import to_csv
+    from contiplan.control.command_files import to_csv
     from contiplan.sim.calibration.excitation import MARGIN_MM, excitation
 
     positive("--duration", duration, "s")

@@ -12,19 +12,20 @@ from typing import Any, NoReturn
 import click
 import numpy as np
 
+from contiplan.cli import interrupts
 from contiplan.errors import ContiplanError, InputError
-from contiplan.io.records import jsonable
+from contiplan.io.records import dumps
 from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import load_scenario
 from contiplan.robot.kinematics import Robot
-from contiplan.validate import positive
+from contiplan.validate import configuration_angles, positive
 
-#: Exit status for bad input (SPEC §10), the same as click's usage errors.
+#: Exit status for bad input, the same as click's usage errors.
 EXIT_BAD_INPUT = 2
-#: Exit status of a well-formed problem that was not solved (SPEC §10).
+#: Exit status of a well-formed problem that was not solved.
 EXIT_NOT_REACHED = 1
 #: Exit status after Ctrl-C (128 + SIGINT), as shells report it.
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = interrupts.EXIT_INTERRUPTED
 
 
 def fail(exc: ContiplanError | str) -> NoReturn:
@@ -83,14 +84,28 @@ ANGLES = AnglesType()
 
 
 def configuration(robot: Robot, angles: Sequence[float], flag: str = "--angles") -> np.ndarray:
-    """``angles`` as a configuration of ``robot``, shape (2N,) [rad]; InputError on a bad count."""
-    return robot.check_configuration(np.asarray(angles, dtype=float), flag)
+    """``angles`` as a configuration of ``robot``, shape (dof,): [rad] (a stage's s first,
+    [mm]). InputError on a bad count, or for a bend beyond one turn or a bend direction
+    beyond two (degrees given for radians)."""
+    q = robot.check_configuration(np.asarray(angles, dtype=float), flag)
+    configuration_angles(flag, [float(v) for v in q], robot.stage)
+    return q
+
+
+def outside_limits(robot: Robot, q: np.ndarray, name: str = "--angles") -> str | None:
+    """Where the configuration q (dof,) leaves the robot's joint limits, in words (the
+    first coordinate that does), or None when it is within them."""
+    for j, (v, lo, hi) in enumerate(zip(q, robot.lower, robot.upper, strict=True)):
+        if not lo <= v <= hi:
+            unit = "mm" if j < robot.stage else "rad"
+            return f"{name}[{j}] = {num(v)} is outside the limits [{num(lo)}, {num(hi)}] {unit}"
+    return None
 
 
 def echo_json(value: Any) -> None:
     """Print ``value`` as one JSON object on one line of stdout (see
     :func:`contiplan.io.records.jsonable`)."""
-    click.echo(json.dumps(jsonable(value), allow_nan=False))
+    click.echo(dumps(value))
 
 
 def key_values(flag: str, items: Sequence[str]) -> dict[str, Any]:

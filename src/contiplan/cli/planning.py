@@ -1,5 +1,5 @@
-"""``contiplan plan`` and ``contiplan track`` (SPEC §10): plan a scenario, then follow its
-tracking line."""
+"""``contiplan plan`` and ``contiplan track``: plan a scenario, then follow its tracking
+line."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from contiplan.cli.common import (
     planner_overrides,
     vec,
 )
-from contiplan.errors import InputError
+from contiplan.errors import ContiplanError, InputError
 from contiplan.io import outputs as files
 from contiplan.io.scenario import Scenario
 from contiplan.validate import non_negative, positive
@@ -36,11 +36,17 @@ from contiplan.validate import non_negative, positive
     help="Also run the plan on the physics model (optional mujoco), plain and "
     "gravity-compensated: predicted drift and contacts before hardware.",
 )
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (its fields: docs/commands.md).")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Also write a report folder: plan.json (the --json object), "
                    "trajectory.csv, figures, animation, index.html.")  # fmt: skip
 @force_option
+@click.option("--server", default=None, metavar="URL",
+              help="Plan on a running `contiplan serve` (e.g. http://127.0.0.1:8750) instead "
+                   "of here; the output is the same.")  # fmt: skip
+@click.option("--token-file", type=click.Path(dir_okay=False), default=None, metavar="FILE",
+              help="With --server: a file holding the service's token.")  # fmt: skip
 def plan(
     scenario: Scenario,
     planner: str | None,
@@ -52,15 +58,24 @@ def plan(
     verify_execution: bool = False,
     out: str | None = None,
     force: bool = False,
+    server: str | None = None,
+    token_file: str | None = None,
 ) -> None:
     """Plan a collision-free motion of SCENARIO's robot to its goal.
 
-    Exit status 0 when the goal is reached, 1 when it is not (the result is still printed,
-    and the report written), 2 for bad input.
+    The planner's path is shortcut, smoothed into a timed trajectory (at rest at both ends,
+    the fastest joint at 0.2 rad/s) and verified collision-free; the summary and --json
+    describe that trajectory, beside the planner's raw path. Exit status 0 when the goal is
+    reached, 1 when it is not (the result is still printed, and the report written), 2 for
+    bad input, 130 after Ctrl-C.
     """
     from contiplan.io.records import plan_record
     from contiplan.pipeline import plan_scenario
 
+    if server is not None and verify_execution:
+        raise InputError("--verify-execution", True, "runs the physics here: not with --server")
+    if token_file is not None and server is None:
+        raise InputError("--token-file", token_file, "is the service's token: give --server too")
     if out is not None:
         from contiplan.viz.report import write_plan_report
 
@@ -68,19 +83,23 @@ def plan(
     if margin is not None:
         non_negative("--margin", margin, "mm")
     if verify_execution:
-        from contiplan.sim.model import require_mujoco
+        from contiplan.sim.mujoco_import import require_mujoco
 
         require_mujoco()  # the install hint before any work
     overrides = planner_overrides(options, time_limit)
-    outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
-    record = plan_record(outcome)
-    if verify_execution and outcome.reached:
-        from contiplan.sim import execution_check
+    if server is not None:
+        record: dict[str, Any] = _plan_on(server, token_file, scenario, planner, seed, overrides,
+                                          margin)  # fmt: skip
+    else:
+        outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
+        record = plan_record(outcome)
+        if verify_execution and outcome.reached:
+            from contiplan.sim import execution_check
 
-        record["execution"] = execution_check(outcome.scenario, outcome.trajectory)
+            record["execution"] = execution_check(outcome.scenario, outcome.trajectory)
     if out is not None:
         # before printing, so a report that cannot be written is exit 2 with stdout empty
-        folder = write_plan_report(out, outcome.scenario, record, force=force)
+        folder = write_plan_report(out, scenario, record, force=force)
         click.echo(f"report: {folder}", err=True)
     if as_json:
         echo_json(record)
@@ -90,20 +109,65 @@ def plan(
         raise SystemExit(EXIT_NOT_REACHED)
 
 
+def _plan_on(
+    server: str,
+    token_file: str | None,
+    scenario: Scenario,
+    planner: str | None,
+    seed: int | None,
+    overrides: dict[str, Any],
+    margin: float | None,
+) -> dict[str, Any]:
+    """The plan record from a running service: a built-in scenario by its name, another
+    one as its document and files (it was read and checked here first)."""
+    from contiplan.client import Client, ServiceError
+    from contiplan.io.scenario_files import builtin_names
+
+    token = None
+    if token_file is not None:
+        from contiplan.service.auth import read_token
+
+        token = read_token(token_file)
+    sent: Any = scenario.source if scenario.source in builtin_names() else scenario
+    with Client(server, token) as client:
+        try:
+            record = client.plan(sent, planner=planner, seed=seed, options=overrides or None,
+                                 margin=margin)  # fmt: skip
+        except ServiceError as exc:
+            where = "" if exc.status in (None, 422) else f"the service at {client.url}: "
+            raise ContiplanError(where + exc.message) from None
+    return dict(record)
+
+
 def _print_plan(record: Mapping[str, Any]) -> None:
+    margin = f"; margin {record['margin_mm']:g} mm" if record["margin_mm"] else ""
+    if record["trajectory_method"] == "quintic-spline":
+        method = f"a quintic spline through {record['trajectory_knots']} knots"
+        timing = (f"timed so that the fastest joint peaks at "
+                  f"{record['trajectory_max_joint_speed_rad_s']:g} rad/s")  # fmt: skip
+    else:
+        method = f"quintic blends, at rest at each of {record['trajectory_knots']} knots"
+        timing = (f"each edge as fast as {record['trajectory_max_joint_speed_rad_s']:g} rad/s "
+                  "and the blends' acceleration limit allow")  # fmt: skip
+    verified = ("certified collision-free" + (" with the margin" if margin else "")
+                if record["trajectory_verified"] else "NOT verified collision-free")  # fmt: skip
     lines = [
         f"{record['scenario']['name']}: {record['planner']} (seed {record['seed']}): "
         f"{record['status'].upper()}" + (f" - {record['reason']}" if record["reason"] else ""),
         f"  iterations       {record['iterations']}",
-        f"  planning time    {record['planning_time_s'] * 1e3:.2f} ms",
+        f"  planning time    {record['planning_time_s'] * 1e3:.2f} ms, then "
+        f"{record['smoothing_time_s'] * 1e3:.2f} ms to smooth and verify",
         f"  tip error        {record['tip_error_mm']:.4f} mm "
         f"(tolerance {record['scenario']['goal']['tolerance']:g} mm)",
-        f"  min clearance    {clearance_text(record['min_clearance_mm'])} (waypoints and edges"
-        + (f"; margin {record['margin_mm']:g} mm)" if record["margin_mm"] else ")"),
-        f"  path             {len(record['waypoints'])} waypoints, tip path "
-        f"{record['tip_path_mm']:.1f} mm, joint path {record['joint_path_rad']:.3f} rad",
-        f"  trajectory       {record['spline']['method']}, "
-        f"{record['spline']['duration_s']:.2f} s through {len(record['spline']['knots'])} knots",
+        f"  trajectory       what you get: {method}, {record['trajectory_duration_s']:.2f} s",
+        f"                   ({timing}); {verified}",
+        f"                   tip path {record['trajectory_tip_path_mm']:.1f} mm, joint path "
+        f"{record['trajectory_joint_path_rad']:.3f} rad, min clearance "
+        f"{clearance_text(record['trajectory_min_clearance_mm'])} (sampled{margin})",
+        f"  planner's path   {record['raw_waypoints']} waypoints, before shortcut and smoothing: "
+        f"tip path {record['tip_path_mm']:.1f} mm,",
+        f"                   joint path {record['joint_path_rad']:.3f} rad, min clearance "
+        f"{clearance_text(record['min_clearance_mm'])} (waypoints and edges{margin})",
     ]
     execution = record.get("execution")
     if execution:
@@ -123,7 +187,8 @@ def _print_plan(record: Mapping[str, Any]) -> None:
 @planner_options
 @click.option("--bound", type=float, default=0.2, show_default=True,
               help="Error bound of the interpolated tip [mm].")  # fmt: skip
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SPEC §10).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object (its fields: docs/commands.md).")  # fmt: skip
 def track_command(
     scenario: Scenario,
     planner: str | None,

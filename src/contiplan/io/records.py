@@ -1,4 +1,4 @@
-"""Records of results as JSON: plan and tracking records (SPEC §10), reading saved plans,
+"""Records of results as JSON: plan and tracking records, reading saved plans,
 path lengths, and JSON conversion. A leaf module: it needs the scenario schema and timed
 trajectories, never a planner, the compiled kernels or the command line.
 """
@@ -36,8 +36,8 @@ TRAJECTORY_SAMPLES = 201
 def jsonable(value: Any) -> Any:
     """``value`` with numpy arrays and scalars as plain lists and numbers, +-inf and NaN as None.
 
-    JSON has no infinity or NaN; ``null`` is what other tools can read (SPEC §10: a scene
-    without obstacles has clearance ``null``).
+    JSON has no infinity or NaN; ``null`` is what other tools can read (a scene without
+    obstacles has clearance ``null``).
     """
     if isinstance(value, Mapping):
         return {str(k): jsonable(v) for k, v in value.items()}
@@ -55,12 +55,37 @@ def jsonable(value: Any) -> Any:
     return value
 
 
+def dumps(value: Any) -> str:
+    """``value`` as one line of JSON: exactly ``json.dumps(jsonable(value), allow_nan=False)``.
+
+    Records are mostly plain lists of finite floats, which the C encoder writes directly
+    (numpy arrays and scalars through ``default``); only a value with a non-finite number
+    takes the slower walk of :func:`jsonable` (a plan record's 70 kB: 3 ms instead of 12).
+    Mapping keys are expected to be strings, as they are in every record.
+    """
+    try:
+        return json.dumps(value, allow_nan=False, default=_plain)
+    except (ValueError, TypeError):
+        return json.dumps(jsonable(value), allow_nan=False)
+
+
+def _plain(value: Any) -> Any:
+    """What the JSON encoder cannot write itself: numpy arrays and scalars, other mappings."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Mapping):
+        return dict(value)
+    raise TypeError(f"{type(value).__name__} is not JSON")
+
+
 def record_json(record: Mapping[str, Any]) -> str:
     """The record as ``contiplan plan --json`` / ``track --json`` print it (one line, + newline).
 
-    Non-finite numbers become ``null`` (SPEC §10), exactly as the commands write them.
+    Non-finite numbers become ``null``, exactly as the commands write them.
     """
-    return json.dumps(jsonable(record), allow_nan=False) + "\n"
+    return dumps(record) + "\n"
 
 
 def saved(record: Mapping[str, Any]) -> dict[str, Any]:
@@ -69,7 +94,7 @@ def saved(record: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict[str, Any]:
-    """The JSON object of ``contiplan plan --json`` (SPEC §10), with extra keys."""
+    """The JSON object of ``contiplan plan --json``, with extra keys."""
     result, problem = outcome.result, outcome.problem
     reached = outcome.reached
     reason = result.reason
@@ -97,6 +122,8 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
         "tip_path_mm": tip_path_length(problem.robot, result.waypoints),
         "trajectory_tip_path_mm": trajectory_tip_path(problem.robot, trajectory),
         "joint_path_rad": joint_path_length(result.waypoints, problem.robot),
+        # what is delivered: the trajectory, beside the planner's raw path above
+        **delivered_fields(outcome),
         "resolution_mm": problem.resolution,
         "collision": problem.robot.collision,
         "spline": {
@@ -110,8 +137,39 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
     }
 
 
+def delivered_fields(outcome: PlanOutcome) -> dict[str, Any]:
+    """The plan record's description of the trajectory the user gets (beside the raw path's
+    ``waypoints``, ``tip_path_mm``, ``joint_path_rad`` and ``min_clearance_mm``):
+
+    ``raw_waypoints`` (how many the planner returned), ``trajectory_method``
+    (``quintic-spline`` or ``quintic-blend``), ``trajectory_knots`` (points it passes
+    through at its knot times, after the shortcut), ``trajectory_duration_s``,
+    ``trajectory_max_joint_speed_rad_s`` (the speed limit it was timed with),
+    ``trajectory_peak_joint_speed_rad_s`` (its fastest joint, measured),
+    ``trajectory_joint_path_rad``, ``trajectory_min_clearance_mm`` (sampled; null without
+    obstacles) and ``trajectory_verified`` (certified collision-free, and clear of the
+    margin).
+    """
+    trajectory, robot = outcome.trajectory, outcome.problem.robot
+    units = joint_units(robot)
+    times = trajectory.times(max(200, 40 * len(trajectory.knots)))
+    rates = np.abs(trajectory.velocity(times))
+    peak = float((rates if units is None else rates / units).max())
+    return {
+        "raw_waypoints": int(len(outcome.result.waypoints)),
+        "trajectory_method": trajectory.method,
+        "trajectory_knots": int(len(trajectory.knots)),
+        "trajectory_duration_s": float(trajectory.duration),
+        "trajectory_max_joint_speed_rad_s": float(outcome.max_joint_speed),
+        "trajectory_peak_joint_speed_rad_s": peak,
+        "trajectory_joint_path_rad": joint_path_length(trajectory.angles(times), robot),
+        "trajectory_min_clearance_mm": outcome.trajectory_min_clearance_mm,
+        "trajectory_verified": bool(outcome.trajectory_clear),
+    }
+
+
 def deviation_fields(outcome: PlanOutcome) -> dict[str, Any]:
-    """``{"shape_deviation_mm": {mean, max}}`` (SPEC §14) of a robot on a stage, for the
+    """``{"shape_deviation_mm": {mean, max}}`` of a robot on a stage, for the
     plan record and the benchmark's runs: of the trajectory the user gets, or of the
     planner's path when it did not reach the goal; ``{}`` without a stage."""
     robot = outcome.problem.robot
@@ -125,7 +183,7 @@ def deviation_fields(outcome: PlanOutcome) -> dict[str, Any]:
 
 
 def track_record(outcome: PlanOutcome, tracked: TrackingResult | None) -> dict[str, Any]:
-    """The JSON object of ``contiplan track --json`` (SPEC §10), with extra keys."""
+    """The JSON object of ``contiplan track --json``, with extra keys."""
     approach = plan_record(outcome)
     base = {
         "approach": {k: approach[k] for k in ("status", "reason", "planner", "seed",

@@ -4,7 +4,8 @@ Levenberg–Marquardt on the tip position (3 equations, 2N unknowns), compiled w
 
 * the residual is ``e = goal - tip(q)`` [mm] and the Jacobian ``J = d tip / d q`` (3, 2N)
   [mm/rad] is taken by central finite differences of the compiled FK
-  (:func:`contiplan.kernels.model.disk_centers_into`), so it follows whatever model the robot uses;
+  (:func:`contiplan.kernels.forward.disk_centers_into`), so it follows whatever model the robot
+  uses;
 * the step is the damped least-squares one, ``dq = J^T (J J^T + mu I)^-1 e``: with more
   unknowns than equations it is the smallest joint move that cuts the error, and the damping
   ``mu`` [mm^2] keeps it finite at singular configurations (the straight robot, where the
@@ -17,7 +18,7 @@ Levenberg–Marquardt on the tip position (3 equations, 2N unknowns), compiled w
 
 Collision awareness: a converged configuration is kept only if it clears every obstacle by
 more than the problem's safety margin plus half its certified-check resolution — otherwise
-no certified motion (SPEC §4, §11) could end there; ``clearance_goal`` counts beyond the
+no certified motion could end there; ``clearance_goal`` counts beyond the
 margin. The first restart starts from the problem's start configuration (a solution near it
 makes for short paths), the others from configurations drawn uniformly within the limits by
 the caller's ``numpy.random.Generator``. The search ends once ``solutions`` distinct free
@@ -37,9 +38,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.kernels.model import disk_centers_into
+from contiplan.kernels.forward import disk_centers_into
 from contiplan.planning.problem import Problem
 from contiplan.planning.trajectory import joint_units
+from contiplan.validate import number, positive
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
@@ -83,15 +85,13 @@ class IKOptions:
     time_limit: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.tolerance is not None and not _positive(self.tolerance):
-            raise InputError("ik.tolerance", self.tolerance, "must be a finite number > 0 [mm]")
+        number("ik.tolerance", self.tolerance, "mm", 0.0, allow_none=True)
         for name in ("max_iterations", "restarts", "solutions"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InputError(f"ik.{name}", value, "must be a whole number >= 1")
         for name in ("damping", "max_step", "time_limit"):
-            if not _positive(getattr(self, name)):
-                raise InputError(f"ik.{name}", getattr(self, name), "must be a finite number > 0")
+            positive(f"ik.{name}", getattr(self, name))
         value = self.clearance_goal
         if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
             raise InputError("ik.clearance_goal", value, "must be a number >= 0 [mm]")
@@ -107,7 +107,7 @@ class IKResult:
         success: True when ``q`` is free, within the limits, clear of the obstacles by more
             than the certified margin and its tip within the tolerance of the goal.
         tip_error_mm: ``|tip(q) - goal|`` [mm].
-        clearance_mm: clearance of ``q`` [mm] (SPEC §4); +inf without obstacles.
+        clearance_mm: clearance of ``q`` [mm]; +inf without obstacles.
         iterations: Levenberg–Marquardt iterations over all restarts.
         restarts: descents run.
         time_s: wall time [s].
@@ -162,11 +162,11 @@ def solve_ik(
     wrap[: robot.stage] = False  # the stage's s [mm] is no angle
     # The tip depends only on the segment ends; with the fixed-arc model FK of one disk per
     # segment gives it k times faster (the disk-chain arc length depends on k: keep it).
-    chain = problem.kernel.chain
-    k = problem.kernel.k if chain else 1
+    chain = problem.kernel.model.body.chain
+    k = problem.kernel.model.body.k if chain else 1
     scratch = np.empty((robot.n_segments * k, 3))
-    lengths = problem.kernel.lengths
-    # no certified motion (SPEC §4) can end closer than this to an obstacle
+    lengths = problem.kernel.model.body.lengths
+    # no certified motion can end closer than this to an obstacle
     margin = problem.margin + 0.5 * problem.resolution
 
     reach = robot.total_length
@@ -207,7 +207,7 @@ def solve_ik(
             best_any = (error, q.copy())
         if error <= tolerance:
             converged += 1
-            clearance = problem.clearance(q) - problem.margin  # beyond the margin
+            clearance = problem.kernel.clearance(q)  # beyond the margin, compiled and refined
             if clearance + problem.margin > margin and all(_distinct(q, o) for _, o in found):
                 found.append((clearance, q))
                 if len(found) >= options.solutions and any(
@@ -284,7 +284,7 @@ def _result(
         q=q,
         success=success,
         tip_error_mm=float(np.linalg.norm(problem.tip(q) - target)),
-        clearance_mm=float(problem.clearance(q)),
+        clearance_mm=float(problem.kernel.clearance(q) + problem.margin),
         iterations=int(iterations),
         restarts=int(restarts),
         time_s=time.perf_counter() - started,
@@ -295,15 +295,6 @@ def _result(
 
 def _distinct(a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
     return float(np.linalg.norm(a - b)) > DISTINCT
-
-
-def _positive(value: object) -> bool:
-    return (
-        isinstance(value, int | float)
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-        and value > 0
-    )
 
 
 @_jit

@@ -2,10 +2,10 @@
 
 A :class:`Problem` joins a robot, a scene and a potential field with a start configuration
 and a goal position. Planners ask it ``is_free``, ``clearance``, ``potential`` and ``tip`` for
-single configurations (compiled, see :mod:`contiplan.kernels.model`) and ``motion_is_free`` for the
-straight joint-space motion between two configurations (SPEC §4). A safety margin (SPEC §11)
+single configurations (compiled, see :mod:`contiplan.kernels`) and ``motion_is_free`` for the
+straight joint-space motion between two configurations. A safety margin
 grows every obstacle's envelope: "free" then means clear by more than the margin, while the
-clearances reported stay those of SPEC §4 (against ``D + d``). A planner result is a
+clearances reported stay those against ``D + d``. A planner result is a
 :class:`PlanResult` whatever happens: failure is a status, not an exception.
 """
 
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -21,11 +20,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
-from contiplan.kernels.model import Kernel
+from contiplan.kernels.kernel import Kernel
 from contiplan.planning.potential import PotentialField
 from contiplan.planning.stage_limit import shaft_limit
 from contiplan.robot.kinematics import Robot
 from contiplan.scene.obstacles import Scene
+from contiplan.scene.shapes import Shape
+from contiplan.validate import non_negative, positive
 
 if TYPE_CHECKING:
     from contiplan.io.scenario import Scenario
@@ -59,7 +60,7 @@ class Problem:
         goal: goal position of the tip [mm], shape (3,).
         tolerance: ``r_th`` [mm]: the goal is reached when the tip is within it.
         resolution: spacing [mm] of the certified motion check (see :meth:`motion_is_free`).
-        margin: safety margin [mm] (SPEC §11): a configuration or motion is free only when it
+        margin: safety margin [mm]: a configuration or motion is free only when it
             clears every obstacle by more than this.
         goal_configuration: a free configuration [rad] (2N,) whose tip is at the goal, when
             one is known (the scenario's ``goal.angles``); planners that need a goal
@@ -86,11 +87,8 @@ class Problem:
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             raise InputError("goal.position", goal.tolist(), "must be 3 finite numbers [mm]")
         for name in ("tolerance", "resolution"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise InputError(name, value, "must be a finite number > 0")
-        if not (math.isfinite(self.margin) and self.margin >= 0):
-            raise InputError("safety.margin", self.margin, "must be a finite number >= 0 [mm]")
+            positive(name, getattr(self, name))
+        non_negative("safety.margin", self.margin, "mm")
         if self.goal_configuration is not None:
             hint = self.robot.check_configuration(self.goal_configuration, "goal.angles")
             object.__setattr__(self, "goal_configuration", hint.reshape(-1).copy())
@@ -155,9 +153,20 @@ class Problem:
         return self.evaluate(q)[0]
 
     def clearance(self, q: ArrayLike) -> float:
-        """Clearance [mm] of one configuration (SPEC §4, §11, against ``D + d``, the margin
-        not subtracted); +inf with no obstacle."""
-        return self.evaluate(q)[2]
+        """Clearance [mm] of one configuration (against ``D + d``, the margin not
+        subtracted): the true distance of the body to the obstacles, within 0.001 mm (a
+        mesh or a cloud: within 0.05 mm near it); +inf with no obstacle. Compiled, or for
+        shapes packed as grids and for an insertion stage's shaft computed in numpy
+        (:func:`contiplan.scene.body_clearance.body_clearance`)."""
+        q = self._q(q)
+        if self._exact_in_numpy:
+            return float(self.scene.clearance(self.robot, q))
+        return self.kernel.clearance(q) + self.margin
+
+    @property
+    def _exact_in_numpy(self) -> bool:
+        """True when the compiled clearance is a bound only (grids, the stage's shaft)."""
+        return bool(self.robot.stage) or any(s.kind == Shape.kind for s in self.scene.shapes)
 
     def is_free(self, q: ArrayLike) -> bool:
         """True when the configuration is within the joint limits and clears every obstacle
@@ -178,24 +187,27 @@ class Problem:
         """True if the straight joint-space motion is certified collision-free.
 
         Samples are spaced so that no point of the robot moves more than ``resolution`` [mm]
-        between neighbours; each must clear every obstacle by more than the margin plus
-        ``resolution / 2``, which keeps the clearance above the margin everywhere in between
-        (SPEC §4, §11). ``extra_margin`` [mm] asks for that much more clearance.
+        between neighbours where it clears by more than the margin plus ``resolution / 2``,
+        and closer together, its gaps to the shapes refined to the true ones, where it
+        passes nearer: a motion that clears by more than the margin plus 0.05 mm everywhere
+        is certified (:func:`contiplan.kernels.motion.motion_check`). ``extra_margin`` [mm]
+        asks for that much more clearance.
         """
         a, b = self._q(q_from), self._q(q_to)
         return self.kernel.motion_check(a, b, self.resolution, True, extra_margin)[0]
 
     def motion_clearance(self, q_from: ArrayLike, q_to: ArrayLike) -> float:
-        """Lowest sampled clearance [mm] along the straight motion (see motion_is_free)."""
-        a, b = self._q(q_from), self._q(q_to)
-        return self.kernel.motion_check(a, b, self.resolution, stop_early=False)[1] + self.margin
+        """Lowest clearance [mm] along the straight motion (see :meth:`path_clearance`)."""
+        return self.path_clearance(np.stack([self._q(q_from), self._q(q_to)]))
 
     def path_clearance(self, waypoints: ArrayLike) -> float:
-        """Lowest sampled clearance [mm] along a waypoint path (n, 2N), edges included."""
+        """Lowest clearance [mm] along a waypoint path (n, 2N), edges included: the lowest
+        sample of a full scan, refined by a local search around it (the true minimum is at
+        least the value less half the resolution; shapes packed as grids: their error)."""
         path = np.atleast_2d(self._q(waypoints))
         if len(path) == 1:
             return self.clearance(path[0])
-        return min(self.motion_clearance(a, b) for a, b in zip(path[:-1], path[1:], strict=True))
+        return self.kernel.path_lowest(path, self.resolution) + self.margin
 
     def path_is_free(self, waypoints: ArrayLike) -> bool:
         """True if every edge of the path (n, 2N) is certified free and within the limits."""
@@ -232,7 +244,9 @@ class Problem:
                 out.append((Status.INVALID_START, f"start angle {j} = {v} is outside [{lo}, {hi}]"))
                 break
         else:
-            clear = self.clearance(q)
+            # the compiled bound is enough to clear a start that clears by far
+            quick = self.kernel.clearance(np.ascontiguousarray(q)) + self.margin
+            clear = quick if quick > self.margin + 1.0 else self.clearance(q)
             if clear <= 0:
                 out.append((Status.INVALID_START,
                             f"start is in collision (clearance {clear:.3f} mm)"))  # fmt: skip
@@ -250,7 +264,7 @@ class Problem:
             out.append((Status.INVALID_GOAL,
                         f"goal is {distance:.3f} mm from {where}, beyond the robot's reach "
                         f"of {reach:.3f} mm"))  # fmt: skip
-        inflated = self.kernel.limits
+        inflated = self.kernel.model.spheres.limits
         gaps = np.linalg.norm(self.scene.centers - self.goal, axis=1) - inflated
         envelope = "D + d + margin" if self.margin > 0 else "D + d"
         for m, gap in enumerate(gaps):
@@ -270,7 +284,7 @@ class PlanResult:
         status: how the run ended.
         reason: a short explanation when not reached ("" when reached).
         waypoints: the path [rad], shape (n, 2N); first row = start. Every edge is
-            certified collision-free (SPEC §4), whatever the status.
+            certified collision-free, whatever the status.
         iterations: planner iterations.
         planning_time_s: wall time of planning alone [s].
         tip_error_mm: |tip(last waypoint) - goal| [mm].

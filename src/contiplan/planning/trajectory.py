@@ -1,13 +1,13 @@
 """Timed joint-space motions: quintic splines and rest-to-rest blends through
-configurations, at rest at both ends (SPEC §7).
+configurations, at rest at both ends.
 
 A :class:`Trajectory` is what a plan delivers: its exact knots, points and method are what
 plan records keep, and :func:`rebuild` makes the same motion again from them.
-:func:`sample` gives SPEC §10's ``trajectory`` object. Making a *collision-free* trajectory
+:func:`sample` gives ``plan --json``'s ``trajectory`` object. Making a *collision-free* trajectory
 out of a planner's path is :mod:`contiplan.planning.smoothing`'s job; nothing here knows the
 obstacles (so reading or drawing a saved plan needs no planner and no compiled code).
 
-Configurations are the robot's (``dof`` values): with an insertion stage (SPEC §14) the
+Configurations are the robot's (``dof`` values): with an insertion stage the
 first is the stage's s [mm], the rest the attitude angles [rad]. Speeds that mix the two are
 measured in :func:`joint_units`: s divided by the robot's length, the unit in which a
 stage move shifts the tip as much as a rad of bend can (the IK's scaling too).
@@ -17,14 +17,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import BSpline, make_interp_spline
 
 from contiplan.errors import InputError
 from contiplan.robot.cables import cable_length_changes
 from contiplan.robot.kinematics import Robot, tip
+
+if TYPE_CHECKING:
+    from scipy.interpolate import BSpline
 
 
 @dataclass(frozen=True)
@@ -96,7 +99,7 @@ class _Blend:
 
 
 def sample(robot: Robot, trajectory: Trajectory, samples: int = 201) -> dict[str, list]:
-    """The trajectory at evenly spaced times, as SPEC §10's ``trajectory`` object.
+    """The trajectory at evenly spaced times, as ``plan --json``'s ``trajectory`` object.
 
     Returns ``{"t": [s], "angles": [[dof]], "cable_length_changes": [[nN]], "tip": [[3]]}``;
     ``angles`` are the configurations as the plan's waypoints are (2N angles, after the
@@ -182,6 +185,8 @@ def rebuild(knots: ArrayLike, points: ArrayLike, method: str) -> Trajectory:
     if method != "quintic-spline":
         raise InputError("spline.method", method, "must be quintic-spline or quintic-blend")
     at_rest = ([(1, np.zeros(points.shape[1])), (2, np.zeros(points.shape[1]))],) * 2
+    from scipy.interpolate import make_interp_spline  # scipy.interpolate is slow to import
+
     spline = make_interp_spline(knots, points, k=5, bc_type=at_rest)
     return Trajectory(knots, points, spline, "quintic-spline")
 

@@ -1,4 +1,4 @@
-"""The robot's body: the curve along its axis, and distances from points to it (SPEC §11).
+"""The robot's body: the curve along its axis, and distances from points to it.
 
 The body is the tube of radius d around the backbone. With the fixed-arc model the backbone
 of segment i is a circular arc (constant curvature ``kappa = beta_i / L_i``) from the
@@ -20,7 +20,7 @@ axis). The distance to the circle is ``sqrt(v^2 + e^2)``. Along the circle the d
 monotonically from ``s0`` up to the antipode, so on a piece that does not contain ``s0`` (up
 to whole turns) the nearest point is one of the piece's ends. A link is a line segment.
 
-:mod:`contiplan.kernels.model` computes the same in compiled code for the planners; this module is
+:mod:`contiplan.kernels` computes the same in compiled code for the planners; this module is
 the batched numpy form, and :func:`backbone_samples` samples the backbone densely from the
 forward kinematics alone, for checks that share nothing with the closed form.
 """
@@ -106,6 +106,34 @@ def segment_distances(c: NDArray, a: NDArray, b: NDArray) -> NDArray:
     length2 = np.maximum(np.sum(ab * ab, axis=-1), 1e-300)
     s = np.clip(np.sum((c - a) * ab, axis=-1) / length2, 0.0, 1.0)
     return np.linalg.norm(a + s[..., None] * ab - c, axis=-1)
+
+
+def segment_pair_distances(
+    p0: NDArray, p1: NDArray, q0: NDArray, q1: NDArray
+) -> NDArray[np.float64]:
+    """Distance [mm] between segments p0-p1 and q0-q1 (a segment may be a point), broadcast
+    over the leading axes of the (..., 3) arrays: the closest points by the clamped closed
+    form (Ericson, Real-Time Collision Detection, 5.1.9)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a = np.sum(d1 * d1, axis=-1)
+    e = np.sum(d2 * d2, axis=-1)
+    f = np.sum(d2 * r, axis=-1)
+    c = np.sum(d1 * r, axis=-1)
+    b = np.sum(d1 * d2, axis=-1)
+    tiny = 1e-18
+    safe_a, safe_e = np.where(a > tiny, a, 1.0), np.where(e > tiny, e, 1.0)
+    denom = a * e - b * b
+    s = np.where(denom > tiny, np.clip((b * f - c * e) / np.where(denom > tiny, denom, 1.0),
+                                       0.0, 1.0), 0.0)  # fmt: skip
+    t = (b * s + f) / safe_e
+    # t outside [0, 1]: clamp it and take the closest s for it
+    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0), np.where(
+        t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))  # fmt: skip
+    t = np.clip(t, 0.0, 1.0)
+    # degenerate segments: a point against the other segment
+    s = np.where(a <= tiny, 0.0, np.where(e <= tiny, np.clip(-c / safe_a, 0.0, 1.0), s))
+    t = np.where(e <= tiny, 0.0, np.where(a <= tiny, np.clip(f / safe_e, 0.0, 1.0), t))
+    return np.linalg.norm(p0 + s[..., None] * d1 - (q0 + t[..., None] * d2), axis=-1)
 
 
 def backbone_samples(robot: Robot, q: ArrayLike, per_piece: int = 30) -> NDArray[np.float64]:

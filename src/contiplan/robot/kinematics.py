@@ -18,13 +18,16 @@ machine precision.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from contiplan.errors import InputError
+from contiplan.errors import InputError, UnitWarning
+from contiplan.validate import METRES_HINT, configuration_angles, non_negative, positive
+from contiplan.validate import length as check_length
 
 Model = Literal["fixed-arc", "disk-chain"]
 MODELS: tuple[str, ...] = ("fixed-arc", "disk-chain")
@@ -98,14 +101,18 @@ class Robot:
         if not lengths:
             raise InputError("segment_lengths", list(lengths), "needs at least one segment")
         for i, length in enumerate(lengths):
-            _check_positive(f"segment_lengths[{i}]", length)
+            check_length(f"segment_lengths[{i}]", length)
         object.__setattr__(self, "segment_lengths", lengths)
         k = self.disks_per_segment
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
             raise InputError("disks_per_segment", k, "must be an integer >= 1")
         object.__setattr__(self, "disks_per_segment", int(k))
-        _check_positive("body_radius", self.body_radius, allow_zero=True)
+        radius = non_negative("body_radius", self.body_radius, "mm")
         object.__setattr__(self, "cable_radius", _radii(self.cable_radius, len(lengths)))
+        if radius > min(lengths):
+            warnings.warn(f"robot.body_radius = {radius:g} mm is larger than the shortest "
+                          f"segment ({min(lengths):g} mm): {METRES_HINT}", UnitWarning,
+                          stacklevel=3)  # fmt: skip
         if self.model not in MODELS:
             raise InputError("model", self.model, f"must be one of {', '.join(MODELS)}")
         if not isinstance(self.self_collision, bool | np.bool_):
@@ -115,7 +122,7 @@ class Robot:
         if self.model == "disk-chain":
             if self.disk_half_spacing is None:
                 raise InputError("disk_half_spacing", None, "required by the disk-chain model")
-            _check_positive("disk_half_spacing", self.disk_half_spacing)
+            positive("disk_half_spacing", self.disk_half_spacing, "mm")
         n = len(lengths)
         lo = _limits("angle_min", self.angle_min, n, (-math.pi / 2, -math.pi))
         hi = _limits("angle_max", self.angle_max, n, (math.pi / 2, math.pi))
@@ -134,7 +141,13 @@ class Robot:
         object.__setattr__(self, "angle_min", lo)
         object.__setattr__(self, "angle_max", hi)
         if self.cable_angles is not None:
-            object.__setattr__(self, "cable_angles", _hole_angles(self.cable_angles))
+            given = _hole_angles(self.cable_angles)
+            spread = max(abs(float(v)) for v in self.cable_angles)
+            if len(given) > 1 and spread <= 2 * math.pi + 1e-9:
+                warnings.warn(f"robot.cable_angles = {list(self.cable_angles)} puts every hole "
+                              f"within {spread:.3g} deg of 0: cable angles are in degrees: did "
+                              "you give radians?", UnitWarning, stacklevel=3)  # fmt: skip
+            object.__setattr__(self, "cable_angles", given)
         if self.insertion is not None:
             object.__setattr__(self, "insertion", _stage_range(self.insertion))
         if self.hole_turn is not None:
@@ -417,11 +430,11 @@ def _hole_angles(values: object) -> tuple[float, ...]:
 def _radii(values: object, n: int) -> float | tuple[float, ...]:
     """``cable_radius`` as a number >= 0 [mm], or as N of them, or InputError."""
     if isinstance(values, str | bytes) or not hasattr(values, "__iter__"):
-        _check_positive("cable_radius", values, allow_zero=True)
+        non_negative("cable_radius", values, "mm")
         return values  # type: ignore[return-value]  # a number, kept as given
     items = _per_segment("cable_radius", values, n)
     for i, v in enumerate(items):
-        _check_positive(f"cable_radius[{i}]", v, allow_zero=True)
+        non_negative(f"cable_radius[{i}]", v, "mm")
     return items
 
 
@@ -447,23 +460,13 @@ def _stage_range(values: object) -> tuple[float, float]:
     return items[0], items[1]
 
 
-def _check_positive(name: str, value: object, allow_zero: bool = False) -> None:
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise InputError(name, value, "must be a number") from None
-    if not math.isfinite(v):
-        raise InputError(name, value, "must be finite")
-    if v < 0 or (v == 0 and not allow_zero):
-        raise InputError(name, value, "must be >= 0" if allow_zero else "must be > 0")
-
-
 def _limits(name: str, values: object, n: int, default: tuple[float, float]) -> tuple[float, ...]:
     if values is None:
         return default * n
     items = _float_tuple(name, values)
     if len(items) != 2 * n:
         raise InputError(name, list(items), f"needs {2 * n} values (2 per segment, N = {n})")
+    configuration_angles(name, items)
     return items
 
 

@@ -1,4 +1,4 @@
-"""Obstacles and the collision model (SPEC §4, §11; paper eq. 8).
+"""Obstacles and the collision model (paper eq. 8, and the whole body).
 
 The body radius d is added to each obstacle. With ``robot.collision = "body"`` (the default)
 the whole backbone must stay farther than ``D + d`` from every obstacle centre (the tube of
@@ -21,11 +21,12 @@ from contiplan.robot.backbone import piece_distances
 from contiplan.robot.kinematics import Robot, disk_centers, motion_bound
 from contiplan.scene.obstacle_motion import Motion, Waypoints
 from contiplan.scene.shapes import Shape
+from contiplan.validate import positive
 
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A sphere: centre [mm], shape (3,), and radius D [mm]; with a ``motion`` (SPEC §12)
+    """A sphere: centre [mm], shape (3,), and radius D [mm]; with a ``motion``
     the centre is its position at t = 0."""
 
     center: tuple[float, float, float]
@@ -42,12 +43,7 @@ class Obstacle:
         for i, v in enumerate(c):
             if not math.isfinite(v):
                 raise InputError(f"center[{i}]", v, "must be finite")
-        try:
-            r = float(self.radius)
-        except (TypeError, ValueError):
-            raise InputError("radius", self.radius, "must be a number") from None
-        if not math.isfinite(r) or r <= 0:
-            raise InputError("radius", self.radius, "must be a finite number > 0")
+        r = positive("radius", self.radius, "mm")
         object.__setattr__(self, "center", c)
         object.__setattr__(self, "radius", r)
         if self.motion is not None and not isinstance(self.motion, Motion):
@@ -121,9 +117,20 @@ class Scene:
         return piece_distances(robot, q, self.centers) - (self.radii + robot.body_radius)
 
     def clearance(self, robot: Robot, q: ArrayLike) -> NDArray[np.float64] | float:
-        """Clearance [mm], shape (...,), for configurations q (..., 2N); +inf with no obstacle."""
+        """Clearance [mm], shape (...,), for configurations q (..., 2N); +inf with no obstacle.
+
+        The true distance of the body to the obstacles (negative inside one): in closed form
+        for spheres alone; with other shapes, self-collision or an insertion stage's shaft,
+        minimised along the backbone within 0.001 mm
+        (:func:`contiplan.scene.body_clearance.body_clearance`)."""
         q = robot.check_configuration(q)
-        if not self.obstacles:
+        if self.shapes or robot.self_collision or robot.stage:
+            from contiplan.scene.body_clearance import body_clearance
+
+            flat = q.reshape(-1, q.shape[-1])
+            out = np.array([body_clearance(robot, self, one) for one in flat]).reshape(
+                q.shape[:-1])  # fmt: skip
+        elif not self.obstacles:
             out = np.full(q.shape[:-1], np.inf)
         else:
             out = self.distances(robot, q).min(axis=(-2, -1))
@@ -163,8 +170,7 @@ class Scene:
         self, robot: Robot, q_from: ArrayLike, q_to: ArrayLike, resolution: float
     ) -> NDArray[np.float64]:
         """Clearance [mm] at the samples of the motion, shape (n,), endpoints included."""
-        if not (resolution > 0 and math.isfinite(resolution)):
-            raise InputError("resolution", resolution, "must be a finite number > 0")
+        positive("resolution", resolution, "mm")
         a = robot.check_configuration(q_from)
         b = robot.check_configuration(q_to)
         steps = max(1, math.ceil(motion_bound(robot, a, b) / resolution))

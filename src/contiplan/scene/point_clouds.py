@@ -1,7 +1,8 @@
-"""Point clouds as obstacles (SPEC §13): every point a ball of one radius."""
+"""Point clouds as obstacles: every point a ball of one radius."""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,7 +12,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from contiplan.errors import InputError
+from contiplan.robot.backbone import segment_distances
+from contiplan.scene.meshes import CHORD_HALF, EXACT_WITHIN
 from contiplan.scene.sdf_grids import DEFAULT_SPACING, SdfGrid, cached_grids, distance_grids
+from contiplan.scene.shape_files import read_points, resolve, stamp
 from contiplan.scene.shapes import Shape, as_points
 from contiplan.validate import positive
 
@@ -44,9 +48,8 @@ class PointCloud(Shape):
     @classmethod
     def from_table(cls, table: Mapping[str, Any], base: Path | None) -> PointCloud:
         """The points of a table: its ``file`` read once (:mod:`contiplan.scene.shape_files`)."""
-        from contiplan.scene.shape_files import cloud_from_table
-
-        return cloud_from_table(table, base)
+        path = resolve(table["file"], base)
+        return _cloud_file(str(path), stamp(path), table["radius"], table.get("resolution", 2.0))
 
     def signed_distance(self, points: ArrayLike) -> NDArray[np.float64]:
         from scipy.spatial import cKDTree
@@ -55,6 +58,31 @@ class PointCloud(Shape):
         gap, _ = tree.query(as_points(points), workers=-1)
         assert isinstance(tree, cKDTree)
         return np.asarray(gap) - self.radius
+
+    def segment_lower(
+        self, a: NDArray[np.float64], b: NDArray[np.float64], bound: float
+    ) -> NDArray[np.float64]:
+        """A lower bound of the signed distance over each segment a-b (m, 3): the nearest
+        point's distance to its midpoint less half its length and the radius; and, for a
+        segment of at most ``2 CHORD_HALF`` whose bound is below ``bound``, the exact
+        distance from the segment to the points near it, less the radius."""
+        tree = self._tree()
+        mid, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+        out = np.asarray(tree.query(mid)[0], dtype=float) - half - self.radius
+        todo = np.flatnonzero((out < bound) & (half <= CHORD_HALF))
+        if len(todo):
+            reach = min(max(bound, 0.0), EXACT_WITHIN) + self.radius + 1e-6
+            radius = half[todo] + reach
+            lists = tree.query_ball_point(mid[todo], radius)
+            exact = radius - half[todo] - self.radius  # none nearer when none is listed
+            counts = np.array([len(c) for c in lists])
+            if counts.sum():
+                owner = np.repeat(np.arange(len(todo)), counts)
+                index = np.concatenate([np.asarray(c, dtype=np.int64) for c in lists if len(c)])
+                gap = segment_distances(self.points[index], a[todo][owner], b[todo][owner])
+                np.minimum.at(exact, owner, gap - self.radius)
+            out[todo] = exact
+        return out
 
     def _tree(self) -> Any:
         from scipy.spatial import cKDTree
@@ -83,3 +111,10 @@ class PointCloud(Shape):
     def to_dict(self) -> dict[str, Any]:
         return {"shape": "points", "file": self.source, "radius": self.radius,
                 "resolution": self.resolution}  # fmt: skip
+
+
+@functools.lru_cache(maxsize=16)
+def _cloud_file(path: str, stamp: float, radius: float, resolution: float) -> PointCloud:
+    """The cloud of a file, built once per file version (``stamp``) and parameters, so that
+    its grids are built once too."""
+    return PointCloud(read_points(path, path), radius, path, resolution)

@@ -1,7 +1,7 @@
 """A simulated controller: first-order cable drives behind the protocol, with faults to
 order, for trying a stream without a robot.
 
-A greeting with ``STAGE 1`` announces a robot on an insertion stage (SPEC §14): each
+A greeting with ``STAGE 1`` announces a robot on an insertion stage: each
 command then carries the stage's position s [mm] after the cable values, and a simulated
 stage drive (the same :class:`ActuatorModel`) follows it next to the cable drives.
 """
@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from contiplan.control.stream.channel import LineChannel, LinkClosed
 from contiplan.control.stream.protocol import PROTOCOL_VERSION, integer
 from contiplan.errors import InputError
+from contiplan.validate import non_negative, number
 
 
 @dataclass(frozen=True)
@@ -38,12 +39,8 @@ class ActuatorModel:
     max_speed_mm_s: float | None = None
 
     def __post_init__(self) -> None:
-        tau = self.time_constant_s
-        if isinstance(tau, bool) or not (math.isfinite(tau) and tau >= 0):
-            raise InputError("time_constant_s", tau, "must be a finite number >= 0 [s]")
-        v = self.max_speed_mm_s
-        if v is not None and not (math.isfinite(v) and v > 0):
-            raise InputError("max_speed_mm_s", v, "must be a finite number > 0 [mm/s]")
+        non_negative("time_constant_s", self.time_constant_s, "s")
+        number("max_speed_mm_s", self.max_speed_mm_s, "mm/s", 0.0, allow_none=True)
 
     def advance(self, x: NDArray, u: NDArray, dt: float) -> NDArray[np.float64]:
         """Drive positions [mm] (cable lengths, and the stage's s when there is one) after

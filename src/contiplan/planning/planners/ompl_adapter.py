@@ -4,7 +4,7 @@ The planners of the Open Motion Planning Library (Sucan, Moll & Kavraki 2012) se
 joint space ``[phi_min, phi_max]`` (a ``RealVectorStateSpace`` of dimension 2N, Euclidean
 distance in radians) with contiplan's own model:
 
-* state validity is :meth:`Problem.is_free` (compiled FK and clearance, SPEC §4);
+* state validity is :meth:`Problem.is_free` (compiled FK and clearance);
 * motion validity is :meth:`Problem.motion_is_free`, the *certified* straight-motion check
   BAS-APF uses, through a ``MotionValidator`` subclass, so every edge OMPL accepts, its path
   simplifier's shortcuts included, is certified — not merely sampled at OMPL's resolution;
@@ -59,6 +59,7 @@ from contiplan.planning.ik import IKOptions, solve_ik, twins
 from contiplan.planning.planners.base import check_options
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
 from contiplan.planning.trajectory import joint_units
+from contiplan.validate import number
 
 #: The message of the InputError raised when the optional package is missing.
 MISSING = "needs the optional 'ompl' package: pip install 'contiplan[baselines]'"
@@ -117,13 +118,7 @@ class OmplOptions:
             if not isinstance(getattr(self, flag), bool):
                 raise InputError(f"planner.{flag}", getattr(self, flag), "must be true or false")
         tolerance = self.ik_tolerance
-        if tolerance is not None and not (
-            isinstance(tolerance, int | float)
-            and not isinstance(tolerance, bool)
-            and math.isfinite(tolerance)
-            and tolerance > 0
-        ):
-            raise InputError("planner.ik_tolerance", tolerance, "must be a finite number > 0 [mm]")
+        number("planner.ik_tolerance", tolerance, "mm", 0.0, allow_none=True)
 
     def configure(self, planner: Any) -> None:
         """Set the planner's own parameters on an ``ompl.geometric`` planner."""

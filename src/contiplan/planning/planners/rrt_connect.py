@@ -2,7 +2,7 @@
 and the tree search BAS-APF falls back on when it stalls.
 
 Two trees grow towards random samples and towards each other, every edge certified by the
-same motion check as BAS-APF's (SPEC §4, §11): one from the start (or from a path already
+same motion check as BAS-APF's: one from the start (or from a path already
 found, each of its waypoints a node), one from goal *configurations*, several roots at once.
 The goals are the scenario's ``goal.angles`` hint, or solutions of contiplan's inverse
 kinematics with their twins of the same shape (:func:`contiplan.planning.ik.twins`), as the OMPL
@@ -20,13 +20,18 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.kernels.model import motion_check, new_work
+from contiplan.kernels.kernel import assemble
+from contiplan.kernels.model import new_work
+from contiplan.kernels.motion import motion_check
 from contiplan.planning.ik import IKOptions, solve_ik, twins
 from contiplan.planning.planners.base import check_options, run_chunked
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
 from contiplan.planning.trajectory import joint_units
 
 _RUNNING, _CONNECTED, _FULL, _ITERATIONS = 0, 1, 2, 3
+#: Slots of the search's state array: iterations done, status, the size of each tree (two
+#: slots), the node where the trees met in each (two slots).
+_ITERATIONS_DONE, _STATUS, _SIZE, _MET = 0, 1, 2, 4
 
 
 @dataclass(frozen=True)
@@ -143,6 +148,9 @@ def connect(
     The path returned runs along the seed path to the node where the trees met, then down
     the goal tree to one of the goals.
     """
+    direct = _direct(problem, seed_path, goals)
+    if direct is not None:
+        return Connection(direct, 0, Status.REACHED, "")
     dof = problem.robot.dof
     cap = max(options.max_nodes, len(seed_path) + 1, len(goals) + 1)
     nodes = (np.empty((cap, dof)), np.empty((cap, dof)))
@@ -156,19 +164,21 @@ def connect(
     # distances with a stage's s in robot lengths, so that a step moves the body alike
     units = joint_units(problem.robot)
     scale = np.ones(dof) if units is None else units
-    bounds = (problem.lower, problem.upper, scale)
-    model = problem.kernel.args
-    _connect_loop(rng, nodes, parents, state, params, bounds, model, 0)  # load, or compile
+    members = problem.kernel.members
+    # load (or compile) the loop
+    _connect_loop(rng, *nodes, *parents, state, params, problem.lower, problem.upper, scale, 0,
+                  *members)  # fmt: skip
 
     def step(chunk: int) -> bool:
-        _connect_loop(rng, nodes, parents, state, params, bounds, model, chunk)
-        return state[1] != _RUNNING
+        _connect_loop(rng, *nodes, *parents, state, params, problem.lower, problem.upper, scale,
+                      chunk, *members)  # fmt: skip
+        return state[_STATUS] != _RUNNING
 
     run_chunked(step, time_limit)
-    iterations, code = int(state[0]), int(state[1])
+    iterations, code = int(state[_ITERATIONS_DONE]), int(state[_STATUS])
     if code == _CONNECTED:
-        near = _branch(nodes[0], parents[0], int(state[4]))
-        far = _branch(nodes[1], parents[1], int(state[5]))[::-1]
+        near = _branch(nodes[0], parents[0], int(state[_MET]))
+        far = _branch(nodes[1], parents[1], int(state[_MET + 1]))[::-1]
         return Connection(np.concatenate([near, far]), iterations, Status.REACHED, "")
     if code == _RUNNING:
         why = f"time limit of {time_limit:.3g} s reached before the trees met"
@@ -176,6 +186,18 @@ def connect(
     why = ("a tree reached max_nodes" if code == _FULL
            else f"{options.max_iterations} iterations without connecting the trees")  # fmt: skip
     return Connection(None, iterations, Status.ITERATION_LIMIT, why)
+
+
+def _direct(
+    problem: Problem, seed_path: NDArray[np.float64], goals: NDArray[np.float64]
+) -> NDArray[np.float64] | None:
+    """The seed path's end (or its start) joined straight to a goal, when that motion is
+    certified free: the path that a tree would otherwise take iterations to find."""
+    for index in dict.fromkeys((len(seed_path) - 1, 0)):
+        for goal in goals:
+            if problem.motion_is_free(seed_path[index], goal):
+                return np.concatenate([seed_path[: index + 1], goal[None, :]])
+    return None
 
 
 def _branch(nodes: NDArray, parents: NDArray, index: int) -> NDArray[np.float64]:
@@ -188,39 +210,44 @@ def _branch(nodes: NDArray, parents: NDArray, index: int) -> NDArray[np.float64]
 
 
 @numba.njit(cache=True, nogil=True)
-def _connect_loop(rng, nodes, parents, state, params, bounds, model, chunk):
-    """Up to ``chunk`` rounds of RRT-Connect, resuming from ``state`` = [iterations, status,
-    size of tree 0, size of tree 1, meeting node in tree 0, meeting node in tree 1]."""
-    step, res, budget = params[0], params[1], int(params[2])
-    lower, upper, units = bounds
+def _connect_loop(rng, nodes_a, nodes_b, parents_a, parents_b, state, packed, lower, upper,
+                  units, chunk, *members):  # fmt: skip
+    """Up to ``chunk`` rounds of RRT-Connect, resuming from ``state`` (its slots: the
+    iterations done, the status, the two trees' sizes, the meeting node in each tree); the
+    trees' nodes and parents, the tree search's parameters ``packed`` as ``[step, res,
+    budget]``, the kernel's model as its members (numba types arrays from Python in C,
+    tuples in Python, at every call)."""
+    model = assemble(*members)
+    nodes, parents = (nodes_a, nodes_b), (parents_a, parents_b)
+    step, res, budget = packed[0], packed[1], int(packed[2])
     dof = lower.shape[0]
-    work = new_work(model[0], model[1])
+    work = new_work(model.body.lengths, model.body.k)
     sample = np.empty(dof)
-    end = state[0] + chunk
-    while state[0] < end:
-        if state[0] >= budget:
-            state[1] = _ITERATIONS
+    end = state[_ITERATIONS_DONE] + chunk
+    while state[_ITERATIONS_DONE] < end:
+        if state[_ITERATIONS_DONE] >= budget:
+            state[_STATUS] = _ITERATIONS
             return
-        state[0] += 1
-        grow = state[0] % 2  # alternate: tree 0 (start side) and tree 1 (goals)
+        state[_ITERATIONS_DONE] += 1
+        grow = state[_ITERATIONS_DONE] % 2  # alternate: tree 0 (start side) and tree 1 (goals)
         other = 1 - grow
         for j in range(dof):
             sample[j] = lower[j] + (upper[j] - lower[j]) * rng.random()
-        new = _extend(nodes[grow], parents[grow], state, 2 + grow, sample, step, res, model,
+        new = _extend(nodes[grow], parents[grow], state, _SIZE + grow, sample, step, res, model,
                       work, units)  # fmt: skip
         if new == -2:
-            state[1] = _FULL
+            state[_STATUS] = _FULL
             return
         if new < 0:
             continue
-        met = _reach(nodes[other], parents[other], state, 2 + other, nodes[grow][new], step,
+        met = _reach(nodes[other], parents[other], state, _SIZE + other, nodes[grow][new], step,
                      res, model, work, units)  # fmt: skip
         if met == -2:
-            state[1] = _FULL
+            state[_STATUS] = _FULL
             return
         if met >= 0:
-            state[4 + grow], state[4 + other] = new, met
-            state[1] = _CONNECTED
+            state[_MET + grow], state[_MET + other] = new, met
+            state[_STATUS] = _CONNECTED
             return
 
 

@@ -44,7 +44,7 @@ from contiplan.robot.cables import cable_angles, cable_radii, straight_cable_len
 from contiplan.robot.kinematics import Robot
 from contiplan.sim.geometry import HINGE_AXES, gap_links, gap_segments, hinge_angles
 from contiplan.sim.geometry import joints_per_gap as gaps_joints
-from contiplan.sim.model import ARMATURE
+from contiplan.sim.mjcf import ARMATURE
 from contiplan.sim.options import PhysicsOptions
 
 #: Newton steps of :func:`settle` at most, and the step [rad] below which it has converged.
@@ -61,7 +61,7 @@ NEWTON = 1e-3
 @dataclass(frozen=True)
 class Chain:
     """The physics model's mechanics as arrays (the same bodies, joints and cables as
-    :func:`contiplan.sim.model.mjcf` builds).
+    :func:`contiplan.sim.mjcf.mjcf` builds).
 
     Attributes:
         robot: the robot; options: the physics parameters.

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.control.commands import INSERTION_COLUMN, column_names
+from contiplan.control.command_files import INSERTION_COLUMN, column_names
 from contiplan.errors import FileFormatError, InputError
 from contiplan.robot.cables import cable_length_changes
 from contiplan.robot.kinematics import Robot, tip

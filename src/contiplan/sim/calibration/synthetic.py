@@ -18,7 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from contiplan.control.commands import CommandTrajectory, column_names
+from contiplan.control.command_files import column_names
+from contiplan.control.commands import CommandTrajectory
 from contiplan.io.scenario import Calibration, Scenario
 from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
 from contiplan.sim.calibration.measurements import TIP_COLUMNS
