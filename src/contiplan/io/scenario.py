@@ -81,7 +81,7 @@ class Goal:
 
 @dataclass(frozen=True)
 class Tracking:
-    """A straight reference line for the tip to follow after reaching the goal (SPEC §7).
+    """A straight reference line for the tip to follow after reaching the goal (paper eq. 21).
 
     The reference is ``x_r(t) = P_ta + direction * step * t / step_time`` for
     ``t = 0 .. steps * step_time`` (paper eq. 21: direction -z, 2.85 mm a step, 70 steps).
@@ -120,7 +120,7 @@ class Tracking:
 
 @dataclass(frozen=True)
 class Safety:
-    """How far the robot keeps from the obstacles (SPEC §11).
+    """How far the robot keeps from the obstacles.
 
     Attributes:
         margin: safety margin [mm], >= 0: every returned path and trajectory clears every
@@ -197,7 +197,7 @@ class Calibration:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A complete planning scenario: robot, start, goal, obstacles and settings (SPEC §10).
+    """A complete planning scenario: robot, start, goal, obstacles and settings.
 
     Attributes:
         name: the scenario's name (used in reports and benchmark tables).

@@ -1,9 +1,9 @@
-"""Cable routing and cable-length changes (SPEC §3, paper eq. 6 corrected).
+"""Cable routing and cable-length changes (paper eq. 6, corrected).
 
 Each segment i carries n cables m = 1..n at radius r and angle
 ``psi_im = psi_1m + (i - 1) 2 pi / (n N)``, measured like gamma, where ``psi_1m`` are the
-robot's ``cable_angles`` (SPEC §14; by default n = 4 and ``psi_1m = (m - 1) pi / 2``, so
-``psi_im = (i - 1) pi / (2N) + (m - 1) pi / 2``, SPEC §3). A calibrated robot may run the
+robot's ``cable_angles`` (by default n = 4 and ``psi_1m = (m - 1) pi / 2``, so
+``psi_im = (i - 1) pi / (2N) + (m - 1) pi / 2``, the paper's layout). A calibrated robot may run the
 cables of segment i at a radius ``r_i`` of their own (``cable_radius`` as N values) and
 turn their holes by ``tau_i`` (``hole_turn`` [deg]); a cable keeps its radius and angle on
 every disk it passes, so the formulas below hold cable by cable with ``r_i`` and
@@ -39,12 +39,12 @@ def cable_angles(
     else:
         n_segments = int(robot)
     if holes_deg is None:
-        first = np.arange(4) * np.pi / 2  # exact multiples, as SPEC §3 writes them
+        first = np.arange(4) * np.pi / 2  # exact multiples, as the paper writes them
     else:
         first = np.radians(np.asarray(holes_deg, dtype=float))
     n = len(first)
     i = np.repeat(np.arange(n_segments), n)
-    # i 2pi / (nN): for n = 4 bit for bit the i pi / (2N) of SPEC §3 (scaling by 2 is exact)
+    # i 2pi / (nN): for n = 4 bit for bit the paper's i pi / (2N) (scaling by 2 is exact)
     out = i * (2 * np.pi) / (n * n_segments) + np.tile(first, n_segments)
     if turn is not None:
         out = out + np.radians(np.repeat(np.asarray(turn, dtype=float), n))
@@ -65,7 +65,7 @@ def cable_length_changes(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
     """Length change of every cable from the straight robot [mm], shape (..., nN).
 
     Positive when the cable is shortened (pulled): a cable on the inside of a bend shortens.
-    For configurations q of shape (..., dof) (the insertion stage moves no cable). SPEC §3:
+    For configurations q of shape (..., dof) (the insertion stage moves no cable). Eq. 6, corrected:
     ``dl_im = sum_{n<=i} [L_n - k 2 sin(b_n/2k) (L_n(b_n)/b_n - r cos(g_n - psi_im))]``.
     Valid while every bend radius ``L_n / |b_n|`` exceeds r (a tighter bend would take the
     inner cable across the bending axis).

@@ -1,7 +1,7 @@
-"""Geometry and forward kinematics of an N-segment cable-driven continuum robot (SPEC §1-2).
+"""Geometry and forward kinematics of an N-segment cable-driven continuum robot (paper eq. 4-5, corrected).
 
 A configuration ``q = [beta_1, gamma_1, ..., beta_N, gamma_N]`` [rad] has shape ``(..., 2N)``;
-every function here is batched over the leading axes. A robot on an insertion stage (SPEC §14)
+every function here is batched over the leading axes. A robot on an insertion stage
 has one more coordinate in front, ``q = [s, beta_1, gamma_1, ...]``: the stage pushes the
 segments' base to ``(0, 0, s)`` [mm] along the base's z axis; ``dof`` is then 2N + 1 and
 :meth:`Robot.angles` / :meth:`Robot.insertion_of` split a configuration.
@@ -51,7 +51,7 @@ class Robot:
             disk-chain model this is the straight length ``2 k l`` and is set from
             ``disk_half_spacing`` when omitted.
         disks_per_segment: spacer disks ``k`` per segment (the last closes the segment).
-        body_radius: radius ``d`` of the tubular body [mm], added to each obstacle (SPEC §4).
+        body_radius: radius ``d`` of the tubular body [mm], added to each obstacle (paper eq. 8).
         cable_radius: distance ``r`` of the cable holes from the disk centre [mm]: one
             number for every cable, or N numbers, ``r_i`` for the cables of segment i (which
             run at that radius through every disk they pass).
@@ -61,19 +61,19 @@ class Robot:
             the disk-chain model.
         angle_min, angle_max: per-coordinate limits [rad], shape (2N,). Default: beta in
             [-pi/2, pi/2], gamma in [-pi, pi].
-        collision: what must clear the obstacles (SPEC §11): ``"body"`` (the default), the
+        collision: what must clear the obstacles: ``"body"`` (the default), the
             tube of radius d around the whole backbone (every point of every arc; for the
             disk-chain model the links through the joints, see :mod:`contiplan.robot.backbone`);
             ``"disks"``, the paper's eq. 8, only the disk centres.
         self_collision: when True, non-adjacent segments' bodies (tubes of radius d) must
-            not meet (SPEC §13): part of the clearance, the certified check and the
+            not meet: part of the clearance, the certified check and the
             potential.
         cable_angles: angles [deg] of segment 1's cable holes, measured like gamma; their
             number is the cables per segment n, and segment i's holes are turned by
-            ``(i - 1) 360 / (n N)`` (SPEC §3, §14). Stored in [0, 360), in the given order.
+            ``(i - 1) 360 / (n N)``. Stored in [0, 360), in the given order.
             None (the default) means the paper's four, ``[0, 90, 180, 270]``.
         insertion: ``(min, max)`` [mm] of a prismatic insertion stage along the base's z
-            axis, in front of the segments (SPEC §14): the configuration then starts with
+            axis, in front of the segments: the configuration then starts with
             ``s``, and the rigid shaft from ``(0, 0, min)`` to the segments' base
             ``(0, 0, s)`` is part of the body. None (the default): no stage.
         hole_turn: N angles [deg], ``tau_i``: the holes of segment i's cables are turned by
@@ -306,7 +306,7 @@ def segment_end_frames(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
 def disk_frames(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
     """Frames of every spacer disk, shape (..., N*k, 4, 4), segment by segment.
 
-    Disk j (1..k) of segment i is ``0T_{i-1} T(j beta_i / k, gamma_i, j L_i / k)`` (SPEC §2);
+    Disk j (1..k) of segment i is ``0T_{i-1} T(j beta_i / k, gamma_i, j L_i / k)`` (eq. 4-5);
     disk k of segment i is the segment's end frame.
     """
     q = robot.check_configuration(q)

@@ -1,5 +1,5 @@
 """Gravity compensation: cable commands under which the executed robot follows the plan
-(SPEC §11; the method and its assumptions in docs/compensation.md).
+(the method and its assumptions in docs/compensation.md).
 
 :func:`compensate` (``simulate --compensate``, ``export --compensate``) works in two steps:
 
@@ -90,7 +90,7 @@ def compensate(
         unloaded = holding_tensions(model, q[i], False)
         sag, gain = command_response(model, q[i], loaded)
         gains.append(gain)
-        # longer targets are shorter changes (SPEC §3: + = shortened)
+        # longer targets are shorter changes (+ = shortened)
         static.append((loaded - unloaded) / o.cable_stiffness - correction(sag, gain))
     changes: NDArray[np.float64] = commands.changes + _interpolate(picked, np.array(static),
                                                                    len(q))  # fmt: skip

@@ -45,7 +45,7 @@ class RobotModel:
         disk_bodies: MuJoCo body ids of disks 1..N*k, shape (N*k,).
         pivots: ids of the first hinge of every joint, whose anchor is the joint's centre,
             shape (N*k, G), gap by gap (G joints a gap).
-        tendons: tendon ids of the nN cables, segment-major (SPEC §9 order), shape (nN,).
+        tendons: tendon ids of the nN cables, segment-major (the order of the ``dl_*`` columns), shape (nN,).
         actuators: actuator ids pulling them, same order, shape (nN,).
         obstacle_geoms: geom ids of the obstacles, shape (G,): the spheres' and every geom
             of the other shapes (:mod:`contiplan.sim.obstacles`).
@@ -54,7 +54,7 @@ class RobotModel:
         geom_disk: for every geom id, the disk (1..N*k) it belongs to, 0 for others.
         straight_lengths: cable lengths [mm] of the straight robot, shape (nN,).
         stage_joint, stage_actuator, shaft_geom: ids of the insertion stage's slide joint,
-            its servo and the shaft's geom (SPEC §14), -1 without a stage.
+            its servo and the shaft's geom, -1 without a stage.
         stage_gains: the servo's (kp [N/m], kv [N s/m]), (0, 0) without a stage.
     """
 
@@ -81,7 +81,7 @@ class RobotModel:
         stage's slide at s [m] first (stage robots), then the hinge angles [rad].
 
         The hinges bend every gap as q does, so the disks are at
-        :func:`contiplan.robot.kinematics.disk_frames` (SPEC §2) up to the chain's fit
+        :func:`contiplan.robot.kinematics.disk_frames` (eq. 4-5) up to the chain's fit
         (:mod:`contiplan.sim.geometry`).
         """
         q = self.robot.check_configuration(q)
@@ -124,7 +124,7 @@ class RobotModel:
 
     def fit_shaft(self, data: Any) -> None:
         """Size the shaft's capsule to run from ``(0, 0, min)`` to the carriage at the
-        stage's current s (SPEC §14: the shaft above the stage's foot is the body; below it
+        stage's current s (the shaft above the stage's foot is the body; below it
         the shaft is inside the stage). Changes the model's geom in place: call it whenever
         the stage has moved (:func:`contiplan.sim.run.simulate` does at every step)."""
         if self.shaft_geom < 0:
@@ -146,7 +146,7 @@ class RobotModel:
         """Servo targets [mm], shape (..., nN), for cable-length changes (..., nN) [mm].
 
         ``straight length - change``, shortened by the pretension's stretch and lengthened by
-        the configured slack (SPEC §3: a positive change shortens the cable).
+        the configured slack (a positive change shortens the cable).
         """
         o = self.options
         pre = o.pretension / o.cable_stiffness
@@ -299,5 +299,5 @@ def _compile(scenario: Scenario, options: PhysicsOptions) -> RobotModel:
 
 
 def spec_cable_lengths(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
-    """Cable lengths [mm] of SPEC §3 at configuration q (..., 2N): straight - change, (..., nN)."""
+    """Cable lengths [mm] of eq. 6 (corrected) at configuration q (..., 2N): straight - change, (..., nN)."""
     return straight_cable_lengths(robot) - cable_length_changes(robot, q)

@@ -1,4 +1,4 @@
-"""Parameters of the physics model: the scenario's ``[physics]`` table (SPEC §10), typed.
+"""Parameters of the physics model: the scenario's ``[physics]`` table, typed.
 
 Units follow the rest of contiplan (mm, rad) with kilograms, newtons and seconds: lengths
 [mm], gravity [mm/s^2], stiffness [N mm^2] and [N/mm], forces [N], masses [kg], times [s].
