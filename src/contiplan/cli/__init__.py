@@ -84,6 +84,8 @@ SUMMARIES: dict[str, str] = {
     "simulate": "Execute PLAN_JSON (saved by `contiplan plan --json`) on the simulated robot.",
     "dynamic": "Run SCENARIO's robot in closed loop among its moving obstacles.",
     "serve": "Serve planning over HTTP/JSON: /v1/plan answers what `plan --json` prints.",
+    "excite": "Write a slow excitation motion's cable commands for SCENARIO's robot.",
+    "calibrate": "Fit SCENARIO's robot to MEASUREMENTS (cable commands and measured tips).",
 }
 
 
