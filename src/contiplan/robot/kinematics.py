@@ -1,4 +1,4 @@
-"""Geometry and forward kinematics of an N-segment cable-driven continuum robot (paper eq. 4-5, corrected).
+"""Geometry and forward kinematics of an N-segment cable-driven continuum robot (paper eq. 4-5).
 
 A configuration ``q = [beta_1, gamma_1, ..., beta_N, gamma_N]`` [rad] has shape ``(..., 2N)``;
 every function here is batched over the leading axes. A robot on an insertion stage

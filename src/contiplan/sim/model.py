@@ -45,7 +45,8 @@ class RobotModel:
         disk_bodies: MuJoCo body ids of disks 1..N*k, shape (N*k,).
         pivots: ids of the first hinge of every joint, whose anchor is the joint's centre,
             shape (N*k, G), gap by gap (G joints a gap).
-        tendons: tendon ids of the nN cables, segment-major (the order of the ``dl_*`` columns), shape (nN,).
+        tendons: tendon ids of the nN cables, segment-major (the ``dl_*`` columns' order),
+            shape (nN,).
         actuators: actuator ids pulling them, same order, shape (nN,).
         obstacle_geoms: geom ids of the obstacles, shape (G,): the spheres' and every geom
             of the other shapes (:mod:`contiplan.sim.obstacles`).
@@ -299,5 +300,5 @@ def _compile(scenario: Scenario, options: PhysicsOptions) -> RobotModel:
 
 
 def spec_cable_lengths(robot: Robot, q: ArrayLike) -> NDArray[np.float64]:
-    """Cable lengths [mm] of eq. 6 (corrected) at configuration q (..., 2N): straight - change, (..., nN)."""
+    """Cable lengths [mm] of eq. 6 at configuration q (..., 2N): straight - change, (..., nN)."""
     return straight_cable_lengths(robot) - cable_length_changes(robot, q)
