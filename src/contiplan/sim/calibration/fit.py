@@ -7,13 +7,15 @@
    on EXPLORE_SAMPLES samples, every parameter but the tensions' scale (EXPLORE_HELD) free
    and each held towards the file's value by a weak prior (a deviation of one scale costs
    as much as one coordinate off by PRIOR_MM): it gets near the answer while the data
-   cannot push what they do not see. It starts from the file and from looser cables
-   (LOOSE), and keeps the end that fits the FIT_SAMPLES best (the file's on a tie).
-2. **Every parameter, held by its scale.** The fit again from there, on FIT_SAMPLES
+   cannot push what they do not see. It starts from the file and from the cables of
+   each segment loosened (LOOSE, every combination over the segments), and keeps the
+   REFINED ends that fit the FIT_SAMPLES best (the file's on a tie).
+2. **Every parameter, held by its scale.** The fit again from each of those, on FIT_SAMPLES
    samples, with a Huber loss at ROBUST_SIGMAS times the residuals' spread s (a tracker's
    glitch does not pull), each parameter held towards the file's value by a prior of one
    scale (a deviation of one scale costs as much as one coordinate off by s): what the
-   data determine, they determine; what they do not see stays as the file has it.
+   data determine, they determine; what they do not see stays as the file has it. The
+   end of least cost is the fit.
 3. **Identifiability.** The parameters' covariance at the end (:func:`_covariance`: the
    posterior of the fit, with the residuals' correlation in time); a parameter whose
    standard error stays above IDENTIFIABLE of its scale is not identifiable: the data
@@ -27,6 +29,7 @@ FIT_SAMPLES evenly spread ones are fitted (the prediction of every sample is rep
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -47,11 +50,15 @@ from contiplan.sim.calibration.prediction import Predictor, Samples
 FIT_SAMPLES = 300
 EXPLORE_SAMPLES = 100
 REPORT_SAMPLES = 1000
-#: Where step 1's other starts put every cable's slack [scales]: half loose (a quarter of
-#: its tension at rest gone), loose. A cable that is taut everywhere shows only its slack's
-#: difference from the others', so a fit from taut cables cannot find out that some are
-#: slack; from loose ones it tightens those that the data say are taut.
-LOOSE = (0.5, 1.0)
+#: Where step 1's starts put a segment's cables' slack [scales]: as the file, half loose,
+#: loose; every combination over the segments (up to MAX_STARTS, the uniform ones first).
+#: Which cables go slack where is what makes the fit's landscape rugged: a fit from taut
+#: cables cannot find out that some are slack (a slack cable's slack does not show), and a
+#: segment's cables are slack in a good part of the motion on a real robot.
+LOOSE = (0.0, 0.5, 1.0)
+MAX_STARTS = 9
+#: Step 1's best ends that step 2 refines.
+REFINED = 2
 #: What the exploration keeps at the file's values: the scale of the tensions. With the
 #: cables' slack free they can trade with it, and a fit of both from far away wanders.
 EXPLORE_HELD = ("physics.cable_stiffness", "physics.pretension")
@@ -193,15 +200,14 @@ def calibrate(
     count = [0]
 
     # 1. the parameters but the tensions' scale, weakly held towards the file, from the file
-    # and from looser cables; the best end on the fitting samples goes on
+    # and from cables loosened segment by segment; the ends that fit the fitting samples
+    # best go on to step 2
     few, few_tips = _spread_out(samples, tips, EXPLORE_SAMPLES)
     moving = [k for k, p in enumerate(everything) if p.name not in EXPLORE_HELD]
     explore = Predictor(scenario, [everything[k] for k in moving], few)
-    slack = np.array(["cable_slack" in everything[k].name for k in moving], dtype=float)
-    starts = [np.zeros(len(moving))] + [level * slack for level in LOOSE if np.any(slack)]
     final = Predictor(scenario, everything, samples)
     found: list[tuple[float, int, NDArray[np.float64]]] = []
-    for begin in starts:
+    for begin in _loosened(scenario, [everything[k] for k in moving]):
         explore.forget()
         zs = _fit(explore, few_tips, nominal[moving], scale[moving], begin, PRIOR_MM, "soft_l1",
                   FIRST_SCALE_MM, count, EXPLORE_TOLERANCE)  # fmt: skip
@@ -210,12 +216,19 @@ def calibrate(
         final.forget()
         found.append((_cost(final, tips, nominal + scale * z, z), len(found), z))
     # the file's start wins a tie: what the data do not see stays as the file has it
-    z = min(found, key=lambda item: (item[0] * (1.0 + 1e-3 * item[1]), item[1]))[2]
+    found.sort(key=lambda item: (item[0] * (1.0 + 1e-3 * item[1]), item[1]))
 
-    # 2. every parameter again, on more samples, each held towards the file by its scale
-    final.forget()
-    spread = _spread(final.tips(nominal + scale * z) - tips)
-    z = _fit(final, tips, nominal, scale, z, spread, "huber", ROBUST_SIGMAS * spread, count)
+    # 2. every parameter again, on more samples, each held towards the file by its scale,
+    # from the best ends of step 1; the end of least cost is the fit
+    ends: list[tuple[float, int, NDArray[np.float64], float]] = []
+    for _, order, begin in found[:REFINED]:
+        final.forget()
+        spread = _spread(final.tips(nominal + scale * begin) - tips)
+        z = _fit(final, tips, nominal, scale, begin, spread, "huber", ROBUST_SIGMAS * spread,
+                 count)  # fmt: skip
+        residual = final.tips(nominal + scale * z) - tips
+        ends.append((_huber_cost(residual, z), order, z, spread))
+    _, _, z, _ = min(ends, key=lambda item: (item[0] * (1.0 + 1e-3 * item[1]), item[1]))
     xf = nominal + scale * z
     residual = final.tips(xf) - tips
     spread = _spread(residual)
@@ -299,6 +312,34 @@ def _plateaus(
                     pairs[ja], pairs[jb] = jb, ja
                     break
     return values, pairs
+
+
+def _loosened(scenario: Scenario, fitted: Sequence[Parameter]) -> list[NDArray[np.float64]]:
+    """Step 1's starts (scaled parameters): the file's, then the cables of each segment set
+    to the LOOSE levels, every combination over the segments, the uniform ones first."""
+    per = scenario.robot.cables_per_segment
+    segment = np.full(len(fitted), -1)
+    for k, p in enumerate(fitted):
+        if p.name.startswith("physics.cable_slack["):
+            segment[k] = int(p.name.rpartition("[")[2][:-1]) // per
+    if not np.any(segment >= 0):
+        return [np.zeros(len(fitted))]
+    n = scenario.robot.n_segments
+    levels = sorted(itertools.product(LOOSE, repeat=n), key=lambda c: (len(set(c)) > 1, c))
+    starts = []
+    for combination in levels[:MAX_STARTS]:
+        begin = np.zeros(len(fitted))
+        for k in np.flatnonzero(segment >= 0):
+            begin[k] = combination[segment[k]]
+        starts.append(begin)
+    return starts
+
+
+def _huber_cost(residual: NDArray, z: NDArray) -> float:
+    """Step 2's objective on an absolute footing: the squared tip errors [mm^2] with the
+    prior of one scale at the tracker's noise, so that ends of different spreads compare."""
+    spread = _spread(residual)
+    return float(np.sum(residual**2) + spread**2 * np.sum(z**2))
 
 
 def _spread_out(samples: Samples, tips: NDArray, most: int) -> tuple[Samples, NDArray]:
