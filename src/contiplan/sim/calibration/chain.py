@@ -78,6 +78,10 @@ class Chain:
         straight: every cable's length in the straight robot [mm], shape (nN,).
         gravity: gravity [mm/s^2] in the base frame, shape (3,).
         kp: the servos' stiffness [N/mm]; max_tension: their force limit [N].
+        softness: the width eps [mm] of a smoothed slack edge (0: the physics model's
+            sharp one). Within ``|x| < eps`` of taking up its slack, a cable's tension grows
+            as ``kp (x + eps)^2 / (4 eps)``: the same force law but for a blend of C1 that
+            gives the calibration's fit derivatives across a cable's going slack.
     """
 
     robot: Robot
@@ -94,6 +98,7 @@ class Chain:
     gravity: NDArray[np.float64]
     kp: float
     max_tension: float
+    softness: float = 0.0
 
     @classmethod
     def of(cls, robot: Robot, options: PhysicsOptions) -> Chain:
@@ -250,6 +255,27 @@ class Forces(NamedTuple):
     jacobian: NDArray[np.float64]
 
 
+def _cable_law(chain: Chain, stretch: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """Tensions [N], energies [N mm] and stiffnesses [N/mm] of cables stretched by
+    ``stretch`` [mm] past their targets: ``kp x`` up to the force limit, none when slack,
+    the slack edge blended over ``chain.softness`` (the class docstring)."""
+    kp, eps = chain.kp, chain.softness
+    limit = chain.max_tension / kp
+    taut = np.clip(stretch, 0.0, limit)
+    tensions = kp * taut
+    energy = 0.5 * kp * taut**2 + chain.max_tension * np.maximum(stretch - limit, 0.0)
+    spring = np.where((stretch > 0.0) & (stretch < limit), kp, 0.0)
+    if eps > 0.0:
+        band = np.abs(stretch) < eps
+        x = stretch + eps
+        tensions = np.where(band, kp * x**2 / (4 * eps), np.where(stretch >= eps, tensions, 0.0))
+        above = (stretch >= eps) & (stretch < limit)
+        energy = np.where(band, kp * x**3 / (12 * eps), energy + np.where(
+            stretch >= eps, kp * eps**2 / 6, 0.0))  # fmt: skip
+        spring = np.where(band, kp * x / (2 * eps), np.where(above, kp, 0.0))
+    return tensions, energy, spring
+
+
 def cable_pieces(chain: Chain, posed: Pose) -> tuple[NDArray, NDArray, NDArray]:
     """The straight pieces of every cable between consecutive disks: direction (S, N*k,
     nN, 3), length [mm] (S, N*k, nN) and whether the cable has that piece (N*k, nN)."""
@@ -277,10 +303,7 @@ def forces(
     direction, length, has = cable_pieces(chain, posed)
     lengths = np.sum(np.where(has, length, 0.0), axis=1)
     stretch = lengths - targets
-    limit = chain.max_tension / chain.kp
-    taut = np.clip(stretch, 0.0, limit)
-    tensions = chain.kp * taut
-    cable_energy = 0.5 * chain.kp * taut**2 + chain.max_tension * np.maximum(stretch - limit, 0.0)
+    tensions, cable_energy, spring = _cable_law(chain, stretch)
 
     lever, jac = _cable_levers(chain, posed, direction, has)
     # gravity: the mass beyond each joint and its moment about the joint's centre
@@ -342,7 +365,6 @@ def forces(
     mat[:, np.arange(size), np.arange(size)] += stiff - np.einsum("sii->si", upper)
     reduced = expand.T @ mat @ expand
     # the taut cables' springs (the force limit and slack cables have none)
-    spring = np.where((stretch > 0.0) & (stretch < limit), chain.kp, 0.0)
     free_jac = expand.T @ jac  # (S, f, nN)
     reduced += (free_jac * spring[:, None, :]) @ np.transpose(free_jac, (0, 2, 1))
     return Forces(energy, gradient, reduced, lengths, tensions, jac)

@@ -59,6 +59,12 @@ LOOSE = (0.0, 0.5, 1.0)
 MAX_STARTS = 9
 #: Step 1's best ends that step 2 refines.
 REFINED = 2
+#: Step 2's fits in turn, each from the last's end: with the cables' slack edges smoothed
+#: over these widths [mm] (:class:`.chain.Chain`), the last sharp as the physics model's.
+#: Where a cable of some samples is just taking up its slack, the tip's derivatives jump;
+#: a fit of the sharp model stops at such an edge as if at a minimum, a smoothed one goes
+#: on across it.
+SOFTNESS_MM = (0.1, 0.03, 0.0)
 #: What the exploration keeps at the file's values: the scale of the tensions. With the
 #: cables' slack free they can trade with it, and a fit of both from far away wanders.
 EXPLORE_HELD = ("physics.cable_stiffness", "physics.pretension")
@@ -221,11 +227,13 @@ def calibrate(
     # 2. every parameter again, on more samples, each held towards the file by its scale,
     # from the best ends of step 1; the end of least cost is the fit
     ends: list[tuple[float, int, NDArray[np.float64], float]] = []
-    for _, order, begin in found[:REFINED]:
-        final.forget()
-        spread = _spread(final.tips(nominal + scale * begin) - tips)
-        z = _fit(final, tips, nominal, scale, begin, spread, "huber", ROBUST_SIGMAS * spread,
-                 count)  # fmt: skip
+    for _, order, z in found[:REFINED]:
+        for softness in SOFTNESS_MM:
+            model = Predictor(scenario, everything, samples, softness) if softness else final
+            model.forget()
+            spread = _spread(model.tips(nominal + scale * z) - tips)
+            z = _fit(model, tips, nominal, scale, z, spread, "huber", ROBUST_SIGMAS * spread,
+                     count)  # fmt: skip
         residual = final.tips(nominal + scale * z) - tips
         ends.append((_huber_cost(residual, z), order, z, spread))
     _, _, z, _ = min(ends, key=lambda item: (item[0] * (1.0 + 1e-3 * item[1]), item[1]))

@@ -15,7 +15,7 @@ robot's own vibration (the excitation's).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,8 +60,10 @@ class Predictor:
     """Predicted tips [mm] in the tracker's frame for samples, as functions of the values of
     ``fitted`` parameters (the others as in the scenario)."""
 
-    def __init__(self, scenario: Scenario, fitted: Sequence[Parameter], samples: Samples):
+    def __init__(self, scenario: Scenario, fitted: Sequence[Parameter], samples: Samples,
+                 softness: float = 0.0):  # fmt: skip
         self.scenario = scenario
+        self.softness = softness
         self.fitted = tuple(fitted)
         self.samples = samples
         self._lift = scenario.robot.insertion_of(samples.angles)
@@ -73,6 +75,10 @@ class Predictor:
         the last rest poses)."""
         self._rest, self._start = None, None
 
+    def _chain(self, made: Candidate) -> Chain:
+        """The chain of a candidate robot, its slack edges as soft as the predictor's."""
+        return replace(Chain.of(made.robot, made.options), softness=self.softness)
+
     def _batches(self) -> list[slice]:
         n = len(self.samples)
         return [slice(a, min(a + BATCH, n)) for a in range(0, n, BATCH)]
@@ -83,7 +89,7 @@ class Predictor:
         if self._rest is not None and np.array_equal(self._rest[0], values):
             return self._rest[1], self._rest[2], self._rest[3]
         made = candidate(self.scenario, self.fitted, values)
-        chain = Chain.of(made.robot, made.options)
+        chain = self._chain(made)
         targets = servo_targets(chain, self.samples.changes, self.samples.angles)
         if self._start is None:
             self._start = chain.free_angles(self.samples.angles)
@@ -130,7 +136,7 @@ class Predictor:
             out[:, :, k] = shifted / h  # the tracker's frame, at the same tip
             if not parameter.moves_chain:
                 continue
-            other = Chain.of(moved.robot, moved.options)
+            other = self._chain(moved)
             key = parameter.name.partition(".")[2].partition("[")[0]
             held = holding_tensions(other, samples.angles) if key in HOLDING else holding
             targets = servo_targets(other, samples.changes, samples.angles, held)
