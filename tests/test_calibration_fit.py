@@ -27,6 +27,7 @@ from contiplan.sim.calibration.synthetic import (  # noqa: E402
     measure,
     measurement_csv,
 )
+from contiplan.sim.run import physics_options  # noqa: E402
 
 SEED = 7
 
@@ -65,12 +66,19 @@ def test_the_calibrated_model_predicts_the_held_out_tips(calibrated):
 
 def test_identifiable_parameters_are_recovered_within_three_standard_errors(calibrated):
     """The forces come out relative to the file's disk mass (only their ratios show), so the
-    truth's stiffnesses and pretension are compared in the file's unit of force."""
+    truth's stiffnesses and pretension are compared in the file's unit of force; and the
+    slacks relative to the file's pretension (a cable's tension at rest is pretension -
+    cable_stiffness * slack: the truth's slacks are those that give its tensions with the
+    file's pretension)."""
     scenario, hidden, _, record, _, _ = calibrated
     truth = dict(hidden.truth)
-    unit = load_scenario("paper-double").physics.get("disk_mass", 0.03) / truth["physics.disk_mass"]
+    physics = physics_options(load_scenario("paper-double"))
+    unit = physics.disk_mass / truth["physics.disk_mass"]
     for name in ("physics.bending_stiffness", "physics.cable_stiffness", "physics.pretension"):
         truth[name] *= unit
+    shift = (physics.pretension - truth["physics.pretension"]) / truth["physics.cable_stiffness"]
+    for name in [n for n in truth if n.startswith("physics.cable_slack")]:
+        truth[name] += shift
     checked = 0
     for name, p in record["parameters"].items():
         if not p["identifiable"]:

@@ -29,6 +29,7 @@ FIT_SAMPLES evenly spread ones are fitted (the prediction of every sample is rep
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import time
 from collections.abc import Sequence
@@ -41,8 +42,15 @@ from scipy.optimize import least_squares
 from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
 from contiplan.robot.cables import cable_angles
-from contiplan.sim.calibration.measurements import MIN_MEASURED, Recording
-from contiplan.sim.calibration.parameters import GROUPS, Candidate, Parameter, candidate, parameters
+from contiplan.sim import mujoco_available
+from contiplan.sim.calibration.measurements import MIN_MEASURED, SETTLE_S, Recording
+from contiplan.sim.calibration.parameters import (
+    GROUPS,
+    Candidate,
+    Parameter,
+    candidate,
+    parameters,
+)
 from contiplan.sim.calibration.prediction import Predictor, Samples
 
 #: Samples fitted at most (evenly spread over the fitting part); the exploration of step 1
@@ -57,6 +65,11 @@ REPORT_SAMPLES = 1000
 #: segment's cables are slack in a good part of the motion on a real robot.
 LOOSE = (0.0, 0.5, 1.0)
 MAX_STARTS = 9
+#: Rounds of step 2b: each runs the physics model in time on the commands with the fitted
+#: parameters and fits again to the tips less what the motion adds to the prediction at
+#: rest (a slow excitation's dynamics: about 0.1 mm, but along the motion, so that the
+#: parameters would otherwise take it up).
+DYNAMIC_ROUNDS = 2
 #: Step 1's best ends that step 2 refines.
 REFINED = 2
 #: Step 2's fits in turn, each from the last's end: with the cables' slack edges smoothed
@@ -199,6 +212,7 @@ def calibrate(
                          "measured tips)")  # fmt: skip
     considered = parameters(scenario, groups)
     everything = [p for p in considered if not p.fixed]
+    measured_tips = [r.tip for r in recordings]
     fitting, fit_tips, checking, check_tips = split(recordings)
     samples, tips = _spread_out(fitting, fit_tips, FIT_SAMPLES)
     nominal = np.array([p.nominal for p in everything])
@@ -237,6 +251,16 @@ def calibrate(
         residual = final.tips(nominal + scale * z) - tips
         ends.append((_huber_cost(residual, z), order, z, spread))
     _, _, z, _ = min(ends, key=lambda item: (item[0] * (1.0 + 1e-3 * item[1]), item[1]))
+
+    # 2b. the robot's own motion: the physics model run in time on the commands, at the fit
+    for _ in range(DYNAMIC_ROUNDS if mujoco_available() else 0):
+        made = candidate(scenario, everything, nominal + scale * z)
+        recordings = [_in_motion(scenario, made, everything, nominal + scale * z, r, original)
+                      for r, original in zip(recordings, measured_tips, strict=True)]  # fmt: skip
+        fitting, fit_tips, checking, check_tips = split(recordings)
+        _, tips = _spread_out(fitting, fit_tips, FIT_SAMPLES)  # the same samples
+        spread = _spread(final.tips(nominal + scale * z) - tips)
+        z = _fit(final, tips, nominal, scale, z, spread, "huber", ROBUST_SIGMAS * spread, count)
     xf = nominal + scale * z
     residual = final.tips(xf) - tips
     spread = _spread(residual)
@@ -320,6 +344,32 @@ def _plateaus(
                     pairs[ja], pairs[jb] = jb, ja
                     break
     return values, pairs
+
+
+def _in_motion(
+    scenario: Scenario, made: Candidate, fitted: Sequence[Parameter], values: NDArray,
+    recording: Recording, measured: NDArray,
+) -> Recording:  # fmt: skip
+    """The recording with its measured tips corrected by what the robot's motion adds to
+    the quasi-static prediction: the candidate robot's physics model run in time on the
+    recording's commands (at rest on the first for SETTLE_S first, as the robot was), less
+    its prediction at rest for the same commands. ``measured``: the file's tips."""
+    from contiplan.sim.run import CableCommands, simulate
+
+    goal = dataclasses.replace(scenario.goal, angles=None)
+    robot = dataclasses.replace(scenario, robot=made.robot, calibration=made.frame, goal=goal)
+    rate = 1.0 / float(np.median(np.diff(recording.t))) if len(recording.t) > 1 else 100.0
+    options = dataclasses.replace(made.options, control_rate=rate, settle_time=SETTLE_S)
+    commands = CableCommands(recording.t - recording.t[0], recording.changes, recording.angles,
+                             "file")  # fmt: skip
+    run = simulate(robot, commands, options)
+    rows = np.flatnonzero(run.moving)[: len(recording.t)]
+    moving = made.frame.to_measuring(run.tip[rows])
+    at_rest = Predictor(scenario, fitted, Samples(recording.changes, recording.angles))
+    offset = moving - at_rest.tips(values)[: len(rows)]
+    tip = np.full_like(measured, np.nan)
+    tip[: len(rows)] = measured[: len(rows)] - offset
+    return dataclasses.replace(recording, tip=tip)
 
 
 def _loosened(scenario: Scenario, fitted: Sequence[Parameter]) -> list[NDArray[np.float64]]:

@@ -38,6 +38,10 @@ from contiplan.robot.kinematics import Robot, tip
 
 #: The measured tip's columns [mm], in the tracker's frame.
 TIP_COLUMNS = ("tip_x_mm", "tip_y_mm", "tip_z_mm")
+#: How long [s] the robot has rested on a recording's first command when it starts: the
+#: model's replay of a recording settles this long first (a real robot is at rest when its
+#: recording starts).
+SETTLE_S = 5.0
 #: The fewest measured tips a calibration accepts.
 MIN_MEASURED = 10
 #: The measured tip's spread and the commanded one's may differ by this factor at most

@@ -43,6 +43,13 @@ GROUPS = ("geometry", "physics")
 MASS_REASON = ("the tip shows the weight only against the stiffnesses and the pretension; "
                "they are fitted relative to the file's disk mass (weigh a disk)")  # fmt: skip
 
+#: Why the pretension is never fitted: the drive holds every cable at the pretension beyond
+#: what the pose needs, and a cable's slack lowers that by cable_stiffness * slack; the tip
+#: shows only the difference, so the slacks are fitted against the file's pretension.
+PRETENSION_REASON = ("the tip shows each cable's tension at rest, pretension - "
+                     "cable_stiffness * cable_slack: the slacks are fitted relative to the "
+                     "file's pretension")  # fmt: skip
+
 
 @dataclass(frozen=True)
 class Parameter:
@@ -116,7 +123,8 @@ def parameters(scenario: Scenario, groups: Sequence[str] = GROUPS) -> tuple[Para
         if o.pretension > 0:
             top = min(4.0 * o.pretension, 0.95 * o.max_tension)
             out.append(Parameter("physics.pretension", "physics", "N", o.pretension,
-                                 0.3 * o.pretension, 0.25 * o.pretension, top))  # fmt: skip
+                                 0.3 * o.pretension, 0.25 * o.pretension, top,
+                                 fixed=PRETENSION_REASON))  # fmt: skip
         for c, slack in enumerate(o.slack_of(robot.n_cables)):
             out.append(Parameter(f"physics.cable_slack[{c}]", "physics", "mm", float(slack),
                                  0.5, float(slack) - 2.0, float(slack) + 3.0))  # fmt: skip

@@ -22,7 +22,7 @@ from contiplan.control.command_files import column_names
 from contiplan.control.commands import CommandTrajectory
 from contiplan.io.scenario import Calibration, Scenario
 from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
-from contiplan.sim.calibration.measurements import TIP_COLUMNS
+from contiplan.sim.calibration.measurements import SETTLE_S, TIP_COLUMNS
 from contiplan.sim.run import CableCommands, physics_options, simulate
 
 #: How far the hidden robot is from its file: relative spreads (+-) of lengths, hole radii,
@@ -42,9 +42,6 @@ SPREAD: dict[str, float] = {
 }
 #: The tracker's noise [mm], per coordinate.
 NOISE_MM = 0.2
-#: How long [s] the hidden robot rests on the first command before the recording: a real
-#: robot is at rest when its recording starts.
-SETTLE_S = 5.0
 
 
 @dataclass(frozen=True)
