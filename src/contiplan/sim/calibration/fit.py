@@ -1,6 +1,6 @@
 """Fitting the parameters to measured tips: robust least squares, identifiability, errors.
 
-:func:`calibrate` works in three steps, in each parameter's scale (:mod:`.parameters`):
+:func:`calibrate` works in four steps, in each parameter's scale (:mod:`.parameters`):
 
 1. **Exploration.** A robust least-squares fit (scipy's ``least_squares``, trust-region
    reflective within the bounds, soft-L1 loss) of the predicted tips to the measured ones
@@ -14,13 +14,18 @@
    samples, with a Huber loss at ROBUST_SIGMAS times the residuals' spread s (a tracker's
    glitch does not pull), each parameter held towards the file's value by a prior of one
    scale (a deviation of one scale costs as much as one coordinate off by s): what the
-   data determine, they determine; what they do not see stays as the file has it. The
-   end of least cost is the fit.
-3. **Identifiability.** The parameters' covariance at the end (:func:`_covariance`: the
+   data determine, they determine; what they do not see stays as the file has it. Each
+   is fitted with the cables' slack edges smoothed (SOFTNESS_MM), then sharp; the end of
+   least cost is the fit.
+3. **The robot's motion.** DYNAMIC_ROUNDS times, the physics model is run in time on the
+   commands with the fitted robot, what that adds to the prediction at rest is taken off
+   the measured tips (:func:`_in_motion`), and step 2's fit is made again.
+4. **Identifiability.** The parameters' covariance at the end (:func:`_covariance`: the
    posterior of the fit, with the residuals' correlation in time); a parameter whose
    standard error stays above IDENTIFIABLE of its scale is not identifiable: the data
-   cannot tell it from the others, or do not see it. The correlations come from the same
-   covariance.
+   cannot tell it from the others, or do not see it. Those are held at the file's values
+   and the rest fitted once more, their covariance with what the held ones leave open
+   (:func:`_considering`). The correlations come from the same covariances.
 
 The measurements are split first: a tenth of the samples, in VALIDATION_BLOCKS blocks
 spread over each file, are kept out of the fit and only predicted; of the rest, at most
@@ -79,8 +84,8 @@ REFINED = 2
 #: on across it.
 SOFTNESS_MM = (0.1, 0.03, 0.0)
 #: What the exploration keeps at the file's values: the scale of the tensions. With the
-#: cables' slack free they can trade with it, and a fit of both from far away wanders.
-EXPLORE_HELD = ("physics.cable_stiffness", "physics.pretension")
+#: cables' slack free it can trade with them, and a fit of both from far away wanders.
+EXPLORE_HELD = ("physics.cable_stiffness",)
 #: The exploration's tolerance (its result is only a start).
 EXPLORE_TOLERANCE = 1e-4
 #: The validation part: one sample in VALIDATION_EVERY, in blocks: the samples of each file
@@ -267,9 +272,29 @@ def calibrate(
     inside = np.all(np.abs(residual) <= ROBUST_SIGMAS * spread, axis=1)
     jac = final.jacobian(xf) * scale
     cov, std = _covariance(jac[inside], residual[inside], spread**2)
-    # 3. what the data identify
+    # 3. what the data identify; what they cannot is held at the file's, the rest fitted again
+    unseen = std > IDENTIFIABLE
+    keep = np.flatnonzero(~unseen)
+    cov_kept, std_kept, x_kept = cov, std, xf
+    if unseen.any() and len(keep):
+        z[unseen] = 0.0
+        final = Predictor(scenario, [everything[k] for k in keep], samples)
+        z[keep] = _fit(final, tips, nominal[keep], scale[keep], z[keep], spread, "huber",
+                       ROBUST_SIGMAS * spread, count)  # fmt: skip
+        x_kept = (nominal + scale * z)[keep]
+        residual = final.tips(x_kept) - tips
+        spread = _spread(residual)
+        inside = np.all(np.abs(residual) <= ROBUST_SIGMAS * spread, axis=1)
+        held = jac[:, :, unseen]
+        jac = final.jacobian(x_kept) * scale[keep]
+        cov_kept, std_kept = _covariance(jac[inside], residual[inside], spread**2)
+        cov_kept, std_kept = _considering(cov_kept, jac[inside], held[inside], std[unseen],
+                                          spread**2)  # fmt: skip
     level = np.sum(residual[inside] ** 2) / spread**2
-    values, pairs = _plateaus(final, tips, xf, level)
+    moved, pairs_kept = _plateaus(final, tips, x_kept, level) if len(keep) else (x_kept, {})
+    values = nominal.copy()
+    values[keep] = moved
+    pairs = {int(keep[a]): int(keep[b]) for a, b in pairs_kept.items()}
     chosen = everything
     estimates = []
     for parameter in considered:
@@ -278,16 +303,21 @@ def calibrate(
                                       0.0, parameter.fixed))  # fmt: skip
             continue
         j = everything.index(parameter)
-        other, corr = _worst_correlation(cov, j)
-        partner = everything[other].name if other >= 0 else ""
-        error = float(std[j] * scale[j])
+        if unseen[j]:  # its error and correlation as the fit of everything found them
+            other, corr = _worst_correlation(cov, j)
+            partner = everything[other].name if other >= 0 else ""
+            why = _reason(std[j], corr, partner)
+            estimates.append(Estimate(parameter, float(values[j]), float(std[j] * scale[j]),
+                                      False, partner, corr, why))  # fmt: skip
+            continue
+        at = int(np.searchsorted(keep, j))
+        other, corr = _worst_correlation(cov_kept, at)
+        partner = everything[keep[other]].name if other >= 0 else ""
+        error = float(std_kept[at] * scale[j])
         if j in pairs:
             mate = everything[pairs[j]].name
             estimates.append(Estimate(parameter, float(values[j]), error, False, mate, corr,
                                       PAIR_REASON.format(mate=mate)))  # fmt: skip
-        elif std[j] > IDENTIFIABLE:
-            estimates.append(Estimate(parameter, float(values[j]), error, False, partner, corr,
-                                      _reason(std[j], corr, partner)))  # fmt: skip
         else:
             estimates.append(Estimate(parameter, float(values[j]), error, True, partner, corr))
     made = candidate(scenario, chosen, values)
@@ -485,6 +515,21 @@ def _covariance(jac: NDArray, residual: NDArray, prior: float) -> tuple[NDArray,
     dof = samples * 3 / max(samples * 3 - p, 1)
     cov = bread @ (dof * meat + prior**2 * np.eye(p)) @ bread
     return cov, np.sqrt(np.maximum(np.diag(cov), 0.0))
+
+
+def _considering(
+    cov: NDArray, jac: NDArray, held: NDArray, held_std: NDArray, prior: float
+) -> tuple[NDArray, NDArray]:
+    """The covariance (scaled units) of the fitted parameters with what the held ones leave
+    open added: held at the file's values, each is off by about its standard error
+    ``held_std`` (scaled, from the fit of everything), and the fitted ones follow it by
+    ``S = -(J^T J + prior I)^-1 J^T J_h`` (``jac`` (S, 3, p) of the fitted, ``held`` (S, 3, h)
+    of the held parameters): ``cov + S diag(held_std^2) S^T`` (a "consider" covariance)."""
+    p, h = jac.shape[2], held.shape[2]
+    flat, other = jac.reshape(-1, p), held.reshape(-1, h)
+    follow = -np.linalg.solve(flat.T @ flat + prior * np.eye(p), flat.T @ other)
+    total = cov + follow @ np.diag(np.square(held_std)) @ follow.T
+    return total, np.sqrt(np.maximum(np.diag(total), 0.0))
 
 
 def _worst_correlation(cov: NDArray, j: int) -> tuple[int, float]:
