@@ -11,7 +11,8 @@ the tracker level; contiplan.sim.calibration.synthetic.SPREAD gives the ranges):
 2. calibrate the scenario's robot from that file (`contiplan calibrate`'s library call);
 3. report the prediction errors before and after (fitted part, held-out part), how many
    identifiable parameters are within 3 of their standard errors of the truth (the forces
-   in the file's unit, the disk mass), and what the measurements could not identify;
+   in the file's unit, the disk mass; the slacks relative to the file's pretension), and
+   what the measurements could not identify;
 4. plan the scenario anew (BAS-APF, seed 0) with the file's model and with the calibrated
    one, compensate each plan for gravity with that model and execute it on the hidden
    robot: the largest tip error where the tracker sees it and in the base frame, contacts.
@@ -43,6 +44,7 @@ from contiplan.sim.calibration.synthetic import (
     measure,
     measurement_csv,
 )
+from contiplan.sim.run import physics_options
 
 #: Parameters in the unit of force of the file (relative to its disk mass).
 FORCES = ("physics.bending_stiffness", "physics.cable_stiffness", "physics.pretension")
@@ -59,9 +61,14 @@ def one_robot(scenario, seed: int, duration: float, noise: float, folder: Path) 
     result = calibrate(scenario, [read_recording(path, scenario.robot)])
     seconds = time.perf_counter() - started
     truth = dict(hidden.truth)
-    unit = scenario.physics.get("disk_mass", 0.03) / truth["physics.disk_mass"]
+    physics = physics_options(scenario)
+    unit = physics.disk_mass / truth["physics.disk_mass"]
     for name in FORCES:
         truth[name] *= unit
+    # the slacks relative to the file's pretension (only pretension - stiffness * slack shows)
+    shift = (physics.pretension - truth["physics.pretension"]) / truth["physics.cable_stiffness"]
+    for name in [n for n in truth if n.startswith("physics.cable_slack")]:
+        truth[name] += shift
     z = {e.parameter.name: (e.value - truth[e.parameter.name]) / e.std
          for e in result.estimates if e.identifiable}  # fmt: skip
     calibrated, _ = calibrated_scenario(scenario, result)
