@@ -288,8 +288,9 @@ def calibrate(
         held = jac[:, :, unseen]
         jac = final.jacobian(x_kept) * scale[keep]
         cov_kept, std_kept = _covariance(jac[inside], residual[inside], spread**2)
-        cov_kept, std_kept = _considering(cov_kept, jac[inside], held[inside], std[unseen],
-                                          spread**2)  # fmt: skip
+        # a held parameter is off by about its scale (the file is a drawing), or by more
+        off = np.maximum(std[unseen], 1.0)
+        cov_kept, std_kept = _considering(cov_kept, jac[inside], held[inside], off, spread**2)
     level = np.sum(residual[inside] ** 2) / spread**2
     moved, pairs_kept = _plateaus(final, tips, x_kept, level) if len(keep) else (x_kept, {})
     values = nominal.copy()
@@ -417,8 +418,8 @@ def _loosened(scenario: Scenario, fitted: Sequence[Parameter]) -> list[NDArray[n
     starts = []
     for combination in levels[:MAX_STARTS]:
         begin = np.zeros(len(fitted))
-        for k in np.flatnonzero(segment >= 0):
-            begin[k] = combination[segment[k]]
+        for at in np.flatnonzero(segment >= 0):
+            begin[at] = combination[segment[at]]
         starts.append(begin)
     return starts
 
@@ -521,8 +522,8 @@ def _considering(
     cov: NDArray, jac: NDArray, held: NDArray, held_std: NDArray, prior: float
 ) -> tuple[NDArray, NDArray]:
     """The covariance (scaled units) of the fitted parameters with what the held ones leave
-    open added: held at the file's values, each is off by about its standard error
-    ``held_std`` (scaled, from the fit of everything), and the fitted ones follow it by
+    open added: held at the file's values, each is off by about ``held_std`` (scaled), and
+    the fitted ones follow it by
     ``S = -(J^T J + prior I)^-1 J^T J_h`` (``jac`` (S, 3, p) of the fitted, ``held`` (S, 3, h)
     of the held parameters): ``cov + S diag(held_std^2) S^T`` (a "consider" covariance)."""
     p, h = jac.shape[2], held.shape[2]
