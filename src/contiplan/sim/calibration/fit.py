@@ -25,7 +25,9 @@
    standard error stays above IDENTIFIABLE of its scale is not identifiable: the data
    cannot tell it from the others, or do not see it. Those are held at the file's values
    and the rest fitted once more, their covariance with what the held ones leave open
-   (:func:`_considering`). The correlations come from the same covariances.
+   (:func:`_considering`). Each standard error is then the larger of that and a
+   delete-a-block jackknife's (:func:`_jackknife`), which sees what the model does not
+   describe; the correlations come from the covariances.
 
 The measurements are split first: a tenth of the samples, in VALIDATION_BLOCKS blocks
 spread over each file, are kept out of the fit and only predicted; of the rest, at most
@@ -100,6 +102,8 @@ FIRST_SCALE_MM = 2.0
 #: The samples' residuals are taken as correlated over this fraction of the fitted samples
 #: (a thirtieth: two seconds of a minute's excitation) in the standard errors.
 CORRELATION_LAGS = 1 / 30
+#: Stretches of the fitted samples the jackknife leaves out in turn (:func:`_jackknife`).
+JACKKNIFE_BLOCKS = 5
 #: A parameter whose standard error exceeds this fraction of its scale is not identifiable.
 IDENTIFIABLE = 0.5
 #: The loss of step 3: Huber at this many times the residuals' spread.
@@ -291,6 +295,10 @@ def calibrate(
         # a held parameter is off by about its scale (the file is a drawing), or by more
         off = np.maximum(std[unseen], 1.0)
         cov_kept, std_kept = _considering(cov_kept, jac[inside], held[inside], off, spread**2)
+    if len(keep):
+        jackknife = _jackknife(final, tips, nominal[keep], scale[keep], z[keep], spread, count)
+        widen = np.maximum(jackknife / np.maximum(std_kept, 1e-300), 1.0)
+        cov_kept, std_kept = cov_kept * np.outer(widen, widen), std_kept * widen
     level = np.sum(residual[inside] ** 2) / spread**2
     moved, pairs_kept = _plateaus(final, tips, x_kept, level) if len(keep) else (x_kept, {})
     values = nominal.copy()
@@ -531,6 +539,35 @@ def _considering(
     follow = -np.linalg.solve(flat.T @ flat + prior * np.eye(p), flat.T @ other)
     total = cov + follow @ np.diag(np.square(held_std)) @ follow.T
     return total, np.sqrt(np.maximum(np.diag(total), 0.0))
+
+
+def _jackknife(
+    final: Predictor,
+    tips: NDArray,
+    nominal: NDArray,
+    scale: NDArray,
+    z: NDArray,
+    spread: float,
+    count: list[int],
+) -> NDArray[np.float64]:
+    """Delete-a-block jackknife standard errors (scaled) of the fitted parameters: the fit
+    made again JACKKNIFE_BLOCKS times from its end, each time without one of as many
+    consecutive stretches of the samples (``tips`` (S, 3) in time order).
+
+    The linearised errors see the tracker's noise and what the residuals' correlation in
+    time adds; what the model leaves undescribed over longer stretches of the motion moves
+    a parameter more than they say, and so does a cable whose slack edge the fit sits on.
+    The spread of the fits without one stretch each shows both."""
+    rows = np.arange(len(tips))
+    ends = []
+    for block in np.array_split(rows, JACKKNIFE_BLOCKS):
+        rest = np.setdiff1d(rows, block)
+        part = Predictor(final.scenario, final.fitted, final.samples.take(rest))
+        ends.append(_fit(part, tips[rest], nominal, scale, z, spread, "huber",
+                         ROBUST_SIGMAS * spread, count))  # fmt: skip
+    found = np.array(ends)
+    k = len(found)
+    return np.sqrt((k - 1) / k * np.sum((found - found.mean(axis=0)) ** 2, axis=0))
 
 
 def _worst_correlation(cov: NDArray, j: int) -> tuple[int, float]:
