@@ -18,6 +18,7 @@ nav:
       - Insertion and follow-the-leader: follow-the-leader.md
       - Extending contiplan (shapes, planners, potential terms): extending.md
       - Planning as a service (contiplan serve): serve.md
+      - Calibration (fit the model to the robot): calibration.md
   - API reference:
       - Robot and body: api/robot.md
       - Obstacles and potential: api/scene.md
@@ -28,6 +29,7 @@ nav:
       - Controllers and physics: api/control.md
       - Moving obstacles: api/dynamic.md
       - Planning service and client: api/service.md
+      - Calibration: api/calibration.md
 plugins:
   - search
   - mkdocstrings:

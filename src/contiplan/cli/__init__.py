@@ -49,6 +49,8 @@ COMMANDS: dict[str, str] = {
     "simulate": "contiplan.cli.simulate:simulate",
     "dynamic": "contiplan.cli.dynamic:dynamic",
     "serve": "contiplan.cli.serve:serve",
+    "excite": "contiplan.cli.calibrate:excite",
+    "calibrate": "contiplan.cli.calibrate:calibrate",
 }
 
 #: Each command's one-line help as ``contiplan --help`` lists it, so that listing them
@@ -82,6 +84,8 @@ SUMMARIES: dict[str, str] = {
     "simulate": "Execute PLAN_JSON (saved by `contiplan plan --json`) on the simulated robot.",
     "dynamic": "Run SCENARIO's robot in closed loop among its moving obstacles.",
     "serve": "Serve planning over HTTP/JSON: /v1/plan answers what `plan --json` prints.",
+    "excite": "Write a slow excitation motion's cable commands for SCENARIO's robot.",
+    "calibrate": "Fit SCENARIO's robot to MEASUREMENTS (cable commands and measured tips).",
 }
 
 

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from contiplan.errors import InputError
-from contiplan.robot.cables import cable_angles
+from contiplan.robot.cables import cable_angles, cable_radii
 from contiplan.robot.kinematics import Robot
 from contiplan.scene.obstacles import Scene
 from contiplan.sim.geometry import HINGE_AXES, gap_links, gap_segments, joints_per_gap
@@ -87,13 +87,13 @@ def mjcf(robot: Robot, scene: Scene, options: PhysicsOptions) -> str:
     if step is None:
         raise ValueError("the timestep has not been chosen yet (see build_model)")
     k, n_disks = robot.disks_per_segment, robot.n_disks
-    d, r = robot.body_radius * M, robot.cable_radius * M
+    d, radii = robot.body_radius * M, cable_radii(robot) * M
     links = gap_links(robot, o.reference_angles)[gap_segments(robot)] * M  # (N*k, 2): a, w
     per_gap = joints_per_gap(robot)
     psi = cable_angles(robot)
     per = robot.cables_per_segment
     cables = cable_names(robot)
-    holes = [(r * np.cos(p), r * np.sin(p)) for p in psi]
+    holes = [(r * np.cos(p), r * np.sin(p)) for r, p in zip(radii, psi, strict=True)]
     axes = HINGE_AXES[o.joint]
     # Bending stiffness per joint: each of a gap's G joints stands for 1/G of the backbone
     # between two disks, K = EI G / gap [N m/rad]. A cv joint's bend vector is (2u, v) for

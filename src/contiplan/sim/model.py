@@ -45,7 +45,8 @@ class RobotModel:
         disk_bodies: MuJoCo body ids of disks 1..N*k, shape (N*k,).
         pivots: ids of the first hinge of every joint, whose anchor is the joint's centre,
             shape (N*k, G), gap by gap (G joints a gap).
-        tendons: tendon ids of the nN cables, segment-major, shape (nN,).
+        tendons: tendon ids of the nN cables, segment-major (the ``dl_*`` columns' order),
+            shape (nN,).
         actuators: actuator ids pulling them, same order, shape (nN,).
         obstacle_geoms: geom ids of the obstacles, shape (G,): the spheres' and every geom
             of the other shapes (:mod:`contiplan.sim.obstacles`).
@@ -150,7 +151,8 @@ class RobotModel:
         """
         o = self.options
         pre = o.pretension / o.cable_stiffness
-        return self.straight_lengths - np.asarray(changes, dtype=float) - pre + o.cable_slack
+        slack = o.slack_of(len(self.straight_lengths))
+        return self.straight_lengths - np.asarray(changes, dtype=float) - pre + slack
 
     def tensions(self, data: Any) -> NDArray[np.float64]:
         """Cable tensions [N], shape (nN,), >= 0 (the servos' pulling force)."""
@@ -201,6 +203,7 @@ def build_model(
     """
     if options is None:
         options = PhysicsOptions.from_table(scenario.physics)
+    options.slack_of(scenario.robot.n_cables)  # a list for another robot fails here
     period = 1.0 / options.control_rate
     count = max(1, math.ceil(period / MAX_AUTO_STEP - 1e-9))  # steps of the first trial
     if not check_step:
