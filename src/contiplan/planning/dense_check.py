@@ -94,12 +94,17 @@ def dense_path(
     ``units``, :func:`contiplan.planning.trajectory.joint_units`: a stage's s in robot lengths)."""
     path = np.atleast_2d(np.asarray(path, dtype=float))
     scale = 1.0 if units is None else np.asarray(units, dtype=float)
-    pieces = []
-    for a, b in zip(path[:-1], path[1:], strict=True):
-        count = max(1, math.ceil(float((np.abs(b - a) / scale).max()) / step))
-        pieces.append(a + np.linspace(0.0, 1.0, count + 1)[:-1, None] * (b - a))
-    pieces.append(path[-1:])
-    return np.concatenate(pieces)
+    edges = np.diff(path, axis=0)  # (n - 1, dof)
+    if not len(edges):
+        return path.copy()
+    moves = (np.abs(edges) / scale).max(axis=1)
+    counts = np.maximum(1, np.ceil(moves / step)).astype(np.intp)
+    edge = np.repeat(np.arange(len(edges)), counts)
+    first = np.cumsum(counts) - counts  # each edge's first row
+    # i / count as np.linspace(0, 1, count + 1) has it: i * (1 / count)
+    fraction = (np.arange(len(edge)) - first[edge]) * (1.0 / counts[edge])
+    inner = path[:-1][edge] + fraction[:, None] * edges[edge]
+    return np.concatenate([inner, path[-1:]])
 
 
 def dense_times(
