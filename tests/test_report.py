@@ -148,7 +148,7 @@ def test_demo_prints_where_the_report_is_and_a_table(tmp_path, monkeypatch):
     monkeypatch.setattr("contiplan.cli.report.DEMO_SCENARIOS", ("paper-single",))
     monkeypatch.setattr("contiplan.cli.demo_calibration.EXCITATION_S", 20.0)  # a short one
     out = tmp_path / "d"
-    result = invoke("demo", "--out", str(out), "--frames", "2")
+    result = invoke("demo", "--out", str(out), "--frames", "2", "--calibration")
     assert result.exit_code == 0, result.stderr
     lines = result.stdout.splitlines()
     assert lines[0].startswith(f"report: {out.absolute()}")

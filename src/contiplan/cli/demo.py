@@ -78,7 +78,7 @@ class DemoResult:
 def demo_steps(
     scenarios: Sequence[str] = DEMO_SCENARIOS,
     planners: Sequence[str] = DEMO_PLANNERS,
-    calibration: bool = True,
+    calibration: bool = False,
 ) -> int:
     """How many times :func:`write_demo` calls its progress callback (for a progress bar)."""
     from contiplan.cli.demo_calibration import STEPS
@@ -132,7 +132,7 @@ def write_demo(
     frames: int = FRAMES,
     progress: Progress = quiet,
     force: bool = False,
-    calibration: bool = True,
+    calibration: bool = False,
 ) -> DemoResult:
     """Plan, track and report the paper's scenarios: ``contiplan demo``.
 

@@ -74,10 +74,10 @@ def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
               help="Seed of the planners' random generators.")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
               help="Print the results as one JSON object instead of the table.")  # fmt: skip
-@click.option("--calibration/--no-calibration", default=True, show_default=True,
+@click.option("--calibration/--no-calibration", default=False, show_default=True,
               help="Add the calibration section: a robot that differs from its file, "
                    "measured, calibrated, a plan run on it before and after (needs "
-                   "mujoco; about two minutes more).")  # fmt: skip
+                   "mujoco; a calibration takes minutes).")  # fmt: skip
 @force_option
 def demo(out: Path, frames: int, seed: int, as_json: bool, calibration: bool,
          force: bool) -> None:  # fmt: skip

@@ -7,10 +7,11 @@ at every instant (the model's prediction is quasi-static). :func:`excitation` ma
 
 1. **Waypoints.** Every ``WAYPOINT_SPACING_S`` of the duration, each segment's bend sits
    on a Lissajous curve: its direction gamma_i swings about the start's by up to
-   ``GAMMA_SWEEP`` of its range, ``SWEEPS (i + 2)`` half periods of a sine (the first
+   ``GAMMA_SWEEP`` of its range, ``S (i + 2)`` half periods of a sine (the first
    segment up first, the second down, ...; gamma cannot wrap round), its bend beta_i swings
    between ``BEND_LOW`` and 1 of the segment's amplitude (``BEND_AMPLITUDE`` rad, or less
-   where the joint limits say so) ``SWEEPS (i + 1.5)`` times; the bending vectors
+   where the joint limits say so) ``S (i + 1.5)`` times (S sweeps, one every
+   ``SWEEP_S`` of the duration); the bending vectors
    ``beta_i (cos gamma_i, sin gamma_i)`` grow from the scenario's start configuration
    and shrink back to it under a smooth envelope, after and before HOLD_S at rest there.
 2. **Certified.** Every waypoint is pulled towards the start until the straight motion
@@ -53,9 +54,10 @@ FIT_SPEED = 1.0
 #: The largest bend [rad] of a segment, and the smallest, as a fraction of it, it swings to.
 BEND_AMPLITUDE = 0.8
 BEND_LOW = 0.15
-#: How many times the Lissajous curve's frequencies are those of one sweep: more sweeps visit
-#: more combinations of the segments' bends (the fit follows the faster motion in time).
-SWEEPS = 2
+#: One sweep of the Lissajous curve every SWEEP_S of the duration (at least one): more sweeps
+#: visit more combinations of the segments' bends; a sweep's length keeps the motion as slow
+#: in a short excitation as in a long one.
+SWEEP_S = 30.0
 #: The part of the duration over which the motion grows from the start and shrinks back.
 RAMP = 0.1
 #: How long [s] the robot rests at the start configuration before the motion and after it
@@ -132,14 +134,15 @@ def lissajous(scenario: Scenario, duration: float) -> NDArray[np.float64]:
     low, high = robot.angles(robot.lower), robot.angles(robot.upper)
     amplitude = np.minimum(BEND_AMPLITUDE, 0.9 * np.minimum(high[0::2], -low[0::2]))
     first = robot.angles(start)
+    sweeps = max(1, round(duration / SWEEP_S))
     # gamma sweeps about the start's (it cannot wrap round), i + 2 half turns of a sine
     sign = np.where(i % 2 == 0, 1.0, -1.0)
     room = GAMMA_SWEEP * np.minimum(high[1::2] - first[1::2], first[1::2] - low[1::2])
     room = np.where(room > 0.5 * GAMMA_SWEEP * (high[1::2] - low[1::2]), room,
                     0.5 * GAMMA_SWEEP * (high[1::2] - low[1::2]))  # fmt: skip
-    gamma = np.clip(first[1::2] + room * np.sin(sign * math.pi * (i + 2) * SWEEPS * t),
+    gamma = np.clip(first[1::2] + room * np.sin(sign * math.pi * (i + 2) * sweeps * t),
                     low[1::2], high[1::2])  # fmt: skip
-    beta = amplitude * (BEND_LOW + (1 - BEND_LOW) * np.sin(math.pi * (i + 1.5) * SWEEPS * t) ** 2)
+    beta = amplitude * (BEND_LOW + (1 - BEND_LOW) * np.sin(math.pi * (i + 1.5) * sweeps * t) ** 2)
     rest = min(HOLD_S / duration, 0.1)  # at rest at the start and at the end
     ramp = np.clip((np.minimum(t, 1 - t) - rest) / RAMP, 0.0, 1.0)
     envelope = ramp**3 * (10 - 15 * ramp + 6 * ramp**2)  # from rest, to rest
