@@ -242,3 +242,37 @@ def test_simulate_replays_a_command_file(excited, tmp_path):
     uneven.write_text("\n".join(lines[:2] + lines[2:50] + lines[51:80]) + "\n")
     bad = CliRunner().invoke(main, ["simulate", "--commands", str(uneven), "paper-double"])
     assert bad.exit_code == 2 and "t_s" in bad.stderr and "evenly" in bad.stderr
+
+
+def test_calibrate_shows_its_progress_on_a_terminal(excited, tmp_path, monkeypatch):
+    """Every step of the fit is announced (a calibration takes minutes); on a terminal the
+    bar is on stderr and stdout keeps only the JSON. The fit is cut short here: few samples
+    and evaluations, no correction for the motion."""
+    from contiplan.sim.calibration import fit
+
+    for name, value in (("DYNAMIC_ROUNDS", 0), ("FIT_SAMPLES", 60), ("EXPLORE_SAMPLES", 30),
+                        ("MAX_EVALUATIONS", 2)):  # fmt: skip
+        monkeypatch.setattr(fit, name, value)
+    monkeypatch.setattr("rich.console.Console.is_terminal", property(lambda self: True))
+    seen: list[str] = []
+    real = fit.calibrate
+
+    def recording(scenario, recordings, groups, progress):
+        def both(description: str) -> None:
+            seen.append(description)
+            progress(description)
+
+        return real(scenario, recordings, groups, both)
+
+    monkeypatch.setattr(fit, "calibrate", recording)
+    _, _, text = excited
+    path = tmp_path / "measured.csv"
+    path.write_text(text)
+    done = CliRunner().invoke(main, ["calibrate", "paper-double", str(path), "--json"])
+    assert done.exit_code == 0, done.output
+    assert json.loads(done.stdout)["parameters"]
+    assert seen[0] == "exploring from start 1 of 9" and seen[-1] == "prediction errors"
+    assert "identifiability" in seen and len(seen) <= fit.calibration_steps(
+        load_scenario("paper-double")
+    )
+    assert "exploring from start 1 of 9" in done.stderr

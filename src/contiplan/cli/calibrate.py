@@ -12,8 +12,9 @@ few samples, an option out of range, an output contiplan did not write), nothing
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -28,6 +29,10 @@ from contiplan.errors import InputError
 from contiplan.io import outputs as files
 from contiplan.io.scenario import Scenario
 from contiplan.validate import positive
+
+if TYPE_CHECKING:
+    from contiplan.sim.calibration.fit import CalibrationResult
+    from contiplan.sim.calibration.measurements import Recording
 
 #: The scenario file's header line (its signature lets contiplan replace it later).
 HEADER = "# contiplan scenario, calibrated by contiplan calibrate from {files}\n"
@@ -139,7 +144,6 @@ def calibrate(
     cannot identify (those stay near the file's value, moved only as far as the
     measurements ask). --out writes the calibrated scenario.
     """
-    from contiplan.sim.calibration.fit import calibrate as fit
     from contiplan.sim.calibration.measurements import read_recording
     from contiplan.sim.calibration.parameters import GROUPS
     from contiplan.sim.calibration.results import calibrated_scenario, calibration_record
@@ -154,7 +158,7 @@ def calibrate(
             raise InputError("--out", out, "must end in .toml or .json")
         files.check_file(out, "--out", force)
     recordings = [read_recording(path, scenario.robot) for path in measurements]
-    result = fit(scenario, recordings, chosen)
+    result = _fit_showing_progress(scenario, recordings, chosen)
     calibrated, notes = calibrated_scenario(scenario, result)
     target = None
     if out is not None:
@@ -204,3 +208,32 @@ def _print(record: dict[str, Any]) -> None:
     if record["out"]:
         lines.append(f"  saved                    {record['out']}")
     click.echo("\n".join(lines))
+
+
+def _fit_showing_progress(
+    scenario: Scenario, recordings: Sequence[Recording], groups: Sequence[str]
+) -> CalibrationResult:
+    """:func:`contiplan.sim.calibration.fit.calibrate` with a progress bar on stderr when it
+    is a terminal (a calibration takes minutes)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    from contiplan.sim.calibration.fit import calibrate, calibration_steps
+
+    console = Console(stderr=True)
+    if not console.is_terminal:  # a log gets the result, not a bar's redraws
+        return calibrate(scenario, recordings, groups)
+    columns = (SpinnerColumn(), TextColumn("{task.description:<56}"), BarColumn(),
+               TimeElapsedColumn())  # fmt: skip
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task("calibrating", total=calibration_steps(scenario, groups))
+        begun = False
+
+        def step(description: str) -> None:
+            nonlocal begun
+            if begun:
+                bar.advance(task)
+            bar.update(task, description=description)
+            begun = True
+
+        return calibrate(scenario, recordings, groups, step)

@@ -39,7 +39,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -204,10 +204,29 @@ def split(recordings: Sequence[Recording]) -> tuple[Samples, NDArray, Samples, N
     return fitting, fit_tips, checking, check_tips
 
 
+def calibration_steps(scenario: Scenario, groups: Sequence[str] = GROUPS) -> int:
+    """How many times :func:`calibrate` calls its progress callback at most (a bar's total)."""
+    moving = [p for p in parameters(scenario, groups)
+              if not p.fixed and p.name not in EXPLORE_HELD]  # fmt: skip
+    starts = len(_loosened(scenario, moving))
+    rounds = DYNAMIC_ROUNDS if mujoco_available() else 0
+    return starts + min(REFINED, starts) + rounds + 1 + JACKKNIFE_BLOCKS + 1
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
 def calibrate(
-    scenario: Scenario, recordings: Sequence[Recording], groups: Sequence[str] = GROUPS
+    scenario: Scenario,
+    recordings: Sequence[Recording],
+    groups: Sequence[str] = GROUPS,
+    progress: Callable[[str], None] = _quiet,
 ) -> CalibrationResult:
     """Fit the scenario's robot to measurement files (see the module docstring).
+
+    ``progress`` is called with a description as each step starts (at most
+    :func:`calibration_steps` times).
 
     Raises:
         InputError: too few measured tips, or measurements that identify nothing.
@@ -236,7 +255,9 @@ def calibrate(
     explore = Predictor(scenario, [everything[k] for k in moving], few)
     final = Predictor(scenario, everything, samples)
     found: list[tuple[float, int, NDArray[np.float64]]] = []
-    for begin in _loosened(scenario, [everything[k] for k in moving]):
+    starts = _loosened(scenario, [everything[k] for k in moving])
+    for number, begin in enumerate(starts, 1):
+        progress(f"exploring from start {number} of {len(starts)}")
         explore.forget()
         zs = _fit(explore, few_tips, nominal[moving], scale[moving], begin, PRIOR_MM, "soft_l1",
                   FIRST_SCALE_MM, count, EXPLORE_TOLERANCE)  # fmt: skip
@@ -250,7 +271,8 @@ def calibrate(
     # 2. every parameter again, on more samples, each held towards the file by its scale,
     # from the best ends of step 1; the end of least cost is the fit
     ends: list[tuple[float, int, NDArray[np.float64], float]] = []
-    for _, order, z in found[:REFINED]:
+    for number, (_, order, z) in enumerate(found[:REFINED], 1):
+        progress(f"fitting every parameter from end {number} of {min(REFINED, len(found))}")
         for softness in SOFTNESS_MM:
             model = Predictor(scenario, everything, samples, softness) if softness else final
             model.forget()
@@ -262,7 +284,8 @@ def calibrate(
     _, _, z, _ = min(ends, key=lambda item: (item[0] * (1.0 + 1e-3 * item[1]), item[1]))
 
     # 2b. the robot's own motion: the physics model run in time on the commands, at the fit
-    for _ in range(DYNAMIC_ROUNDS if mujoco_available() else 0):
+    for number in range(1, (DYNAMIC_ROUNDS if mujoco_available() else 0) + 1):
+        progress(f"correcting for the robot's motion, round {number} of {DYNAMIC_ROUNDS}")
         made = candidate(scenario, everything, nominal + scale * z)
         recordings = [_in_motion(scenario, made, everything, nominal + scale * z, r, original)
                       for r, original in zip(recordings, measured_tips, strict=True)]  # fmt: skip
@@ -277,6 +300,7 @@ def calibrate(
     jac = final.jacobian(xf) * scale
     cov, std = _covariance(jac[inside], residual[inside], spread**2)
     # 3. what the data identify; what they cannot is held at the file's, the rest fitted again
+    progress("identifiability")
     unseen = std > IDENTIFIABLE
     keep = np.flatnonzero(~unseen)
     cov_kept, std_kept, x_kept = cov, std, xf
@@ -296,7 +320,8 @@ def calibrate(
         off = np.maximum(std[unseen], 1.0)
         cov_kept, std_kept = _considering(cov_kept, jac[inside], held[inside], off, spread**2)
     if len(keep):
-        jackknife = _jackknife(final, tips, nominal[keep], scale[keep], z[keep], spread, count)
+        jackknife = _jackknife(final, tips, nominal[keep], scale[keep], z[keep], spread, count,
+                               progress)  # fmt: skip
         widen = np.maximum(jackknife / np.maximum(std_kept, 1e-300), 1.0)
         cov_kept, std_kept = cov_kept * np.outer(widen, widen), std_kept * widen
     level = np.sum(residual[inside] ** 2) / spread**2
@@ -337,6 +362,7 @@ def calibrate(
            "far as the measurements ask")
         for e in estimates if not e.identifiable
     )  # fmt: skip
+    progress("prediction errors")
     fit_errors = _errors(scenario, chosen, values,
                          *_spread_out(fitting, fit_tips, REPORT_SAMPLES))  # fmt: skip
     check_errors = _errors(scenario, chosen, values, checking, check_tips)
@@ -549,6 +575,7 @@ def _jackknife(
     z: NDArray,
     spread: float,
     count: list[int],
+    progress: Callable[[str], None] = _quiet,
 ) -> NDArray[np.float64]:
     """Delete-a-block jackknife standard errors (scaled) of the fitted parameters: the fit
     made again JACKKNIFE_BLOCKS times from its end, each time without one of as many
@@ -560,7 +587,8 @@ def _jackknife(
     The spread of the fits without one stretch each shows both."""
     rows = np.arange(len(tips))
     ends = []
-    for block in np.array_split(rows, JACKKNIFE_BLOCKS):
+    for number, block in enumerate(np.array_split(rows, JACKKNIFE_BLOCKS), 1):
+        progress(f"standard errors: the fit without part {number} of {JACKKNIFE_BLOCKS}")
         rest = np.setdiff1d(rows, block)
         part = Predictor(final.scenario, final.fitted, final.samples.take(rest))
         ends.append(_fit(part, tips[rest], nominal, scale, z, spread, "huber",
