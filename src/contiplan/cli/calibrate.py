@@ -24,6 +24,7 @@ from contiplan.cli.common import (
     cable_limits,
     echo_json,
     force_option,
+    step_bar,
 )
 from contiplan.errors import InputError
 from contiplan.io import outputs as files
@@ -216,24 +217,10 @@ def _fit_showing_progress(
     """:func:`contiplan.sim.calibration.fit.calibrate` with a progress bar on stderr when it
     is a terminal (a calibration takes minutes)."""
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
     from contiplan.sim.calibration.fit import calibrate, calibration_steps
 
-    console = Console(stderr=True)
-    if not console.is_terminal:  # a log gets the result, not a bar's redraws
+    if not Console(stderr=True).is_terminal:  # a log gets the result, not a bar's redraws
         return calibrate(scenario, recordings, groups)
-    columns = (SpinnerColumn(), TextColumn("{task.description:<56}"), BarColumn(),
-               TimeElapsedColumn())  # fmt: skip
-    with Progress(*columns, console=console, transient=True) as bar:
-        task = bar.add_task("calibrating", total=calibration_steps(scenario, groups))
-        begun = False
-
-        def step(description: str) -> None:
-            nonlocal begun
-            if begun:
-                bar.advance(task)
-            bar.update(task, description=description)
-            begun = True
-
+    with step_bar(calibration_steps(scenario, groups), 56, transient=True) as step:
         return calibrate(scenario, recordings, groups, step)

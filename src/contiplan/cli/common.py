@@ -6,7 +6,8 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any, NoReturn
 
 import click
@@ -209,3 +210,37 @@ def vec(values: Sequence[float] | np.ndarray, digits: int = 6) -> str:
 
 def clearance_text(value: float) -> str:
     return "infinite (no obstacles)" if not math.isfinite(value) else f"{value:.3f} mm"
+
+
+@contextmanager
+def step_bar(
+    total: int, width: int = 44, transient: bool = False
+) -> Iterator[Callable[[str], None]]:
+    """A progress bar on stderr of ``total`` steps: yields the callback that starts the next
+    step (its description shown, the last one counted done); at the end the bar is full and
+    reads "done" (or is erased, ``transient``)."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        SpinnerColumn,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    columns = (SpinnerColumn(), TextColumn(f"{{task.description:<{width}}}"), BarColumn(),
+               MofNCompleteColumn(), TimeElapsedColumn())  # fmt: skip
+    with Progress(*columns, console=Console(stderr=True), transient=transient) as bar:
+        task = bar.add_task("starting", total=total)
+        begun = False
+
+        def step(description: str) -> None:
+            nonlocal begun
+            if begun:
+                bar.advance(task)
+            bar.update(task, description=description)
+            begun = True
+
+        yield step
+        bar.update(task, completed=total, description="done")

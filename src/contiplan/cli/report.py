@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from contiplan.cli.common import echo_json, force_option
+from contiplan.cli.common import echo_json, force_option, step_bar
 from contiplan.cli.demo import DEMO_PLANNERS, DEMO_SCENARIOS
 from contiplan.io import outputs as files
 from contiplan.viz.report import FRAMES
@@ -87,36 +87,13 @@ def demo(out: Path, frames: int, seed: int, as_json: bool, calibration: bool,
     Traversal APF stopping in a local minimum is the paper's point (its Fig. 6), not an
     error: the exit status is 0 whenever the report was written.
     """
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        SpinnerColumn,
-        TextColumn,
-        TimeElapsedColumn,
-    )
-
     from contiplan.cli.demo import demo_steps, write_demo
 
     files.check_folder(out, "--out", force)
     total = demo_steps(DEMO_SCENARIOS, DEMO_PLANNERS, calibration)
-    columns = (SpinnerColumn(), TextColumn("{task.description:<44}"), BarColumn(),
-               MofNCompleteColumn(), TimeElapsedColumn())  # fmt: skip
-    with Progress(*columns, console=Console(stderr=True)) as bar:
-        task = bar.add_task("starting", total=total)
-        begun = False
-
-        def step(description: str) -> None:
-            nonlocal begun
-            if begun:
-                bar.advance(task)
-            bar.update(task, description=description)
-            begun = True
-
+    with step_bar(total) as step:
         result = write_demo(out, DEMO_SCENARIOS, DEMO_PLANNERS, seed, frames, step, force,
                             calibration)  # fmt: skip
-        bar.update(task, completed=total, description="done")
     if as_json:
         extra = {"calibration": result.calibration} if result.calibration else {}
         echo_json({"report": str(result.path), "seconds": result.seconds,
