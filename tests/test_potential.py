@@ -184,6 +184,25 @@ def test_the_numpy_potential_covers_shapes_and_self_collision_as_compiled(data):
     assert u <= shifted + (1e-6 * abs(shifted) + 1e-9)
 
 
+def test_self_collision_repels_a_body_of_radius_zero_too():
+    """Three straight 4 mm segments, no body radius, no margin: the first and the third are
+    4 mm apart, within d_0 = 10 mm, so both potentials add the first segment's repulsion
+    from the third (its samples' bound: 5 mm from the third less their 2.5 mm of spacing).
+    The compiled one used to read a self-collision limit of 0 as "no self-collision"."""
+    robot = Robot((4.0, 4.0, 4.0), disks_per_segment=1, body_radius=0.0, cable_radius=0.0,
+                  model="disk-chain", disk_half_spacing=2.0, self_collision=True)  # fmt: skip
+    field = PotentialField(d_0=10.0)
+    target = np.array([100.0, -50.0, 300.0])
+    q = np.zeros(6)
+    alone = dataclasses.replace(robot, self_collision=False)
+    u, _, _ = Kernel.pack(robot, Scene(), field, target).evaluate(q)
+    u_alone, _, _ = Kernel.pack(alone, Scene(), field, target).evaluate(q)
+    assert field.potential(alone, Scene(), target, q) == pytest.approx(u_alone, rel=1e-12)
+    repulsion = field.k_r * (1.0 / 2.5 - 1.0 / 10.0)
+    assert u - u_alone == pytest.approx(repulsion, rel=1e-9)
+    assert u == pytest.approx(field.potential(robot, Scene(), target, q), rel=1e-12)
+
+
 def test_a_free_body_whose_samples_show_no_clearance_is_refined_not_infinite():
     """One disk per 20 mm segment: the samples' bound (2 - 1 - 10 mm) shows no clearance,
     but the body is 1 mm from the capsule: both potentials refine the piece and stay finite,

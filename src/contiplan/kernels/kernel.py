@@ -167,7 +167,8 @@ def pack_shapes(scene: Scene, robot: Robot, margin: float = 0.0) -> Shapes:
         kinds.append(kind)
         params.append(p)
     values = np.concatenate(chunks).astype(np.float32) if chunks else np.zeros(1, np.float32)
-    self_limit = 2.0 * robot.body_radius + margin if robot.self_collision else 0.0
+    # -1: no self-collision (a body of radius 0 without margin has a limit of 0, not none)
+    self_limit = 2.0 * robot.body_radius + margin if robot.self_collision else -1.0
     return Shapes(
         kinds=np.asarray(kinds, dtype=np.int64),
         params=np.asarray(params, dtype=np.float64).reshape(-1, PARAMS),

@@ -95,8 +95,8 @@ class Shapes(NamedTuple):
         grid_start: where each grid's values start in ``grid_values``, shape (G,).
         grid_values: every grid's values, flat, float32.
         step: sampling step [mm] of the body axis against these shapes.
-        self_limit: ``2 d + margin`` [mm] when non-adjacent segments must clear each other,
-            else 0.
+        self_limit: ``2 d + margin`` [mm] when non-adjacent segments must clear each other
+            (0 for a body of radius 0 without margin), else -1.
         shape_limit: ``d + margin`` [mm].
         polylines: the tubes' centerlines one after another, shape (P, 3).
     """

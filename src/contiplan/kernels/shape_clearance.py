@@ -42,7 +42,7 @@ def _piece_gaps(work, i, j, k, chain, body, shapes, point):
             x, y, z = disks[row, 0], disks[row, 1], disks[row, 2]
         if shapes.kinds.shape[0] > 0:
             to_shapes = min(to_shapes, shape_gap(shapes, x, y, z) - slack)
-        if self_limit > 0.0:
+        if self_limit >= 0.0:
             point[0], point[1], point[2] = x, y, z
             for o in range(i + 2, n):
                 gap = body_distance(disks, segs, joints, o, k, chain, point) - self_limit - slack
@@ -55,7 +55,7 @@ def _piece_gaps(work, i, j, k, chain, body, shapes, point):
 def has_shapes(shapes) -> bool:
     """True when the packed shapes hold a shape or ask for self-collision: else the shape
     code has nothing to do, and its callers skip the call (and the passing of its tuple)."""
-    return shapes.kinds.shape[0] > 0 or shapes.self_limit > 0.0
+    return shapes.kinds.shape[0] > 0 or shapes.self_limit >= 0.0
 
 
 @jit

@@ -4,7 +4,8 @@ A tracker records the tip while the robot runs a slow excitation (:mod:`.excitat
 measurement files (:mod:`.measurements`) hold the commands as sent and the tips measured.
 The physics model's quasi-static prediction (:mod:`.chain`, :mod:`.drive`,
 :mod:`.prediction`) for the same commands is fitted to them by robust least squares
-(:mod:`.fit`) over the parameters of :mod:`.parameters`; the result is a scenario of the
+(:mod:`.fit`, its standard errors from :mod:`.uncertainty`) over the parameters of
+:mod:`.parameters`; the result is a scenario of the
 same format (``contiplan calibrate``). :mod:`.synthetic` makes robots that differ from
 their files, and measures them, for the demo, the benchmark and the tests.
 """

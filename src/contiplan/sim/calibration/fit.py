@@ -20,12 +20,13 @@
 3. **The robot's motion.** DYNAMIC_ROUNDS times, the physics model is run in time on the
    commands with the fitted robot, what that adds to the prediction at rest is taken off
    the measured tips (:func:`_in_motion`), and step 2's fit is made again.
-4. **Identifiability.** The parameters' covariance at the end (:func:`_covariance`: the
-   posterior of the fit, with the residuals' correlation in time); a parameter whose
+4. **Identifiability.** The parameters' covariance at the end
+   (:func:`.uncertainty.covariance`: the posterior of the fit, with the residuals'
+   correlation in time); a parameter whose
    standard error stays above IDENTIFIABLE of its scale is not identifiable: the data
    cannot tell it from the others, or do not see it. Those are held at the file's values
    and the rest fitted once more, their covariance with what the held ones leave open
-   (:func:`_considering`). Each standard error is then the larger of that and a
+   (:func:`.uncertainty.considering`). Each standard error is then the larger of that and a
    delete-a-block jackknife's (:func:`_jackknife`), which sees what the model does not
    describe; the correlations come from the covariances.
 
@@ -59,6 +60,12 @@ from contiplan.sim.calibration.parameters import (
     parameters,
 )
 from contiplan.sim.calibration.prediction import Predictor, Samples
+from contiplan.sim.calibration.uncertainty import (
+    considering,
+    covariance,
+    unidentifiable_reason,
+    worst_correlation,
+)
 
 #: Samples fitted at most (evenly spread over the fitting part); the exploration of step 1
 #: uses fewer, and the fitting part's reported errors are of at most REPORT_SAMPLES.
@@ -99,9 +106,6 @@ VALIDATION_BLOCKS = 5
 PRIOR_MM = 0.2
 #: The loss of step 1: soft-L1 at this residual [mm].
 FIRST_SCALE_MM = 2.0
-#: The samples' residuals are taken as correlated over this fraction of the fitted samples
-#: (a thirtieth: two seconds of a minute's excitation) in the standard errors.
-CORRELATION_LAGS = 1 / 30
 #: Stretches of the fitted samples the jackknife leaves out in turn (:func:`_jackknife`).
 JACKKNIFE_BLOCKS = 5
 #: A parameter whose standard error exceeds this fraction of its scale is not identifiable.
@@ -298,7 +302,7 @@ def calibrate(
     spread = _spread(residual)
     inside = np.all(np.abs(residual) <= ROBUST_SIGMAS * spread, axis=1)
     jac = final.jacobian(xf) * scale
-    cov, std = _covariance(jac[inside], residual[inside], spread**2)
+    cov, std = covariance(jac[inside], residual[inside], spread**2)
     # 3. what the data identify; what they cannot is held at the file's, the rest fitted again
     progress("identifiability")
     unseen = std > IDENTIFIABLE
@@ -315,10 +319,10 @@ def calibrate(
         inside = np.all(np.abs(residual) <= ROBUST_SIGMAS * spread, axis=1)
         held = jac[:, :, unseen]
         jac = final.jacobian(x_kept) * scale[keep]
-        cov_kept, std_kept = _covariance(jac[inside], residual[inside], spread**2)
+        cov_kept, std_kept = covariance(jac[inside], residual[inside], spread**2)
         # a held parameter is off by about its scale (the file is a drawing), or by more
         off = np.maximum(std[unseen], 1.0)
-        cov_kept, std_kept = _considering(cov_kept, jac[inside], held[inside], off, spread**2)
+        cov_kept, std_kept = considering(cov_kept, jac[inside], held[inside], off, spread**2)
     if len(keep):
         jackknife = _jackknife(final, tips, nominal[keep], scale[keep], z[keep], spread, count,
                                progress)  # fmt: skip
@@ -338,14 +342,14 @@ def calibrate(
             continue
         j = everything.index(parameter)
         if unseen[j]:  # its error and correlation as the fit of everything found them
-            other, corr = _worst_correlation(cov, j)
+            other, corr = worst_correlation(cov, j)
             partner = everything[other].name if other >= 0 else ""
-            why = _reason(std[j], corr, partner)
+            why = unidentifiable_reason(std[j], corr, partner)
             estimates.append(Estimate(parameter, float(values[j]), float(std[j] * scale[j]),
                                       False, partner, corr, why))  # fmt: skip
             continue
         at = int(np.searchsorted(keep, j))
-        other, corr = _worst_correlation(cov_kept, at)
+        other, corr = worst_correlation(cov_kept, at)
         partner = everything[keep[other]].name if other >= 0 else ""
         error = float(std_kept[at] * scale[j])
         if j in pairs:
@@ -523,50 +527,6 @@ def _rms(values: NDArray) -> float:
     return float(np.sqrt(np.mean(squares)))
 
 
-def _covariance(jac: NDArray, residual: NDArray, prior: float) -> tuple[NDArray, NDArray]:
-    """Covariance (scaled units) of the fitted parameters, and their standard errors, from
-    the Jacobian (S, 3, p) and the residuals (S, 3) [mm] of samples in time order, with the
-    prior of the fit (``prior`` [mm^2] per scale^2: each parameter held towards the file by
-    one scale).
-
-    The residuals are not only the tracker's noise: what the model does not describe
-    (the robot's own motion, a tracker's drift) is smooth in time and does not average out
-    as noise does. The covariance is therefore the sandwich ``B M B`` with
-    ``B = (J^T J + prior I)^-1`` and ``M = sum_l w_l sum_t g_t g_(t+l)^T + prior^2 I``, the
-    samples' scores ``g_t = J_t^T r_t`` correlated up to CORRELATION_LAGS of the samples
-    (Bartlett weights ``w_l = 1 - l / (L + 1)``, Newey and West). For white residuals of
-    variance ``prior`` it is the posterior ``prior B``: a parameter the data do not see
-    keeps the prior's error, one scale.
-    """
-    samples, _, p = jac.shape
-    flat = jac.reshape(-1, p)
-    bread = np.linalg.inv(flat.T @ flat + prior * np.eye(p))
-    scores = np.einsum("sap,sa->sp", jac, residual)  # (S, p)
-    lags = max(1, int(samples * CORRELATION_LAGS))
-    meat = scores.T @ scores
-    for lag in range(1, min(lags, samples - 1) + 1):
-        cross = scores[lag:].T @ scores[:-lag]
-        meat += (1.0 - lag / (lags + 1)) * (cross + cross.T)
-    dof = samples * 3 / max(samples * 3 - p, 1)
-    cov = bread @ (dof * meat + prior**2 * np.eye(p)) @ bread
-    return cov, np.sqrt(np.maximum(np.diag(cov), 0.0))
-
-
-def _considering(
-    cov: NDArray, jac: NDArray, held: NDArray, held_std: NDArray, prior: float
-) -> tuple[NDArray, NDArray]:
-    """The covariance (scaled units) of the fitted parameters with what the held ones leave
-    open added: held at the file's values, each is off by about ``held_std`` (scaled), and
-    the fitted ones follow it by
-    ``S = -(J^T J + prior I)^-1 J^T J_h`` (``jac`` (S, 3, p) of the fitted, ``held`` (S, 3, h)
-    of the held parameters): ``cov + S diag(held_std^2) S^T`` (a "consider" covariance)."""
-    p, h = jac.shape[2], held.shape[2]
-    flat, other = jac.reshape(-1, p), held.reshape(-1, h)
-    follow = -np.linalg.solve(flat.T @ flat + prior * np.eye(p), flat.T @ other)
-    total = cov + follow @ np.diag(np.square(held_std)) @ follow.T
-    return total, np.sqrt(np.maximum(np.diag(total), 0.0))
-
-
 def _jackknife(
     final: Predictor,
     tips: NDArray,
@@ -596,29 +556,6 @@ def _jackknife(
     found = np.array(ends)
     k = len(found)
     return np.sqrt((k - 1) / k * np.sum((found - found.mean(axis=0)) ** 2, axis=0))
-
-
-def _worst_correlation(cov: NDArray, j: int) -> tuple[int, float]:
-    """The parameter most correlated with parameter j and that correlation (-1, 0.0 alone)."""
-    if len(cov) < 2:
-        return -1, 0.0
-    d = np.sqrt(np.maximum(np.diag(cov), 1e-300))
-    row = cov[j] / (d[j] * d)
-    row[j] = 0.0
-    k = int(np.argmax(np.abs(row)))
-    return k, float(np.clip(row[k], -1.0, 1.0))
-
-
-def _reason(std: float, correlation: float, partner: str) -> str:
-    """Why a parameter with this standard error (in scales) is not identifiable."""
-    if not np.isfinite(std):
-        return "the measurements do not depend on it"
-    if abs(correlation) > 0.95 and partner:
-        return (
-            f"standard error {std:.2g} of its typical spread; it acts like {partner} "
-            f"(correlation {correlation:+.3f})"
-        )
-    return f"standard error {std:.2g} of its typical spread"
 
 
 def _errors(
