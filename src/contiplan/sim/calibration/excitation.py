@@ -135,7 +135,7 @@ def lissajous(scenario: Scenario, duration: float) -> NDArray[np.float64]:
     amplitude = np.minimum(BEND_AMPLITUDE, 0.9 * np.minimum(high[0::2], -low[0::2]))
     first = robot.angles(start)
     sweeps = max(1, round(duration / SWEEP_S))
-    # gamma sweeps about the start's (it cannot wrap round), i + 2 half turns of a sine
+    # gamma sweeps about the start's (it cannot wrap round), i + 2 half turns of a sine a sweep
     sign = np.where(i % 2 == 0, 1.0, -1.0)
     room = GAMMA_SWEEP * np.minimum(high[1::2] - first[1::2], first[1::2] - low[1::2])
     room = np.where(room > 0.5 * GAMMA_SWEEP * (high[1::2] - low[1::2]), room,

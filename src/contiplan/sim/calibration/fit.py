@@ -64,6 +64,7 @@ from contiplan.sim.calibration.uncertainty import (
     considering,
     covariance,
     unidentifiable_reason,
+    widened,
     worst_correlation,
 )
 
@@ -326,8 +327,7 @@ def calibrate(
     if len(keep):
         jackknife = _jackknife(final, tips, nominal[keep], scale[keep], z[keep], spread, count,
                                progress)  # fmt: skip
-        widen = np.maximum(jackknife / np.maximum(std_kept, 1e-300), 1.0)
-        cov_kept, std_kept = cov_kept * np.outer(widen, widen), std_kept * widen
+        cov_kept, std_kept = widened(cov_kept, std_kept, jackknife)
     level = np.sum(residual[inside] ** 2) / spread**2
     moved, pairs_kept = _plateaus(final, tips, x_kept, level) if len(keep) else (x_kept, {})
     values = nominal.copy()

@@ -1,8 +1,9 @@
 """The fitted parameters' standard errors and correlations, and why one is not identifiable.
 
 :func:`covariance` is the fit's covariance with the residuals' correlation in time;
-:func:`considering` adds what parameters held at the file's values leave open. Both work in
-the parameters' scales (:mod:`contiplan.sim.calibration.parameters`).
+:func:`considering` adds what parameters held at the file's values leave open;
+:func:`widened` raises the errors to a jackknife's. All work in the parameters' scales
+(:mod:`contiplan.sim.calibration.parameters`).
 """
 
 from __future__ import annotations
@@ -57,6 +58,13 @@ def considering(
     follow = -np.linalg.solve(flat.T @ flat + prior * np.eye(p), flat.T @ other)
     total = cov + follow @ np.diag(np.square(held_std)) @ follow.T
     return total, np.sqrt(np.maximum(np.diag(total), 0.0))
+
+
+def widened(cov: NDArray, std: NDArray, at_least: NDArray) -> tuple[NDArray, NDArray]:
+    """The covariance and standard errors with each error raised to ``at_least`` (p,) where
+    that is larger, the correlations kept: ``cov * w w^T`` with ``w = max(at_least / std, 1)``."""
+    w = np.maximum(at_least / np.maximum(std, 1e-300), 1.0)
+    return cov * np.outer(w, w), std * w
 
 
 def worst_correlation(cov: NDArray, j: int) -> tuple[int, float]:
