@@ -94,6 +94,25 @@ def test_plan_server_prints_what_plan_prints(server, tmp_path):
             assert _no_times(there.stdout) == _no_times(here.stdout)
 
 
+def test_plan_server_loads_no_compiled_code(server):
+    """The command line only sends the request: numba and scipy stay unloaded (a call takes
+    about half a second instead of the seconds of loading the kernels)."""
+    code = (
+        "import sys\n"
+        "from contiplan.cli import main\n"
+        "try:\n"
+        f"    main(['plan', 'paper-single', '--json', '--server', {server.url!r}],\n"
+        "         standalone_mode=False)\n"
+        "finally:\n"
+        "    print(sorted(m for m in ('numba', 'scipy') if m in sys.modules), file=sys.stderr)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV,
+                          timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["status"] == "reached"
+    assert done.stderr.strip().splitlines()[-1] == "[]"
+
+
 def test_plan_server_reports_bad_input_as_the_command_line_does(server):
     here = cli("plan", "paper-single", "--option", "step0=-1")
     there = cli("plan", "paper-single", "--option", "step0=-1", "--server", server.url)

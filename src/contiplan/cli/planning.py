@@ -69,9 +69,6 @@ def plan(
     reached, 1 when it is not (the result is still printed, and the report written), 2 for
     bad input, 130 after Ctrl-C.
     """
-    from contiplan.io.records import plan_record
-    from contiplan.pipeline import plan_scenario
-
     if server is not None and verify_execution:
         raise InputError("--verify-execution", True, "runs the physics here: not with --server")
     if token_file is not None and server is None:
@@ -91,6 +88,9 @@ def plan(
         record: dict[str, Any] = _plan_on(server, token_file, scenario, planner, seed, overrides,
                                           margin)  # fmt: skip
     else:
+        from contiplan.io.records import plan_record
+        from contiplan.pipeline import plan_scenario  # numba and scipy: not for --server
+
         outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
         record = plan_record(outcome)
         if verify_execution and outcome.reached:
