@@ -22,6 +22,7 @@ from PIL import Image
 
 from contiplan import load_scenario, tip
 from contiplan.cli import main
+from contiplan.cli.demo import write_demo
 from contiplan.io.outputs import MANIFEST
 from contiplan.io.records import TIMING_FIELDS, plan_record, record_json, trajectory_of
 from contiplan.pipeline import plan_scenario
@@ -104,6 +105,34 @@ def test_demo_writes_every_file(demo):
             assert (folder / name).stat().st_size == size, name
     # nothing left over from the atomic build
     assert [p.name for p in out.parent.iterdir()] == [out.name]
+
+
+def _untimed(value):
+    """A record without its wall times."""
+    if isinstance(value, dict):
+        return {
+            k: _untimed(v)
+            for k, v in value.items()
+            if not k.endswith(("time_s", "time_ms", "seconds"))
+        }
+    if isinstance(value, list):
+        return [_untimed(v) for v in value]
+    return value
+
+
+def test_the_demo_in_one_process_writes_what_its_workers_write(demo, tmp_path):
+    """By default the scenarios share worker processes; in this process alone the report
+    holds the same files and the same results, wall times aside."""
+    out, printed = demo
+    alone = write_demo(tmp_path / "alone", frames=FRAMES, workers=1)
+    assert _untimed(alone.rows) == _untimed(printed["results"])
+    listing = lambda root: sorted(str(p.relative_to(root)) for p in root.rglob("*"))  # noqa: E731
+    assert listing(alone.path) == listing(out)
+    for scenario in SCENARIOS:
+        for name in ("plan.json", "track.json"):
+            ours, theirs = (json.loads((root / scenario / name).read_text())
+                            for root in (alone.path, out))  # fmt: skip
+            assert _untimed(ours) == _untimed(theirs), f"{scenario}/{name}"
 
 
 def test_demo_runs_the_paper_experiment_in_physics(demo):

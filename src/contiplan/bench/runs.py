@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import statistics
-import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ import numpy as np
 from contiplan.bench.deploy_suites import DEPLOY_SUITES, deploy_suite
 from contiplan.bench.narrow_suites import NARROW_SUITES, narrow_suite
 from contiplan.bench.suites import BUILTIN_SUITES, builtin_suite, read_jsonl
+from contiplan.bench.workers import stop_now, worker_setup
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
 from contiplan.io.records import (
     TIMING_FIELDS,
@@ -213,36 +213,10 @@ def run_tasks(
             if progress:
                 progress(done)
     except BaseException:
-        # Ctrl-C (or an error) in this process: the workers stop now, not after their runs
-        for process in list((getattr(pool, "_processes", None) or {}).values()):
-            process.kill()
-        pool.shutdown(wait=False, cancel_futures=True)
+        stop_now(pool)
         raise
     pool.shutdown()
     return [r for r in results if r is not None]
-
-
-#: Linux's prctl option: the signal a process gets when its parent ends.
-PR_SET_PDEATHSIG = 1
-
-
-def worker_setup(parent: int) -> None:
-    """Set up a local worker process of the process ``parent`` (its pid): Ctrl-C is the
-    parent's to answer (it stops its workers), and on Linux the worker dies with the parent,
-    however the parent ends."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        try:
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-        except (OSError, AttributeError):
-            pass
-        if os.getppid() != parent:  # the parent ended before the line above
-            os._exit(1)
 
 
 def _run_dask(work: Sequence[Task], scheduler: Any,

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from contiplan.bench.workers import stop_now, worker_setup
 from contiplan.io import outputs as files
 from contiplan.io.records import plan_record, record_json, saved, track_record, trajectory_of
 from contiplan.io.scenario import Scenario
@@ -124,6 +125,81 @@ def simulate_primary(run: ScenarioRun, folder: Path, progress: Progress = quiet)
     return columns
 
 
+#: What one scenario of the demo gives: its run, its rows of the results table and its
+#: section of the page.
+Part = tuple[ScenarioRun, list[dict[str, Any]], Any]
+
+
+def scenario_part(
+    item: str | Scenario,
+    planners: Sequence[str],
+    seed: int,
+    frames: int,
+    building: Path,
+    progress: Progress = quiet,
+) -> Part:
+    """Plan, track, simulate and report one scenario of the demo into ``building/<name>/``."""
+    scenario = item if isinstance(item, Scenario) else load_scenario(item)
+    run = run_scenario(scenario, planners, seed, progress=progress)
+    folder = building / scenario.name
+    folder.mkdir()
+    write_scenario_files(folder, run, frames, progress)
+    simulated = simulate_primary(run, folder, progress)
+    rows = summary_rows(run)
+    rows[0] |= simulated
+    return run, rows, section(run, folder, f"{folder.name}/", frames)
+
+
+def scenario_parts(
+    items: Sequence[str | Scenario],
+    planners: Sequence[str],
+    seed: int,
+    frames: int,
+    building: Path,
+    progress: Progress = quiet,
+    workers: int | None = None,
+) -> list[Part]:
+    """:func:`scenario_part` of every scenario, in their order, shared among ``workers``
+    processes (default: as many as scenarios, at most the cores), whose progress messages
+    this process passes on."""
+    count = min(len(items), workers or os.cpu_count() or 1)
+    if count <= 1:
+        return [scenario_part(item, planners, seed, frames, building, progress) for item in items]
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    context = multiprocessing.get_context()
+    messages = context.SimpleQueue()
+    pool = ProcessPoolExecutor(count, context, _demo_worker, (os.getpid(), messages))
+    try:
+        pending = [pool.submit(scenario_part, item, planners, seed, frames, building,
+                               _send) for item in items]  # fmt: skip
+        waiting = set(pending)
+        while waiting:
+            _, waiting = wait(waiting, timeout=0.05, return_when=FIRST_COMPLETED)
+            while not messages.empty():
+                progress(messages.get())
+        parts = [future.result() for future in pending]
+    except BaseException:
+        stop_now(pool)
+        raise
+    pool.shutdown()
+    return parts
+
+
+_messages: list[Any] = []  # in a worker: the queue of its progress messages
+
+
+def _demo_worker(parent: int, messages: Any) -> None:
+    worker_setup(parent)
+    _messages[:] = [messages]
+
+
+def _send(message: str) -> None:
+    """A worker's progress callback: the message goes to the parent's queue."""
+    _messages[0].put(message)
+
+
 def write_demo(
     out: str | os.PathLike[str] = "contiplan-demo",
     scenarios: Sequence[str | Scenario] = DEMO_SCENARIOS,
@@ -133,11 +209,13 @@ def write_demo(
     progress: Progress = quiet,
     force: bool = False,
     calibration: bool = False,
+    workers: int | None = None,
 ) -> DemoResult:
     """Plan, track and report the paper's scenarios: ``contiplan demo``.
 
     Each scenario is planned with every planner (the first is the primary, tracked and
-    animated) and gets a scenario report in ``out/<name>/``; ``out/index.html`` shows them
+    animated) and gets a scenario report in ``out/<name>/``, each in its own process
+    (figures and animation take most of the time); ``out/index.html`` shows them
     all on one page, ``out/summary.json`` and ``out/summary.csv`` hold the results table.
     With ``calibration`` (and mujoco) the page gains the calibration section
     (:mod:`contiplan.cli.demo_calibration`), its files in ``out/calibration/`` and its
@@ -153,6 +231,8 @@ def write_demo(
         frames: animation (and viewer) frames per scenario.
         progress: called with a description as each step starts (:func:`demo_steps` of them).
         calibration: add the calibration section.
+        workers: processes the scenarios are shared among (default: one per scenario, at
+            most the number of cores; 1: all in this process).
     """
     import time
 
@@ -165,18 +245,9 @@ def write_demo(
     content = files.manifest("demo", scenarios=[], planners=list(planners), seed=seed,
                              frames=frames)  # fmt: skip
     with files.atomic_folder(out, content, force=force) as building:
-        runs = []
-        for item in scenarios:
-            scenario = item if isinstance(item, Scenario) else load_scenario(item)
-            run = run_scenario(scenario, planners, seed, progress=progress)
-            folder = building / scenario.name
-            folder.mkdir()
-            write_scenario_files(folder, run, frames, progress)
-            simulated = simulate_primary(run, folder, progress)
-            scenario_rows = summary_rows(run)
-            scenario_rows[0] |= simulated
+        parts = scenario_parts(scenarios, planners, seed, frames, building, progress, workers)
+        for _, scenario_rows, _ in parts:
             rows += scenario_rows
-            runs.append((run, folder))
         calibrated: dict[str, Any] | None = None
         if calibration and mujoco_available():
             from contiplan.cli.demo_calibration import write_calibration
@@ -185,8 +256,7 @@ def write_demo(
             calibration_section, calibrated = write_calibration(building / "calibration",
                                                                 progress)  # fmt: skip
         progress("overview page")
-        for run, folder in runs:
-            sections.append(section(run, folder, f"{folder.name}/", frames))
+        sections += [part for _, _, part in parts]
         if calibrated is not None:
             sections.append(calibration_section)
             content["calibration"] = calibrated
@@ -202,6 +272,6 @@ def write_demo(
             writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else ["scenario"])
             writer.writeheader()
             writer.writerows(rows)
-        content["scenarios"] = [run.scenario.name for run, _ in runs]
+        content["scenarios"] = [run.scenario.name for run, _, _ in parts]
         content["summary"] = rows
     return DemoResult(Path(out).absolute(), rows, time.perf_counter() - started, calibrated)

@@ -78,9 +78,12 @@ def print_results(rows: Sequence[dict[str, Any]], title: str) -> None:
               help="Add the calibration section: a robot that differs from its file, "
                    "measured, calibrated, a plan run on it before and after (needs "
                    "mujoco; a calibration takes minutes).")  # fmt: skip
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Processes the scenarios are shared among [default: one per scenario, "
+                   "at most the number of cores].")  # fmt: skip
 @force_option
 def demo(out: Path, frames: int, seed: int, as_json: bool, calibration: bool,
-         force: bool) -> None:  # fmt: skip
+         workers: int | None, force: bool) -> None:  # fmt: skip
     """Plan the paper's scenarios with BAS-APF and traversal APF, track the line, and write a
     report folder: figures (PNG, SVG), animation, data files and an interactive index.html.
 
@@ -93,7 +96,7 @@ def demo(out: Path, frames: int, seed: int, as_json: bool, calibration: bool,
     total = demo_steps(DEMO_SCENARIOS, DEMO_PLANNERS, calibration)
     with step_bar(total) as step:
         result = write_demo(out, DEMO_SCENARIOS, DEMO_PLANNERS, seed, frames, step, force,
-                            calibration)  # fmt: skip
+                            calibration, workers)  # fmt: skip
     if as_json:
         extra = {"calibration": result.calibration} if result.calibration else {}
         echo_json({"report": str(result.path), "seconds": result.seconds,
