@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from contiplan.bench import precompile
 from contiplan.errors import ContiplanError, InputError
 from contiplan.io.records import dumps, jsonable, plan_record
 from contiplan.io.scenario import Scenario
@@ -30,8 +31,8 @@ from contiplan.validate import non_negative
 
 #: What a job may be.
 KINDS = ("plan", "fk", "ik", "clearance", "prepare")
-#: The built-in scenario a worker plans once before it takes requests.
-WARM_SCENARIO = "paper-single"
+#: The built-in scenario a worker plans on before it takes requests.
+WARM_SCENARIO = precompile.SCENARIO
 #: Where a request's scenario comes from, as errors and records name it.
 SOURCE = "<request>"
 
@@ -124,31 +125,15 @@ def run(job: Job) -> Answer:
 
 
 def warm() -> float:
-    """Load (or, on a first run, compile) the code requests use, so that no request pays
-    for it: every planner without optional packages on :data:`WARM_SCENARIO`, BAS-APF's
-    fallback, IK, forward kinematics and clearances; seconds taken."""
-    import contiplan.pipeline as pipeline
-    from contiplan.planning.planners import PLANNERS
-    from contiplan.planning.problem import Problem
-
+    """Load (or, where the install's cache does not apply, compile) the code requests use,
+    so that no request pays for it: every planner without optional packages on
+    :data:`WARM_SCENARIO`, BAS-APF's fallback, IK, forward kinematics and clearances
+    (:func:`contiplan.bench.precompile.compile_planning`); seconds taken."""
     started = time.perf_counter()
+    precompile.compile_planning()
     scenario = load_scenario(WARM_SCENARIO)
-    problem = Problem.from_scenario(scenario)
-    for name in WARMED_PLANNERS:
-        spec = PLANNERS[name]
-        if spec.warm is not None:
-            spec.warm(problem)
-        outcome = pipeline.plan_scenario(scenario, name, 0, {"time_limit": 2.0})
-        dumps(plan_record(outcome))
-    pipeline.ik_record(scenario, 0, None)
-    pipeline.fk_records(scenario, [scenario.start], ["angles"])
     clearances(scenario, [list(scenario.start)])
     return time.perf_counter() - started
-
-
-#: The planners a worker runs once before it takes requests (OMPL's need an optional
-#: package; follow-the-leader a robot on a stage, and shares their compiled code).
-WARMED_PLANNERS = ("bas-apf", "bas-apf-paper", "apf-traverse", "rrt-connect")
 
 
 def _compute(job: Job) -> bytes:
