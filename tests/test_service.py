@@ -188,6 +188,31 @@ def test_no_file_a_request_names_is_opened(client):
     assert status == 422 and "plain file name" in json.loads(raw)["error"]
 
 
+def test_a_scenario_sent_again_is_parsed_once_and_told_apart_from_its_variants(tmp_path):
+    """The parsed scenarios a process keeps serve only documents equal to theirs."""
+    from contiplan.errors import InputError
+    from contiplan.service import jobs
+
+    doc = scenario_to_dict(load_scenario("paper-single"))
+    first = jobs.parsed(doc)
+    assert jobs.parsed(json.loads(json.dumps(doc))) is first
+    assert jobs.parsed(dict(reversed(list(doc.items())))) is first  # key order
+    moved = json.loads(json.dumps(doc))
+    moved["start"]["angles"][0] += 0.01
+    assert jobs.parsed(moved).start[0] == pytest.approx(first.start[0] + 0.01)
+    for bad in (float("nan"), 1e9, None, True, "0.1"):
+        broken = json.loads(json.dumps(doc))
+        broken["start"]["angles"][0] = bad
+        with pytest.raises(InputError, match=r"start"):
+            jobs.parsed(broken)
+    assert jobs.parsed(doc) is first
+    (tmp_path / "cube.stl").write_bytes(_cube_stl())
+    named = json.loads(json.dumps(doc))
+    named["obstacles"] = [{"shape": "mesh", "file": str(tmp_path / "cube.stl"),
+                           "position": [-150.0, 0, 300]}]  # fmt: skip
+    assert jobs.parsed(named) is not jobs.parsed(named)  # a file may change: read again
+
+
 def test_a_body_over_the_limit_is_413(client, server):
     big = json.dumps({"scenario": "paper-single", "options": {"x": "y" * 2_100_000}}).encode()
     status, _ = client.request("POST", "/v1/plan", json.loads(big))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -58,11 +59,21 @@ class Trajectory:
 
     def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
         """Joint velocities [rad/s; mm/s for s], shape (..., dof)."""
-        return self.spline.derivative(1)(np.clip(np.asarray(t, dtype=float), 0, self.duration))
+        return self._speeds(np.clip(np.asarray(t, dtype=float), 0, self.duration))
 
     def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
         """Joint accelerations [rad/s^2; mm/s^2 for s], shape (..., dof)."""
-        return self.spline.derivative(2)(np.clip(np.asarray(t, dtype=float), 0, self.duration))
+        return self._accelerations(np.clip(np.asarray(t, dtype=float), 0, self.duration))
+
+    # made once: a plan's checks and record ask for speeds many times, and each
+    # derivative() builds a new spline
+    @cached_property
+    def _speeds(self) -> BSpline | _Blend:
+        return self.spline.derivative(1)
+
+    @cached_property
+    def _accelerations(self) -> BSpline | _Blend:
+        return self._speeds.derivative(1)
 
     def times(self, samples: int) -> NDArray[np.float64]:
         """``samples`` evenly spaced times [s] from 0 to the end."""

@@ -11,10 +11,13 @@ worker runs it (:func:`run`), from the same document. A plan's answer is byte fo
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import sys
+import threading
 import time
 import traceback
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,6 +38,10 @@ KINDS = ("plan", "fk", "ik", "clearance", "prepare")
 WARM_SCENARIO = precompile.SCENARIO
 #: Where a request's scenario comes from, as errors and records name it.
 SOURCE = "<request>"
+#: Scenarios each process keeps parsed (:func:`parsed`), and the largest document [bytes of
+#: JSON] it keeps.
+PARSED_KEPT = 128
+PARSED_LARGEST = 64 * 1024
 
 
 @dataclass(frozen=True)
@@ -72,7 +79,7 @@ def check(job: Job, limits: Limits, time_limit: float) -> Job:
     Raises:
         InputError: the first problem, naming the field and the value.
     """
-    scenario = scenario_from_dict(job.document, source=SOURCE)
+    scenario = parsed(job.document)
     params = dict(job.params)
     if job.kind == "plan":
         params["options"] = _capped_options(scenario, params, limits, time_limit)
@@ -139,7 +146,7 @@ def warm() -> float:
 def _compute(job: Job) -> bytes:
     import contiplan.pipeline as pipeline
 
-    scenario = scenario_from_dict(job.document, source=SOURCE)
+    scenario = parsed(job.document)
     p = job.params
     if job.kind == "plan":
         outcome = pipeline.plan_scenario(
@@ -166,6 +173,41 @@ def _compute(job: Job) -> bytes:
         Problem.from_scenario(scenario)  # packs the model: grids built and kept on disk
         return b"{}"
     raise InputError("kind", job.kind, f"must be one of {', '.join(KINDS)}")
+
+
+_parsed: OrderedDict[bytes, Scenario] = OrderedDict()
+_parsed_lock = threading.Lock()
+
+
+def parsed(document: dict[str, Any]) -> Scenario:
+    """The scenario of a request's document, parsed once per process for documents that
+    come again (a lab sends the same scene with new seeds, starts and goals; parsing and
+    checking it is a millisecond of every request).
+
+    Documents that name files are parsed every time: a file in ``--data-dir`` may change
+    between requests. Scenarios are not changed by what plans on them (the benchmarks plan
+    one scenario object many times), so one object serves every request.
+
+    Raises:
+        InputError: as :func:`contiplan.io.scenario_files.scenario_from_dict`.
+    """
+    try:  # json, not orjson: it keeps NaN apart from null, and any integer
+        key = json.dumps(document, sort_keys=True, allow_nan=True).encode()
+    except (TypeError, ValueError):
+        key = b""
+    if not key or len(key) > PARSED_LARGEST or b'"file":' in key:
+        return scenario_from_dict(document, source=SOURCE)
+    with _parsed_lock:
+        found = _parsed.get(key)
+        if found is not None:
+            _parsed.move_to_end(key)
+            return found
+    scenario = scenario_from_dict(document, source=SOURCE)
+    with _parsed_lock:
+        _parsed[key] = scenario
+        while len(_parsed) > PARSED_KEPT:
+            _parsed.popitem(last=False)
+    return scenario
 
 
 def clearances(scenario: Scenario, rows: list[list[float]]) -> dict[str, Any]:
