@@ -200,7 +200,9 @@ def _report(results: list[dict], cli: list[float], args, load, load_after) -> di
             "p99_ms": float(np.quantile(lat, 0.99) * 1e3),
             "max_ms": float(lat.max() * 1e3),
             "compute_p50_ms": float(np.nanquantile(compute, 0.5) * 1e3),
+            "compute_p99_ms": float(np.nanquantile(compute, 0.99) * 1e3),
             "queue_p50_ms": float(np.nanquantile(queue, 0.5) * 1e3),
+            "queue_p99_ms": float(np.nanquantile(queue, 0.99) * 1e3),
         }
     out["error_examples"] = sorted({str(r["status"]) for r in results if not r["ok"]})[:5]
     return out
@@ -214,12 +216,13 @@ def _print(r: dict) -> None:
     )
     print(
         f"{'scene':<15}{'requests':>9}{'errors':>8}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
-        f"{'compute p50':>13}{'queue p50':>11}"
+        f"{'compute p50/p99':>17}{'queue p50/p99':>15}"
     )
     for kind, s in r["scenes"].items():
         print(
             f"{kind:<15}{s['requests']:>9}{s['errors']:>8}{s['p50_ms']:>9.1f}{s['p99_ms']:>9.1f}"
-            f"{s['max_ms']:>9.0f}{s['compute_p50_ms']:>13.1f}{s['queue_p50_ms']:>11.1f}"
+            f"{s['max_ms']:>9.0f}{s['compute_p50_ms']:>10.1f}/{s['compute_p99_ms']:<6.1f}"
+            f"{s['queue_p50_ms']:>8.1f}/{s['queue_p99_ms']:<6.1f}"
         )
     solo = r["solo_paper_single_ms"]
     print(f"one client alone, paper-single: p50 {solo['p50']:.1f} ms, p99 {solo['p99']:.1f} ms")
