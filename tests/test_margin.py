@@ -12,6 +12,7 @@ from contiplan import load_scenario
 from contiplan.io.records import plan_record
 from contiplan.pipeline import plan_scenario
 from contiplan.planning.planners.ompl_adapter import available as ompl_available
+from contiplan.planning.smoothing import track
 from tests.checks import path_min_clearance, sampled_clearance
 from tests.test_cli import invoke, write_scenario
 
@@ -101,3 +102,31 @@ def test_bad_safety_tables_are_exit_2(tmp_path, value, message):
     result = invoke("plan", str(path), "--json")
     assert result.exit_code == 2
     assert message in result.stderr
+
+
+def test_track_keeps_the_scenario_margin(tmp_path):
+    # with this margin the approach ends on a branch whose tracking rests beta_2 on its limit:
+    # the sub-problems must keep the margin, and the spline must not overshoot the limit
+    margin = 31.0
+    path = write_scenario(tmp_path / "safe.toml", safety={"margin": margin})
+    result = invoke("track", str(path), "--json")
+    record = json.loads(result.stdout)
+    assert result.exit_code == 0, record["reason"]
+    scenario = load_scenario(path)
+    robot = scenario.robot
+    q = np.array(record["trajectory"]["angles"])
+    assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
+    assert sampled_clearance(robot, scenario.scene, q).min() > margin
+
+
+def test_tracking_sub_problems_carry_the_margin():
+    scenario = load_scenario("paper-single")
+    outcome = plan_scenario(scenario, margin=40.0)
+    seen = []
+
+    def solve(sub):
+        seen.append(sub.margin)
+        return outcome.result  # its last waypoint stands in for each reference point
+
+    track(outcome.problem, outcome.result.waypoints[-1], [0.0, 0.0, -1.0], 2.85, 2, 1.0, solve)
+    assert seen and set(seen) == {40.0}

@@ -12,6 +12,7 @@ back as a verified trajectory. ``track`` follows the scenario's straight line wi
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -28,11 +29,15 @@ from contiplan.planning.trajectory import (
     rebuild,
     still,
 )
-from contiplan.robot.kinematics import motion_rates, tip
+from contiplan.robot.kinematics import Robot, motion_rates, tip
 from contiplan.validate import positive
 
 #: Rounds of refitting with more waypoints before falling back to rest-to-rest blends.
 MAX_REFITS = 6
+
+#: How far [rad] inside the joint limits tracking plans its reference configurations, so that
+#: the spline through those that rest on a limit does not overshoot it.
+LIMIT_ROOM = 0.01
 
 #: Clearance [mm], beyond the certified one, that a shortcut must keep from the obstacles:
 #: room for the spline through the shortcut's corners to stray from its chords.
@@ -151,6 +156,27 @@ def first_collision(
     return None if bad < 0 else float(t[bad])
 
 
+def _within_limits(robot: Robot, room: float) -> Robot:
+    """The robot with its angle limits moved ``room`` [rad] inwards (at most a quarter of
+    each range): the spline through configurations that rest on a limit overshoots it a
+    little, and the certified check refuses the smallest excursion."""
+    lo, hi = np.asarray(robot.angle_min), np.asarray(robot.angle_max)
+    inset = np.minimum(room, (hi - lo) / 4.0)
+    return dataclasses.replace(robot, angle_min=tuple(lo + inset), angle_max=tuple(hi - inset))
+
+
+def _outside_limits(
+    problem: Problem, trajectory: Trajectory, samples_per_knot: int = 64
+) -> float | None:
+    """The first time [s], sampled as :func:`first_collision` samples, where the trajectory
+    leaves the joint limits, or None where it stays within them."""
+    n = max(2, samples_per_knot * (len(trajectory.knots) - 1) + 1)
+    t = np.linspace(0.0, trajectory.duration, n)
+    q = trajectory.angles(t)
+    out = np.any((q < problem.lower - 1e-12) | (q > problem.upper + 1e-12), axis=1)
+    return float(t[np.argmax(out)]) if out.any() else None
+
+
 def _first_edge_collision(problem: Problem, trajectory: Trajectory) -> float | None:
     """The start time [s] of the first edge of a blend trajectory that is not certified free
     (or outside the limits, which are convex: the ends decide), or None."""
@@ -250,15 +276,19 @@ def track(
     configs = [np.asarray(q_start, dtype=float)]
     failure = ""
 
+    inner = _within_limits(problem.robot, LIMIT_ROOM)
+
     def reach(t: float, q_from: NDArray) -> NDArray | None:
+        # the margin too: the tracking motion is certified against it at the end
         sub = Problem(
-            problem.robot,
+            inner,
             problem.scene,
             problem.field,
             q_from,
             reference(np.array([t]))[0],
             tight,
             problem.resolution,
+            margin=problem.margin,
         )
         result = solve(sub)
         return result.waypoints[-1] if result.reached else None
@@ -304,6 +334,9 @@ def track(
     reason = failure
     if not reason and worst > bound:
         reason = f"interpolated tip strays {worst:.3f} mm from the reference (> {bound} mm)"
+    outside = None if reason else _outside_limits(problem, traj)
+    if outside is not None:
+        reason = f"the interpolated tracking motion leaves the joint limits at t = {outside:.3f} s"
     if not reason:
         bad = first_collision(problem, traj)
         if bad is not None:
