@@ -77,7 +77,10 @@ class Trajectory(TypedDict):
 
 
 class PlanRecord(TypedDict, total=False):
-    """What ``contiplan plan --json`` prints (the keys every plan has; there are more)."""
+    """What ``contiplan plan --json`` prints (there are more keys): the plan's report
+    (``raw`` figures are the planner's path's, ``trajectory_`` ones the delivered
+    trajectory's; ``shape_deviation_mm`` only for a robot on an insertion stage), the path,
+    the trajectory, the scenario. Times [s], lengths and clearances [mm], angles [rad]."""
 
     status: str
     reason: str
@@ -91,6 +94,19 @@ class PlanRecord(TypedDict, total=False):
     waypoints: list[list[float]]
     trajectory: Trajectory
     scenario: dict[str, Any]
+    raw_waypoints: int
+    tip_path_mm: float
+    joint_path_rad: float
+    trajectory_method: str
+    trajectory_knots: int
+    trajectory_duration_s: float
+    trajectory_max_joint_speed_rad_s: float
+    trajectory_peak_joint_speed_rad_s: float
+    trajectory_tip_path_mm: float
+    trajectory_joint_path_rad: float
+    trajectory_min_clearance_mm: float | None
+    trajectory_verified: bool
+    shape_deviation_mm: dict[str, float] | None
 
 
 class FkRecord(TypedDict, total=False):

@@ -11,7 +11,6 @@ scenario's line with the tip. Their JSON records are :mod:`contiplan.io.records`
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -23,10 +22,12 @@ import numpy as np
 from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
 from contiplan.planning.ik import IKOptions, solve_ik
+from contiplan.planning.measures import measure_plan
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import PlanResult, Problem
+from contiplan.planning.report import PlanReport
 from contiplan.planning.smoothing import TrackingResult, smooth_verified, track
-from contiplan.planning.trajectory import Trajectory, joint_units
+from contiplan.planning.trajectory import Trajectory
 from contiplan.robot.cables import cable_length_changes
 from contiplan.robot.kinematics import disk_centers
 from contiplan.validate import number
@@ -50,6 +51,9 @@ class PlanOutcome:
         result: the planner's result.
         trajectory: the smoothed, verified trajectory along the result's waypoints.
         trajectory_clear: True when the trajectory was verified collision-free.
+        report: the plan's report (:class:`~contiplan.planning.report.PlanReport`): both
+            motions' figures and the verification, measured once after it; what every
+            front end writes.
         smoothing_time_s: wall time [s] of the shortcut, the smoothing and the trajectory's
             verification (after ``result.planning_time_s``).
         wall_time_s: wall time [s] of the whole of :func:`plan_scenario`: building the
@@ -69,22 +73,15 @@ class PlanOutcome:
     result: PlanResult
     trajectory: Trajectory
     trajectory_clear: bool
+    report: PlanReport
     smoothing_time_s: float = 0.0
     max_joint_speed: float = MAX_JOINT_SPEED
     wall_time_s: float | None = None
 
-    @functools.cached_property
-    def trajectory_min_clearance_mm(self) -> float:
-        """Lowest clearance [mm] along the delivered trajectory, sampled so that no joint
-        moves more than :data:`CLEARANCE_STEP` [rad] between samples (the verification
-        proved the whole trajectory clear; this is the figure to read). +inf without
-        obstacles."""
-        return trajectory_clearance(self.problem, self.trajectory)
-
     @property
     def reached(self) -> bool:
         """True when the user gets a verified trajectory to the goal."""
-        return self.result.reached and self.trajectory_clear
+        return self.report.verification.delivered
 
     @property
     def total_time_s(self) -> float:
@@ -93,24 +90,6 @@ class PlanOutcome:
         if self.wall_time_s is not None:
             return self.wall_time_s
         return self.result.planning_time_s + self.smoothing_time_s
-
-
-#: Largest joint move [rad] between the samples of :func:`trajectory_clearance`.
-CLEARANCE_STEP = 0.005
-#: Fewest and most samples of :func:`trajectory_clearance`.
-CLEARANCE_SAMPLES = (201, 4001)
-
-
-def trajectory_clearance(problem: Problem, trajectory: Trajectory) -> float:
-    """Lowest clearance [mm] of the trajectory's configurations, sampled every
-    :data:`CLEARANCE_STEP` rad of the fastest joint (a stage's s in robot lengths), within
-    :data:`CLEARANCE_SAMPLES`; +inf without obstacles."""
-    units = joint_units(problem.robot)
-    rates = np.abs(trajectory.velocity(trajectory.times(200)))
-    speed = float((rates if units is None else rates / units).max())
-    fewest, most = CLEARANCE_SAMPLES
-    samples = int(np.clip(np.ceil(speed * trajectory.duration / CLEARANCE_STEP) + 1, fewest, most))
-    return float(problem.clearances(trajectory.angles(trajectory.times(samples))).min())
 
 
 def plan_scenario(
@@ -150,7 +129,8 @@ def plan_scenario(
     trajectory, clear = smooth_verified(problem, result.waypoints, max_speed=MAX_JOINT_SPEED,
                                         shortcut_first=spec.shortcut)  # fmt: skip
     ended = time.perf_counter()
-    return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear,
+    report = measure_plan(problem, result, trajectory, clear, MAX_JOINT_SPEED)
+    return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear, report,
                        ended - started, MAX_JOINT_SPEED, ended - began)  # fmt: skip
 
 

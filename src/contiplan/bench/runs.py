@@ -3,10 +3,11 @@
 A run is what a user gets from ``contiplan plan``: planning, smoothing and verification, and it
 counts as reached only when a verified trajectory comes out. It is a pure function of (scenario,
 planner, seed): :func:`run_one` takes JSON-able input and returns a JSON-able record, so runs can go
-to local worker processes or to a Dask cluster and come back identical (timing fields aside). Every
-reached plan is re-verified here with the certified motion check and the tip error, independently of
-the planner's own bookkeeping, and on request densely by :mod:`contiplan.planning.dense_check`; a
-reached plan that fails is a *wrong answer*.
+to local worker processes or to a Dask cluster and come back identical (timing fields aside). A
+run's figures and verdict are the pipeline's report (:mod:`contiplan.planning.report`): every
+reached path was certified by the motion check and its tip error checked once, when the planner
+returned it; on request a reached plan is re-checked densely and independently by
+:mod:`contiplan.planning.dense_check`, and a reached plan that fails that is a *wrong answer*.
 """
 
 from __future__ import annotations
@@ -25,18 +26,17 @@ from contiplan.bench.narrow_suites import NARROW_SUITES, narrow_suite
 from contiplan.bench.suites import BUILTIN_SUITES, builtin_suite, read_jsonl
 from contiplan.bench.workers import stop_now, worker_setup
 from contiplan.errors import ContiplanError, InputError, ScenarioNotFound
-from contiplan.io.records import (
-    TIMING_FIELDS,
-    deviation_fields,
-    joint_path_length,
-    tip_path_length,
-    trajectory_tip_path,
-)
+from contiplan.io.records import TIMING_FIELDS
 from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.pipeline import plan_scenario
 from contiplan.planning import dense_check as audit
 from contiplan.planning.planners import get_planner
+from contiplan.planning.report import run_fields
+
+#: A run's figures of the paths, given for reached runs only (the delivered trajectory's
+#: tip path as ``tip_path_mm``, the raw path's as ``raw_tip_path_mm``).
+REACHED_ONLY = ("tip_path_mm", "raw_tip_path_mm", "joint_path_rad")
 
 
 @dataclass(frozen=True)
@@ -95,61 +95,52 @@ def run_one(task: Task) -> dict[str, Any]:
     ``bench --json``'s ``runs``). Reached means the user gets a verified trajectory to the goal; the
     planner's own verdict is ``planner_reached``.
 
-    Every reached run is re-verified here, apart from the planner's bookkeeping: its waypoint path
-    with the certified motion check, the tip error, and (``dense_check``) the path and the
-    trajectory sampled densely by :mod:`contiplan.planning.dense_check`. A reached run that fails
-    any of these is a *wrong answer*.
+    ``verified`` is the pipeline's verification of a reached run (its waypoint path certified
+    by the motion check, its tip within the tolerance) and, with ``dense_check``, the path and
+    the trajectory sampled densely by :mod:`contiplan.planning.dense_check`, apart from the
+    pipeline. A reached run that fails any of these is a *wrong answer*.
     """
     scenario = scenario_from_dict(task.scenario, source=task.scenario.get("name", "<suite>"))
     try:
         outcome = plan_scenario(scenario, task.planner, task.seed)
     except ContiplanError as exc:  # e.g. an optional back-end that is not installed
         return _record(scenario, task, status="failed", reason=str(exc), error=True)
-    problem, result = outcome.problem, outcome.result
-    reached = outcome.reached
-    fields: dict[str, Any] = {}
-    if reached:
-        verified = bool(problem.path_is_free(result.waypoints)) and (
-            problem.tip_error(result.waypoints[-1]) <= problem.tolerance
-        )
+    problem, result, report = outcome.problem, outcome.result, outcome.report
+    fields = run_fields(report)
+    extras: dict[str, Any] = {}
+    if outcome.reached:
+        # the pipeline's verification: the raw path certified, its tip within the tolerance
+        verified = report.verification.path_certified and report.verification.goal_reached
         if task.dense_check:
             robot, scene = problem.robot, problem.scene
-            fields["dense_path_clearance_mm"] = audit.path_clearance(robot, scene,
+            extras["dense_path_clearance_mm"] = audit.path_clearance(robot, scene,
                                                                      result.waypoints)  # fmt: skip
-            fields["dense_trajectory_clearance_mm"] = audit.trajectory_clearance(
+            extras["dense_trajectory_clearance_mm"] = audit.trajectory_clearance(
                 robot, scene, outcome.trajectory
             )
-            lowest = min(fields["dense_path_clearance_mm"],
-                         fields["dense_trajectory_clearance_mm"])  # fmt: skip
+            lowest = min(extras["dense_path_clearance_mm"],
+                         extras["dense_trajectory_clearance_mm"])  # fmt: skip
             verified = verified and lowest > problem.margin
-        fields.update(
-            tip_path_mm=trajectory_tip_path(problem.robot, outcome.trajectory),
-            raw_tip_path_mm=tip_path_length(problem.robot, result.waypoints),
-            joint_path_rad=joint_path_length(result.waypoints, problem.robot),
-            verified=verified,
-            wrong_answer=not verified,
-        )
-    staged = deviation_fields(outcome)  # how far the body strays from the tip's trace
-    if staged:
-        fields.update(staged, robot_length_mm=problem.robot.total_length)
-    reason = result.reason
-    if result.reached and not outcome.trajectory_clear:
-        reason = "the smoothed trajectory could not be verified collision-free"
+        extras.update({k: fields[k] for k in REACHED_ONLY}, verified=verified,
+                      wrong_answer=not verified)  # fmt: skip
+    if report.shape_deviation is not None:  # how far the body strays from the tip's trace
+        extras.update(shape_deviation_mm=fields["shape_deviation_mm"],
+                      robot_length_mm=problem.robot.total_length)  # fmt: skip
     return _record(
         scenario,
         task,
-        status="reached" if reached else "failed",
-        reason=reason,
+        status=report.status,
+        reason=report.reason,
         outcome=str(result.status),
         planner_reached=result.reached,
         planning_time_s=result.planning_time_s,
         smoothing_time_s=outcome.smoothing_time_s,
         total_time_s=outcome.total_time_s,
         iterations=result.iterations,
-        tip_error_mm=result.tip_error_mm,
-        min_clearance_mm=result.min_clearance_mm,
+        tip_error_mm=fields["tip_error_mm"],
+        min_clearance_mm=fields["min_clearance_mm"],
         waypoints=result.waypoints.tolist(),
-        **fields,
+        **extras,
     )
 
 

@@ -1,5 +1,5 @@
-"""Records of results as JSON: plan and tracking records, reading saved plans,
-path lengths, and JSON conversion. A leaf module: it needs the scenario schema and timed
+"""Records of results as JSON: plan and tracking records, reading saved plans, and JSON
+conversion. A leaf module: it needs the scenario schema and timed
 trajectories, never a planner, the compiled kernels or the command line.
 """
 
@@ -14,15 +14,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import orjson
-from numpy.typing import NDArray
 
 from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import scenario_from_dict, scenario_to_dict
-from contiplan.planning.dense_check import dense_path
-from contiplan.planning.shape_deviation import path_deviation, trajectory_deviation
-from contiplan.planning.trajectory import Trajectory, joint_units, rebuild, sample
-from contiplan.robot.kinematics import Robot, tip
+from contiplan.planning.report import plan_fields
+from contiplan.planning.trajectory import Trajectory, rebuild, sample
 
 if TYPE_CHECKING:
     from contiplan.pipeline import PlanOutcome
@@ -96,23 +93,21 @@ def saved(record: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict[str, Any]:
-    """The JSON object of ``contiplan plan --json``, with extra keys."""
-    result, problem = outcome.result, outcome.problem
-    reached = outcome.reached
-    reason = result.reason
-    if result.reached and not outcome.trajectory_clear:
-        reason = "the smoothed trajectory could not be verified collision-free"
-    trajectory = outcome.trajectory
+    """The JSON object of ``contiplan plan --json``, with extra keys: the plan's report
+    (:func:`contiplan.planning.report.plan_fields`), the raw path, the delivered trajectory
+    sampled at ``samples`` times and exactly (its spline), and how it was planned."""
+    result, problem, trajectory = outcome.result, outcome.problem, outcome.trajectory
+    report = plan_fields(outcome.report)
     return {
-        "status": "reached" if reached else "failed",
-        "reason": reason,
+        "status": report.pop("status"),
+        "reason": report.pop("reason"),
         "planner": outcome.planner,
         "seed": outcome.seed,
         "iterations": result.iterations,
         "planning_time_s": result.planning_time_s,
-        "tip_error_mm": result.tip_error_mm,
-        "min_clearance_mm": result.min_clearance_mm,
-        "margin_mm": problem.margin,
+        "tip_error_mm": report.pop("tip_error_mm"),
+        "min_clearance_mm": report.pop("min_clearance_mm"),
+        "margin_mm": report.pop("margin_mm"),
         "waypoints": result.waypoints.tolist(),
         "trajectory": sample(problem.robot, trajectory, samples),
         # extras
@@ -121,11 +116,7 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
         "total_time_s": outcome.total_time_s,
         "scenario": scenario_to_dict(outcome.scenario),
         "options": dataclasses.asdict(outcome.options),
-        "tip_path_mm": tip_path_length(problem.robot, result.waypoints),
-        "trajectory_tip_path_mm": trajectory_tip_path(problem.robot, trajectory),
-        "joint_path_rad": joint_path_length(result.waypoints, problem.robot),
-        # what is delivered: the trajectory, beside the planner's raw path above
-        **delivered_fields(outcome),
+        **report,  # the raw path's and the delivered trajectory's figures, its verification
         "resolution_mm": problem.resolution,
         "collision": problem.robot.collision,
         "spline": {
@@ -135,53 +126,7 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
             "duration_s": trajectory.duration,
         },
         "history": {k: v.tolist() for k, v in result.history.items()},
-        **deviation_fields(outcome),
     }
-
-
-def delivered_fields(outcome: PlanOutcome) -> dict[str, Any]:
-    """The plan record's description of the trajectory the user gets (beside the raw path's
-    ``waypoints``, ``tip_path_mm``, ``joint_path_rad`` and ``min_clearance_mm``):
-
-    ``raw_waypoints`` (how many the planner returned), ``trajectory_method``
-    (``quintic-spline`` or ``quintic-blend``), ``trajectory_knots`` (points it passes
-    through at its knot times, after the shortcut), ``trajectory_duration_s``,
-    ``trajectory_max_joint_speed_rad_s`` (the speed limit it was timed with),
-    ``trajectory_peak_joint_speed_rad_s`` (its fastest joint, measured),
-    ``trajectory_joint_path_rad``, ``trajectory_min_clearance_mm`` (sampled; null without
-    obstacles) and ``trajectory_verified`` (certified collision-free, and clear of the
-    margin).
-    """
-    trajectory, robot = outcome.trajectory, outcome.problem.robot
-    units = joint_units(robot)
-    times = trajectory.times(max(200, 40 * len(trajectory.knots)))
-    rates = np.abs(trajectory.velocity(times))
-    peak = float((rates if units is None else rates / units).max())
-    return {
-        "raw_waypoints": int(len(outcome.result.waypoints)),
-        "trajectory_method": trajectory.method,
-        "trajectory_knots": int(len(trajectory.knots)),
-        "trajectory_duration_s": float(trajectory.duration),
-        "trajectory_max_joint_speed_rad_s": float(outcome.max_joint_speed),
-        "trajectory_peak_joint_speed_rad_s": peak,
-        "trajectory_joint_path_rad": joint_path_length(trajectory.angles(times), robot),
-        "trajectory_min_clearance_mm": outcome.trajectory_min_clearance_mm,
-        "trajectory_verified": bool(outcome.trajectory_clear),
-    }
-
-
-def deviation_fields(outcome: PlanOutcome) -> dict[str, Any]:
-    """``{"shape_deviation_mm": {mean, max}}`` of a robot on a stage, for the
-    plan record and the benchmark's runs: of the trajectory the user gets, or of the
-    planner's path when it did not reach the goal; ``{}`` without a stage."""
-    robot = outcome.problem.robot
-    if not robot.stage:
-        return {}
-    if outcome.reached:
-        found = trajectory_deviation(robot, outcome.trajectory)
-    else:
-        found = path_deviation(robot, outcome.result.waypoints)
-    return {"shape_deviation_mm": found.to_json()}
 
 
 def track_record(outcome: PlanOutcome, tracked: TrackingResult | None) -> dict[str, Any]:
@@ -210,39 +155,6 @@ def track_record(outcome: PlanOutcome, tracked: TrackingResult | None) -> dict[s
         "bound_mm": tracked.bound_mm,
         **base,
     }
-
-
-def tip_path_length(robot: Robot, waypoints: NDArray[np.float64], step: float = 0.01) -> float:
-    """Length [mm] of the tip's path along the straight joint-space edges of a path (n, dof).
-
-    Each edge is cut so that no joint moves more than ``step`` [rad] between samples (a
-    stage's s counted in robot lengths, :func:`contiplan.planning.trajectory.joint_units`).
-    """
-    path = np.atleast_2d(waypoints)
-    if len(path) < 2:
-        return 0.0
-    tips = tip(robot, dense_path(path, step, joint_units(robot)))
-    return float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum())
-
-
-def trajectory_tip_path(robot: Robot, trajectory: Trajectory, step: float = 0.01) -> float:
-    """Length [mm] of the tip's path along a timed trajectory, sampled so that no joint
-    moves more than about ``step`` [rad] between samples."""
-    units = joint_units(robot)
-    rates = np.abs(trajectory.velocity(trajectory.times(200)))
-    speed = float((rates if units is None else rates / units).max())
-    samples = int(np.clip(np.ceil(speed * trajectory.duration / step), 2, 20_000))
-    tips = tip(robot, trajectory.angles(trajectory.times(samples + 1)))
-    return float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum())
-
-
-def joint_path_length(waypoints: NDArray[np.float64], robot: Robot | None = None) -> float:
-    """Euclidean length [rad] of a joint-space path (n, dof); with a robot on a stage, its
-    s counted in robot lengths (:func:`contiplan.planning.trajectory.joint_units`)."""
-    path = np.atleast_2d(waypoints)
-    units = None if robot is None else joint_units(robot)
-    steps = np.diff(path, axis=0) if units is None else np.diff(path, axis=0) / units
-    return float(np.linalg.norm(steps, axis=1).sum())
 
 
 def trajectory_of(record: Mapping[str, Any]) -> Trajectory:

@@ -16,8 +16,9 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 from fastapi import APIRouter, Request, WebSocket
 from fastapi.responses import JSONResponse, Response
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
+from contiplan.planning.report import plan_schema
 from contiplan.service import jobs
 from contiplan.service.bodies import (
     AnglesBody,
@@ -67,21 +68,32 @@ class TrajectoryAnswer(BaseModel):
     tip: list[list[float]] = Field(description="Tip positions [mm].")
 
 
-class PlanAnswer(BaseModel):
-    """Exactly what ``contiplan plan --json`` prints (more keys than these)."""
+class _PlanHead(BaseModel):
+    """What a plan answer holds besides the plan's report."""
 
     model_config = ConfigDict(extra="allow")
-    status: str = Field(description='"reached" or "failed"')
-    reason: str = Field(description="Why it failed (empty when reached).")
     planner: str
     seed: int
     iterations: int
     planning_time_s: float = Field(description="Wall time of planning alone [s].")
-    tip_error_mm: float
-    min_clearance_mm: float | None = Field(description="Along the path, edges included [mm].")
-    margin_mm: float
     waypoints: list[list[float]] = Field(description="The planner's path [rad].")
     trajectory: TrajectoryAnswer
+
+
+def _report_field(kind: Any, doc: str) -> Any:
+    """A report's key as a field: required, but for those only some plans have (null)."""
+    optional = kind == dict[str, float] | None
+    return (kind, Field(default=None, description=doc) if optional else Field(description=doc))
+
+
+#: Exactly what ``contiplan plan --json`` prints (more keys than these): the plan's report
+#: (its fields and descriptions from :class:`contiplan.planning.report.PlanReport`) and the rest.
+PlanAnswer = create_model(
+    "PlanAnswer",
+    __base__=_PlanHead,
+    __doc__="Exactly what ``contiplan plan --json`` prints (more keys than these).",
+    **{key: _report_field(kind, doc) for key, (kind, doc) in plan_schema().items()},
+)
 
 
 class FkAnswer(BaseModel):

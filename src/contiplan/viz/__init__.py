@@ -141,7 +141,7 @@ def edge_tip_path(robot: Robot, waypoints: ArrayLike, step: float = 0.01) -> NDA
 
     Each edge (waypoints (m, dof)) is cut so no joint moves more than ``step`` [rad] (the
     insertion s, if any, no more than ``step`` times the robot's length [mm]: its tip
-    moves about as much), as :func:`contiplan.io.records.tip_path_length` measures it.
+    moves about as much), as :func:`contiplan.planning.measures.tip_path_length` measures it.
     """
     path = np.atleast_2d(np.asarray(waypoints, dtype=float))
     if len(path) < 2:
