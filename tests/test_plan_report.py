@@ -74,6 +74,7 @@ def test_a_bench_run_and_the_plan_record_carry_the_same_report(planner):
     record = plan_record(outcome)
     run = run_one(Task(scenario_to_dict(scenario), planner, 1))
     assert run["status"] == record["status"] == "reached"
+    assert outcome.reached == outcome.report.verification.delivered
     assert run["tip_path_mm"] == record["trajectory_tip_path_mm"]
     assert run["raw_tip_path_mm"] == record["tip_path_mm"]
     assert run["joint_path_rad"] == record["joint_path_rad"]

@@ -11,6 +11,7 @@ scenario's line with the tip. Their JSON records are :mod:`contiplan.io.records`
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -51,9 +52,6 @@ class PlanOutcome:
         result: the planner's result.
         trajectory: the smoothed, verified trajectory along the result's waypoints.
         trajectory_clear: True when the trajectory was verified collision-free.
-        report: the plan's report (:class:`~contiplan.planning.report.PlanReport`): both
-            motions' figures and the verification, measured once after it; what every
-            front end writes.
         smoothing_time_s: wall time [s] of the shortcut, the smoothing and the trajectory's
             verification (after ``result.planning_time_s``).
         wall_time_s: wall time [s] of the whole of :func:`plan_scenario`: building the
@@ -73,15 +71,23 @@ class PlanOutcome:
     result: PlanResult
     trajectory: Trajectory
     trajectory_clear: bool
-    report: PlanReport
     smoothing_time_s: float = 0.0
     max_joint_speed: float = MAX_JOINT_SPEED
     wall_time_s: float | None = None
 
+    @functools.cached_property
+    def report(self) -> PlanReport:
+        """The plan's report: both motions' figures and the verification, what every front
+        end writes; measured once, when first read (after :func:`plan_scenario`'s timing,
+        and never for a caller that does not read it)."""
+        return measure_plan(self.problem, self.result, self.trajectory, self.trajectory_clear,
+                            self.max_joint_speed)  # fmt: skip
+
     @property
     def reached(self) -> bool:
-        """True when the user gets a verified trajectory to the goal."""
-        return self.report.verification.delivered
+        """True when the user gets a verified trajectory to the goal (the report's
+        ``verification.delivered``, known without measuring it)."""
+        return self.result.reached and self.trajectory_clear
 
     @property
     def total_time_s(self) -> float:
@@ -129,8 +135,7 @@ def plan_scenario(
     trajectory, clear = smooth_verified(problem, result.waypoints, max_speed=MAX_JOINT_SPEED,
                                         shortcut_first=spec.shortcut)  # fmt: skip
     ended = time.perf_counter()
-    report = measure_plan(problem, result, trajectory, clear, MAX_JOINT_SPEED)
-    return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear, report,
+    return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear,
                        ended - started, MAX_JOINT_SPEED, ended - began)  # fmt: skip
 
 
