@@ -79,6 +79,7 @@ def test_a_bench_run_and_the_plan_record_carry_the_same_report(planner):
     assert run["raw_tip_path_mm"] == record["tip_path_mm"]
     assert run["joint_path_rad"] == record["joint_path_rad"]
     assert run["min_clearance_mm"] == record["min_clearance_mm"]
+    assert run["trajectory_min_clearance_mm"] == record["trajectory_min_clearance_mm"]
     assert run["tip_error_mm"] == record["tip_error_mm"]
     assert run_fields(outcome.report)["tip_path_mm"] == outcome.report.delivered.tip_path_mm
     # an independent measure of the delivered tip path: the chords of the record's 201 tips
@@ -114,3 +115,10 @@ def test_the_services_plan_answer_is_made_from_the_report():
     for key, (kind, doc) in plan_schema().items():
         field = PlanAnswer.model_fields[key]
         assert (field.annotation, field.description) == (kind, doc), key
+
+
+def test_every_key_of_the_report_is_described_on_the_plan_commands_page():
+    from tests.test_reference_docs import COMMANDS_PAGE, _named, _section
+
+    plan = _section(COMMANDS_PAGE, "`contiplan plan")
+    assert [key for key in plan_schema() if not _named(plan, key)] == []

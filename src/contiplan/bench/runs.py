@@ -36,7 +36,7 @@ from contiplan.planning.report import run_fields
 
 #: A run's figures of the paths, given for reached runs only (the delivered trajectory's
 #: tip path as ``tip_path_mm``, the raw path's as ``raw_tip_path_mm``).
-REACHED_ONLY = ("tip_path_mm", "raw_tip_path_mm", "joint_path_rad")
+REACHED_ONLY = ("tip_path_mm", "raw_tip_path_mm", "joint_path_rad", "trajectory_min_clearance_mm")
 
 
 @dataclass(frozen=True)
@@ -161,6 +161,7 @@ def _record(scenario: Scenario, task: Task, **fields: Any) -> dict[str, Any]:
         "min_clearance_mm": None,
         "tip_path_mm": None,
         "raw_tip_path_mm": None,
+        "trajectory_min_clearance_mm": None,
         "joint_path_rad": None,
         "verified": None,
         "wrong_answer": False,

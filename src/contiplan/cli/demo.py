@@ -60,8 +60,8 @@ def run_scenario(
     tracking = None
     if track and primary is not None and scenario.tracking is not None:
         progress(f"{scenario.name}: tracking the line")
-        reached = primary.result.reached and primary.trajectory_clear
-        tracking = saved(track_record(primary, track_scenario(primary) if reached else None))
+        tracked = track_scenario(primary) if primary.reached else None
+        tracking = saved(track_record(primary, tracked))
     return ScenarioRun(scenario, tuple(plans), tracking)
 
 

@@ -209,8 +209,7 @@ def track_command(
         raise InputError("tracking", None, f"scenario {scenario.name!r} has no [tracking] table")
     positive("--bound", bound, "mm")
     outcome = plan_scenario(scenario, planner, seed, planner_overrides(options, time_limit))
-    reached = outcome.result.reached and outcome.trajectory_clear
-    tracked = track_scenario(outcome, bound) if reached else None
+    tracked = track_scenario(outcome, bound) if outcome.reached else None
     record = track_record(outcome, tracked)
     if as_json:
         echo_json(record)

@@ -85,7 +85,8 @@ class Delivered:
     )
     min_clearance_mm: float = _key(
         "trajectory_min_clearance_mm",
-        doc="Lowest clearance along the delivered trajectory, sampled [mm].",
+        "trajectory_min_clearance_mm",
+        "Lowest clearance along the delivered trajectory, sampled [mm].",
         null=True,
     )
 
