@@ -98,9 +98,11 @@ class Verification:
     within the tolerance, or it is not reached), the delivered trajectory by its own
     certification."""
 
-    path_certified: bool = _key(None)
-    tip_error_mm: float = _key(None)
-    tolerance_mm: float = _key(None)
+    path_certified: bool = _key(
+        None, doc="The raw path is within the limits, every edge certified."
+    )
+    tip_error_mm: float = _key(None, doc="The raw path's tip error [mm].")
+    tolerance_mm: float = _key(None, doc="The goal's tolerance [mm].")
     trajectory_certified: bool = _key(
         "trajectory_verified",
         doc="The delivered trajectory is certified collision-free and clear of the margin.",
@@ -154,6 +156,7 @@ def run_fields(report: PlanReport) -> dict[str, Any]:
 
 
 def _walk(value: Any, kind: str) -> typing.Iterator[tuple[str, Any]]:
+    """(key, value) of each field of ``value`` that has a ``kind`` key, nested ones too."""
     for f in dataclasses.fields(value):
         inner = getattr(value, f.name)
         key = f.metadata.get(kind)
