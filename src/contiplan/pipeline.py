@@ -23,10 +23,12 @@ import numpy as np
 from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
 from contiplan.planning.ik import IKOptions, solve_ik
+from contiplan.planning.measures import measure_plan
 from contiplan.planning.planners import get_planner
 from contiplan.planning.problem import PlanResult, Problem
+from contiplan.planning.report import PlanReport
 from contiplan.planning.smoothing import TrackingResult, smooth_verified, track
-from contiplan.planning.trajectory import Trajectory, joint_units
+from contiplan.planning.trajectory import Trajectory
 from contiplan.robot.cables import cable_length_changes
 from contiplan.robot.kinematics import disk_centers
 from contiplan.validate import number
@@ -74,16 +76,17 @@ class PlanOutcome:
     wall_time_s: float | None = None
 
     @functools.cached_property
-    def trajectory_min_clearance_mm(self) -> float:
-        """Lowest clearance [mm] along the delivered trajectory, sampled so that no joint
-        moves more than :data:`CLEARANCE_STEP` [rad] between samples (the verification
-        proved the whole trajectory clear; this is the figure to read). +inf without
-        obstacles."""
-        return trajectory_clearance(self.problem, self.trajectory)
+    def report(self) -> PlanReport:
+        """The plan's report: both motions' figures and the verification, what every front
+        end writes; measured once, when first read (after :func:`plan_scenario`'s timing,
+        and never for a caller that does not read it)."""
+        return measure_plan(self.problem, self.result, self.trajectory, self.trajectory_clear,
+                            self.max_joint_speed)  # fmt: skip
 
     @property
     def reached(self) -> bool:
-        """True when the user gets a verified trajectory to the goal."""
+        """True when the user gets a verified trajectory to the goal (the report's
+        ``verification.delivered``, known without measuring it)."""
         return self.result.reached and self.trajectory_clear
 
     @property
@@ -93,24 +96,6 @@ class PlanOutcome:
         if self.wall_time_s is not None:
             return self.wall_time_s
         return self.result.planning_time_s + self.smoothing_time_s
-
-
-#: Largest joint move [rad] between the samples of :func:`trajectory_clearance`.
-CLEARANCE_STEP = 0.005
-#: Fewest and most samples of :func:`trajectory_clearance`.
-CLEARANCE_SAMPLES = (201, 4001)
-
-
-def trajectory_clearance(problem: Problem, trajectory: Trajectory) -> float:
-    """Lowest clearance [mm] of the trajectory's configurations, sampled every
-    :data:`CLEARANCE_STEP` rad of the fastest joint (a stage's s in robot lengths), within
-    :data:`CLEARANCE_SAMPLES`; +inf without obstacles."""
-    units = joint_units(problem.robot)
-    rates = np.abs(trajectory.velocity(trajectory.times(200)))
-    speed = float((rates if units is None else rates / units).max())
-    fewest, most = CLEARANCE_SAMPLES
-    samples = int(np.clip(np.ceil(speed * trajectory.duration / CLEARANCE_STEP) + 1, fewest, most))
-    return float(problem.clearances(trajectory.angles(trajectory.times(samples))).min())
 
 
 def plan_scenario(
