@@ -1,0 +1,163 @@
+"""The FTDCR v4, a real three-segment robot: calibrate from train.csv, predict val.csv.
+
+Reproduces every figure of the real-robot model (``contiplan.sim.calibration.arc_fit``) from
+the lab's published recording (``--data``, default ../shared/data/opencr-ftdcr-v4): the
+fit's time, the tip errors on train.csv and on the held-out val.csv, raw and with the mean
+offset between prediction and measurement removed (the lab's convention), their mean and
+95th percentile, and a figure of predicted against measured tips on val.csv (``--out``).
+The recording's wiring is the lab's (tendon k of its order 0..8 is cable k % 3 + 1 of
+segment k // 3 + 1, a positive servo value pulls); the holes' angles are the lab's
+nominal description's; everything else is fitted.
+
+    PYTHONPATH=src python3 benchmarks/real_robot.py --out /tmp/real-robot
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from contiplan.robot.kinematics import Robot
+from contiplan.sim.calibration.arc_fit import FitOptions, fit_arc_model
+from contiplan.sim.calibration.arc_model import predict
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "opencr-ftdcr-v4"
+#: The lab's tendon order 0..8 as the recording's columns (its servo ids).
+TENDON_COLUMNS = tuple(f"servo_{i}_mm" for i in (4, 3, 9, 5, 2, 8, 6, 1, 7))
+TIP_COLUMNS = ("tip_x", "tip_y", "tip_z")
+#: The lab's figures on the same files (its calibrated model, mean offset removed) [mm].
+LAB_RMSE = {"train": 9.68, "val": 12.1}
+
+
+def ftdcr_robot(data: Path = DATA) -> Robot:
+    """The FTDCR v4 as its lab draws it (robot-nominal.json, lengths in metres there)."""
+    spec = json.loads((data / "robot-nominal.json").read_text(encoding="utf-8"))
+    n = int(spec["num_segments"])
+    lengths = tuple(1000.0 * spec["segment_lengths"][str(i + 1)] for i in range(n))
+    links = int(spec["links_per_segment"]["1"])
+    tendons = spec["actuation_details"]["segments"]
+    per_segment = int(tendons[0]["number_of_tendons"])
+    radius = 1000.0 * float(tendons[0]["distance_to_backbone"])
+    offsets = np.degrees(np.asarray(spec["seg_offsets"], dtype=float))
+    first = [float(offsets[0] + 360.0 * m / per_segment) for m in range(per_segment)]
+    # contiplan turns segment i's holes by (i - 1) 360 / (n N) itself: the rest is hole_turn
+    layout_turn = 360.0 / (per_segment * n) * np.arange(n)
+    turn = tuple(float(t) for t in offsets - offsets[0] - layout_turn)
+    return Robot(segment_lengths=lengths, disks_per_segment=links,
+                 body_radius=1000.0 * float(spec["radius"]), cable_radius=radius,
+                 cable_angles=tuple(first), hole_turn=turn)  # fmt: skip
+
+
+def load(path: Path) -> tuple[list[str], NDArray[np.float64], NDArray[np.float64]]:
+    """A recording's pattern labels, commands (S, 9) [mm] in contiplan's cable order
+    (+ = shortened) and tracked tips (S, 3) [mm], in time order."""
+    with path.open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    rows.sort(key=lambda row: float(row["timestamp"]))
+    labels = [row["pattern_label"] for row in rows]
+    commands = np.array([[float(row[c]) for c in TENDON_COLUMNS] for row in rows])
+    tips = np.array([[float(row[c]) for c in TIP_COLUMNS] for row in rows])
+    return labels, commands, tips
+
+
+def errors(predicted: NDArray, measured: NDArray) -> dict[str, float]:
+    """RMSE raw and aligned (mean offset removed), mean and 95th percentile (aligned) [mm]."""
+    e = predicted - measured
+    raw = np.linalg.norm(e, axis=1)
+    aligned = np.linalg.norm(e - e.mean(axis=0), axis=1)
+    return {"rmse_raw_mm": float(np.sqrt(np.mean(raw**2))),
+            "rmse_aligned_mm": float(np.sqrt(np.mean(aligned**2))),
+            "mean_aligned_mm": float(aligned.mean()), "mean_raw_mm": float(raw.mean()),
+            "p95_aligned_mm": float(np.percentile(aligned, 95)),
+            "p95_raw_mm": float(np.percentile(raw, 95))}  # fmt: skip
+
+
+#: The model chosen on a split of train.csv (docs: the notes of the model's choice).
+OPTIONS = FitOptions(friction=True, time_limit_s=280.0)
+
+
+def figure(predicted: NDArray, measured: NDArray, out: Path) -> Path:
+    """Predicted against measured tips on val.csv (x, y, z over the samples, and the
+    top view), mean offset removed as in the lab's convention; a PNG in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shifted = predicted - (predicted - measured).mean(axis=0)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    for k, name in enumerate("xyz"):
+        ax = axes.flat[k]
+        ax.plot(measured[:, k], "k-", lw=1.0, label="measured")
+        ax.plot(shifted[:, k], "r-", lw=0.8, label="predicted")
+        ax.set_xlabel("sample of val.csv")
+        ax.set_ylabel(f"tip {name} [mm]")
+    axes.flat[0].legend()
+    ax = axes.flat[3]
+    ax.plot(measured[:, 0], measured[:, 1], "k.", ms=2, label="measured")
+    ax.plot(shifted[:, 0], shifted[:, 1], "r.", ms=2, label="predicted")
+    ax.set_aspect("equal")
+    ax.set_xlabel("tip x [mm]")
+    ax.set_ylabel("tip y [mm]")
+    e = errors(predicted, measured)
+    fig.suptitle(f"FTDCR v4, val.csv: RMSE {e['rmse_aligned_mm']:.2f} mm (mean offset "
+                 f"removed), {e['rmse_raw_mm']:.2f} mm raw")  # fmt: skip
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "ftdcr_val_predicted_vs_measured.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=DATA)
+    parser.add_argument("--out", type=Path, default=None, help="folder for the figure")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = parser.parse_args()
+    robot = ftdcr_robot(args.data)
+    _, train_u, train_tips = load(args.data / "train.csv")
+    _, val_u, val_tips = load(args.data / "val.csv")
+    load_before = os.getloadavg()[0]
+    started = time.perf_counter()
+    fit = fit_arc_model(robot, train_u, train_tips, options=OPTIONS,
+                        progress=None if args.json else print)  # fmt: skip
+    seconds = time.perf_counter() - started
+    report = {"fit_s": seconds, "load_average_1min": [load_before, os.getloadavg()[0]],
+              "cpus": os.cpu_count(), "converged": fit.converged, "message": fit.message,
+              "evaluations": fit.evaluations,
+              "train": errors(predict(robot, fit.parameters, train_u), train_tips),
+              "val": errors(predict(robot, fit.parameters, val_u), val_tips),
+              "lab_rmse_aligned_mm": LAB_RMSE,
+              "parameters": {k: v for k, v in vars(fit.parameters).items()},
+              "std": fit.std}  # fmt: skip
+    if args.out is not None:
+        report["figure"] = str(figure(predict(robot, fit.parameters, val_u), val_tips, args.out))
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return
+    print(f"fit: {seconds:.1f} s on {os.cpu_count()} cores, load average "
+          f"{load_before:.1f} -> {os.getloadavg()[0]:.1f}; {fit.message}")  # fmt: skip
+    for part in ("train", "val"):
+        e = report[part]
+        print(f"{part:5s}: RMSE {e['rmse_aligned_mm']:.2f} mm aligned (lab {LAB_RMSE[part]} mm), "
+              f"{e['rmse_raw_mm']:.2f} mm raw; mean {e['mean_aligned_mm']:.2f} / "
+              f"{e['mean_raw_mm']:.2f} mm; p95 {e['p95_aligned_mm']:.2f} / "
+              f"{e['p95_raw_mm']:.2f} mm (aligned / raw)")  # fmt: skip
+    for name, value in vars(fit.parameters).items():
+        shown = [round(v, 4) for v in value] if isinstance(value, tuple) else round(value, 4)
+        print(f"  {name} = {shown}")
+    if args.out is not None:
+        print(f"figure: {report['figure']}")
+
+
+if __name__ == "__main__":
+    main()
