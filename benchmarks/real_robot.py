@@ -6,8 +6,9 @@ fit's time, the tip errors on train.csv and on the held-out val.csv, raw and wit
 offset between prediction and measurement removed (the lab's convention), their mean and
 95th percentile, and a figure of predicted against measured tips on val.csv (``--out``).
 The recording's wiring is the lab's (tendon k of its order 0..8 is cable k % 3 + 1 of
-segment k // 3 + 1, a positive servo value pulls); the holes' angles are the lab's
-nominal description's; everything else is fitted.
+segment k // 3 + 1, a positive servo value pulls); the holes' angles start from the lab's
+nominal description; everything else is fitted, from train.csv alone (its first rows, the
+wiring's one-cable pulls, replayed but not fitted: PULL_ROWS).
 
     PYTHONPATH=src python3 benchmarks/real_robot.py --out /tmp/real-robot
 """
@@ -18,14 +19,16 @@ import argparse
 import csv
 import json
 import os
+import re
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
 from contiplan.robot.kinematics import Robot
-from contiplan.sim.calibration.arc_fit import FitOptions, fit_arc_model
+from contiplan.sim.calibration.arc_fit import ArcFit, FitOptions, fit_arc_model
 from contiplan.sim.calibration.arc_model import predict
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "opencr-ftdcr-v4"
@@ -79,8 +82,30 @@ def errors(predicted: NDArray, measured: NDArray) -> dict[str, float]:
             "p95_raw_mm": float(np.percentile(raw, 95))}  # fmt: skip
 
 
-#: The model chosen on a split of train.csv (docs: the notes of the model's choice).
-OPTIONS = FitOptions(friction=True, time_limit_s=280.0)
+#: The model chosen on two splits of train.csv (held-out patterns; never on val.csv):
+#: friction, every cable's hole angle and the segments' stiffening fitted.
+OPTIONS = FitOptions(friction=True, hole_offsets=True, stiffening=True, time_limit_s=280.0)
+#: The rows of the wiring's recording (one cable pulled, the others released by up to
+#: 10 mm), which train.csv repeats: a regime the robot is not run in; their commands are
+#: replayed (friction follows the recording) but their tips are not fitted.
+PULL_ROWS = re.compile(r"_tendon\d+_")
+
+
+def fitted_tips(labels: list[str], tips: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The tips the fit uses [mm] (S, 3): the pull rows' as NaN (not fitted)."""
+    out = tips.copy()
+    out[[bool(PULL_ROWS.search(label)) for label in labels]] = np.nan
+    return out
+
+
+def fit_train(
+    data: Path = DATA, progress: Callable[[str], None] | None = None
+) -> tuple[Robot, ArcFit]:
+    """The FTDCR v4 and its model fitted to train.csv alone."""
+    robot = ftdcr_robot(data)
+    labels, commands, tips = load(data / "train.csv")
+    return robot, fit_arc_model(robot, commands, fitted_tips(labels, tips), options=OPTIONS,
+                                progress=progress)  # fmt: skip
 
 
 def figure(predicted: NDArray, measured: NDArray, out: Path) -> Path:
@@ -123,13 +148,11 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="folder for the figure")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args()
-    robot = ftdcr_robot(args.data)
     _, train_u, train_tips = load(args.data / "train.csv")
     _, val_u, val_tips = load(args.data / "val.csv")
     load_before = os.getloadavg()[0]
     started = time.perf_counter()
-    fit = fit_arc_model(robot, train_u, train_tips, options=OPTIONS,
-                        progress=None if args.json else print)  # fmt: skip
+    robot, fit = fit_train(args.data, None if args.json else print)
     seconds = time.perf_counter() - started
     report = {"fit_s": seconds, "load_average_1min": [load_before, os.getloadavg()[0]],
               "cpus": os.cpu_count(), "converged": fit.converged, "message": fit.message,

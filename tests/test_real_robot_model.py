@@ -171,9 +171,7 @@ def ftdcr():
     bench = _benchmark()
     if not (bench.DATA / "train.csv").exists():
         pytest.skip(f"the FTDCR v4 recording is not in {bench.DATA}")
-    r = bench.ftdcr_robot()
-    _, u, measured = bench.load(bench.DATA / "train.csv")
-    fit = fit_arc_model(r, u, measured, options=bench.OPTIONS)
+    r, fit = bench.fit_train()
     return bench, r, fit
 
 

@@ -8,4 +8,8 @@ The physics model's quasi-static prediction (:mod:`.chain`, :mod:`.drive`,
 :mod:`.parameters`; the result is a scenario of the
 same format (``contiplan calibrate``). :mod:`.synthetic` makes robots that differ from
 their files, and measures them, for the demo, the benchmark and the tests.
+
+For a real robot's recording, :mod:`.arc_model` is a lighter model fitted in seconds
+(:mod:`.arc_fit`): constant-curvature segments bent by their cables' tensions
+(:mod:`.arc_statics`), with friction, the base's pose and a marker off the last disk.
 """

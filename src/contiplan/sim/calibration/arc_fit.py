@@ -192,9 +192,12 @@ def fit_arc_model(
     scales, lower, upper = _bounds(groups, to_vector(base, groups))
     x0 = np.clip(to_vector(base, groups), lower, upper)
     mechanics = np.concatenate([[name in MECHANICS] * size for name, size in groups])
-    state: dict[str, object] = {"bends": None, "evaluations": 0, "best": (np.inf, x0)}
+    state: dict[str, object] = {"bends": None, "evaluations": 0, "best": (np.inf, x0),
+                                "deadline": started + options.time_limit_s}  # fmt: skip
 
     def settle(x: NDArray) -> NDArray:
+        if time.perf_counter() > state["deadline"]:  # type: ignore[operator]
+            raise _OutOfTime
         params = from_vector(x, groups, base)
         warm = state["bends"]
         done = rest(robot, params, u, warm if isinstance(warm, np.ndarray) else None)
@@ -207,8 +210,6 @@ def fit_arc_model(
         return (predicted - measured)[seen].ravel()
 
     def residuals(x: NDArray) -> NDArray:
-        if time.perf_counter() - started > options.time_limit_s:
-            raise _OutOfTime
         bends = settle(x)
         state["bends"] = bends
         r = observe(x, bends)
@@ -247,6 +248,7 @@ def fit_arc_model(
         message = result.message if converged else (
             f"not converged: stopped after {options.max_evaluations} evaluations")  # fmt: skip
     except _OutOfTime:
+        state["deadline"] = np.inf  # what follows is one prediction and one Jacobian
         x = state["best"][1]  # type: ignore[index]
         jac = None
         converged = False
