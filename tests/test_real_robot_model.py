@@ -143,6 +143,25 @@ def test_fit_recovers_known_parameters(synthetic_fit):
     assert np.allclose(got.friction, want.friction, atol=0.002)
 
 
+def test_fit_recovers_per_cable_holes_and_stiffening():
+    """The chosen model's extra parameters: every hole's own angle and each segment's
+    stiffening at large bends, from bends up to about 1 rad."""
+    r = robot()
+    holes = (4.0, -3.0, 2.0, -6.0, 1.0, 3.0, 2.0, 5.0, -2.0)
+    want = replace(truth(r), hole_turn=(0.0,) * 3, hole_offset=holes, stiffening=(0.4, 0.8, 0.3))
+    rng = np.random.default_rng(12)
+    u = 1.6 * motion(r, 500, rng)
+    measured = predict(r, want, u) + 0.05 * rng.standard_normal((500, 3))
+    options = FitOptions(hole_offsets=True, stiffening=True, time_limit_s=240.0)
+    fit = fit_arc_model(r, u, measured, options=options)
+    assert fit.converged, fit.message
+    assert fit.rms_mm < 0.15
+    got = fit.parameters
+    assert np.allclose(got.hole_offset, holes, atol=0.5)
+    assert np.allclose(got.stiffening, want.stiffening, atol=0.05)
+    assert np.allclose(got.bending_stiffness, want.bending_stiffness, rtol=0.05)
+
+
 def test_standard_errors_cover_the_errors(synthetic_fit):
     r, _, _, fit = synthetic_fit
     got, want = fit.parameters, truth(r)
