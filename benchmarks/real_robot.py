@@ -108,6 +108,38 @@ def fit_train(
                                 progress=progress)  # fmt: skip
 
 
+#: The models compared by ``--choose`` (the features beyond the statics and the base pose).
+CANDIDATES = {
+    "friction": FitOptions(friction=True, time_limit_s=280.0),
+    "friction + per-cable holes": FitOptions(friction=True, hole_offsets=True, time_limit_s=280.0),
+    "friction + stiffening": FitOptions(friction=True, stiffening=True, time_limit_s=280.0),
+    "friction + per-cable holes + stiffening": OPTIONS,
+}
+#: The splits of train.csv a model is chosen on: the patterns held out (never val.csv).
+SPLITS = {"A (pair13_* held out)": re.compile(r"_pair13_"),
+          "B (pair*_same* held out)": re.compile(r"_pair\d+_same")}  # fmt: skip
+
+
+def choose(data: Path) -> None:
+    """Print each candidate model's held-out error on each split of train.csv, with and
+    without the pull rows' tips fitted (the choice of OPTIONS and PULL_ROWS)."""
+    robot = ftdcr_robot(data)
+    labels, commands, tips = load(data / "train.csv")
+    for name, options in CANDIDATES.items():
+        for pulls in (True, False):
+            held = []
+            for pattern in SPLITS.values():
+                out = np.array([bool(pattern.search(label)) for label in labels])
+                used = tips.copy() if pulls else fitted_tips(labels, tips)
+                used[out] = np.nan  # the friction runs on along the whole recording
+                fit = fit_arc_model(robot, commands, used, options=options)
+                predicted = predict(robot, fit.parameters, commands)
+                held.append(errors(predicted[out], tips[out])["rmse_aligned_mm"])
+            print(f"{name:40s} pull rows {'fitted' if pulls else 'replayed'}: held-out RMSE "
+                  + ", ".join(f"{k} {v:.2f}" for k, v in zip(SPLITS, held, strict=True))
+                  + f", mean {np.mean(held):.2f} mm", flush=True)  # fmt: skip
+
+
 def figure(predicted: NDArray, measured: NDArray, out: Path) -> Path:
     """Predicted against measured tips on val.csv (x, y, z over the samples, and the
     top view), mean offset removed as in the lab's convention; a PNG in ``out``."""
@@ -142,14 +174,50 @@ def figure(predicted: NDArray, measured: NDArray, out: Path) -> Path:
     return path
 
 
+def residual_figure(labels: list[str], predicted: NDArray, measured: NDArray, base: NDArray,
+                    out: Path) -> Path:  # fmt: skip
+    """The aligned error on val.csv by motion family against how far the tip is from the
+    base's axis (``base`` the fitted base position), a PNG in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    e = predicted - measured
+    e = e - e.mean(axis=0)
+    size = np.linalg.norm(e, axis=1)
+    reach = np.linalg.norm((measured - base)[:, :2], axis=1)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for family in ("all3_same", "all3_scurve", "all3_spiral"):
+        rows = np.array([family in label for label in labels])
+        axes[0].plot(np.flatnonzero(rows), size[rows], ".", ms=3, label=family)
+        axes[1].plot(reach[rows], size[rows], ".", ms=3, label=family)
+    axes[0].set_xlabel("sample of val.csv")
+    axes[1].set_xlabel("tip's distance from the base's axis [mm]")
+    for ax in axes:
+        ax.set_ylabel("|error| [mm], mean offset removed")
+    axes[0].legend()
+    fig.tight_layout()
+    path = out / "ftdcr_val_residuals.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DATA)
     parser.add_argument("--out", type=Path, default=None, help="folder for the figure")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    parser.add_argument(
+        "--choose", action="store_true", help="compare the models on splits of train.csv (~15 min)"
+    )
     args = parser.parse_args()
+    if args.choose:
+        choose(args.data)
+        return
     _, train_u, train_tips = load(args.data / "train.csv")
-    _, val_u, val_tips = load(args.data / "val.csv")
+    val_labels, val_u, val_tips = load(args.data / "val.csv")
     load_before = os.getloadavg()[0]
     started = time.perf_counter()
     robot, fit = fit_train(args.data, None if args.json else print)
@@ -163,7 +231,11 @@ def main() -> None:
               "parameters": {k: v for k, v in vars(fit.parameters).items()},
               "std": fit.std}  # fmt: skip
     if args.out is not None:
-        report["figure"] = str(figure(predict(robot, fit.parameters, val_u), val_tips, args.out))
+        predicted = predict(robot, fit.parameters, val_u)
+        report["figure"] = str(figure(predicted, val_tips, args.out))
+        base = np.asarray(fit.parameters.base_position)
+        drawn = residual_figure(val_labels, predicted, val_tips, base, args.out)
+        report["residual_figure"] = str(drawn)
     if args.json:
         print(json.dumps(report, indent=1))
         return
@@ -179,7 +251,7 @@ def main() -> None:
         shown = [round(v, 4) for v in value] if isinstance(value, tuple) else round(value, 4)
         print(f"  {name} = {shown}")
     if args.out is not None:
-        print(f"figure: {report['figure']}")
+        print(f"figures: {report['figure']}, {report['residual_figure']}")
 
 
 if __name__ == "__main__":
