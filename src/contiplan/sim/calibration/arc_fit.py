@@ -40,7 +40,7 @@ from contiplan.sim.calibration.arc_model import (
 #: mm, rad.
 SCALES = {"base_position": 10.0, "base_tilt": 2.0, "hole_turn": 5.0,
           "bending_stiffness": 0.3, "cable_offset": 0.5, "marker": 2.0, "friction": 0.02,
-          "hole_offset": 5.0, "stiffening": 0.1, "weight": 0.2}  # fmt: skip
+          "hole_offset": 5.0, "stiffening": 0.1}  # fmt: skip
 #: The groups that change the rest poses (the others only what the tracker sees of them).
 MECHANICS = (
     "hole_turn",
@@ -48,7 +48,6 @@ MECHANICS = (
     "cable_offset",
     "hole_offset",
     "stiffening",
-    "weight",
 )
 #: The step of the forward differences, in scales.
 DIFFERENCE = 1e-4
@@ -68,7 +67,6 @@ class FitOptions:
         friction: fit each segment's friction (play width); False keeps it at the start's.
         hole_offsets: fit every cable's hole angle (instead of one turn per segment).
         stiffening: fit each segment's stiffening at large bends.
-        weight: fit the robot's weight (gravity's direction in the base frame with it).
         time_limit_s: wall time [s] after which the fit stops with the best so far (> 0).
         max_evaluations: Jacobians at most (each ~P + 1 predictions), >= 1.
         tolerance: the relative change of the cost, step and gradient to stop at.
@@ -77,7 +75,6 @@ class FitOptions:
     friction: bool = True
     hole_offsets: bool = False
     stiffening: bool = False
-    weight: bool = False
     time_limit_s: float = 240.0
     max_evaluations: int = 60
     tolerance: float = 1e-6
@@ -126,8 +123,6 @@ def layout(robot: Robot, options: FitOptions) -> list[tuple[str, int]]:
         groups.append(("friction", n))
     if options.stiffening:
         groups.append(("stiffening", n))
-    if options.weight:
-        groups.append(("weight", 3))
     return groups
 
 
@@ -189,7 +184,7 @@ def fit_arc_model(
     base.check(robot)
     base = _started(robot, base, options)
     groups = layout(robot, options)
-    scales, lower, upper = _bounds(groups, to_vector(base, groups))
+    scales, lower, upper = _bounds(groups)
     x0 = np.clip(to_vector(base, groups), lower, upper)
     mechanics = np.concatenate([[name in MECHANICS] * size for name, size in groups])
     state: dict[str, object] = {"bends": None, "evaluations": 0, "best": (np.inf, x0),
@@ -280,21 +275,17 @@ def _started(robot: Robot, base: ArcParameters, options: FitOptions) -> ArcParam
     stiffening = base.stiffening or (0.0,) * n
     if options.stiffening and not any(stiffening):
         stiffening = (0.1,) * n
-    weight = base.weight or (0.0, 0.0, 0.0)
-    if options.weight and not any(weight):  # a start off zero, where the load switches off
-        weight = (0.0, 0.0, -0.01)
-    return replace(base, friction=friction, stiffening=stiffening, weight=weight,
+    return replace(base, friction=friction, stiffening=stiffening,
                    hole_offset=base.hole_offset or (0.0,) * c)  # fmt: skip
 
 
-def _bounds(groups: list[tuple[str, int]], x: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-    """The scales, lower and upper bounds of the fit's vector (around x for the pose)."""
+def _bounds(groups: list[tuple[str, int]]) -> tuple[NDArray, NDArray, NDArray]:
+    """The scales, lower and upper bounds of the fit's vector."""
     scales, lower, upper = [], [], []
     limits = {"base_tilt": (-TILT_DEG, TILT_DEG), "hole_turn": (-TURN_DEG, TURN_DEG),
               "bending_stiffness": (-np.inf, np.inf), "cable_offset": (-OFFSET_MM, OFFSET_MM),
               "marker": (-MARKER_MM, MARKER_MM), "friction": (0.0, FRICTION_RAD),
               "hole_offset": (-TURN_DEG, TURN_DEG), "stiffening": (0.0, STIFFENING),
-              "weight": (-np.inf, np.inf),
               "base_position": (-np.inf, np.inf)}  # fmt: skip
     for name, size in groups:
         scales += [SCALES[name]] * size

@@ -23,12 +23,12 @@ from numpy.typing import ArrayLike, NDArray
 from contiplan.errors import InputError
 from contiplan.robot.cables import cable_angles
 from contiplan.robot.kinematics import Robot, segment_transform
-from contiplan.sim.calibration.arc_statics import Load, Rest, hysteresis, rest_bends, routing
+from contiplan.sim.calibration.arc_statics import Rest, hysteresis, rest_bends, routing
 from contiplan.sim.calibration.parameters import rotation_matrix, tilt_rotation
 
 #: The fields of :class:`ArcParameters` that hold several values.
 VECTORS = ("base_position", "base_tilt", "hole_turn", "bending_stiffness", "cable_offset",
-           "friction", "hole_offset", "stiffening", "weight")  # fmt: skip
+           "friction", "hole_offset", "stiffening")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -51,8 +51,6 @@ class ArcParameters:
             (holes drilled or threaded unevenly; empty: none).
         stiffening: per segment, c_i [1/rad^2] >= 0 of the moment ``K (1 + c beta^2) beta``
             (empty: none, a linear backbone).
-        weight: the robot's weight [N] as a force in its base frame, 3 values (empty:
-            none); half of each segment's share (by length) at its middle, half at its end.
         cable_stiffness: k of every cable with its drive [N/mm], > 0: the unit of the
             bending stiffnesses (not fitted).
     """
@@ -66,7 +64,6 @@ class ArcParameters:
     friction: tuple[float, ...]
     hole_offset: tuple[float, ...] = ()
     stiffening: tuple[float, ...] = ()
-    weight: tuple[float, ...] = ()
     cable_stiffness: float = field(default=1.0)
 
     def __post_init__(self) -> None:
@@ -102,9 +99,9 @@ class ArcParameters:
         n = robot.n_segments
         for name, size in (("hole_turn", n), ("bending_stiffness", n), ("friction", n),
                            ("cable_offset", robot.n_cables), ("hole_offset", robot.n_cables),
-                           ("stiffening", n), ("weight", 3)):  # fmt: skip
+                           ("stiffening", n)):  # fmt: skip
             if len(getattr(self, name)) != size and not (
-                name in ("hole_offset", "stiffening", "weight") and not getattr(self, name)
+                name in ("hole_offset", "stiffening") and not getattr(self, name)
             ):
                 raise InputError(name, list(getattr(self, name)),
                                  f"needs {size} values for this robot")  # fmt: skip
@@ -132,54 +129,8 @@ def rest(robot: Robot, params: ArcParameters, commands: ArrayLike,
     routes = routing(robot, hole_angles(robot, params))
     offsets = np.asarray(params.cable_offset)
     stiffening = np.asarray(params.stiffening) if params.stiffening else None
-    load = weight_load(robot, np.asarray(params.weight)) if any(params.weight) else None
     return rest_bends(routes, np.asarray(params.bending_stiffness), params.cable_stiffness,
-                      offsets, u, start, stiffening, load)  # fmt: skip
-
-
-#: The step [rad] of the central differences of the weight's potential.
-WEIGHT_STEP = 1e-6
-
-
-def weight_load(robot: Robot, weight: NDArray[np.float64]) -> Load:
-    """The potential [N mm] of a weight [N] (3,) in the base frame, lumped at each
-    segment's middle and end (shared by length, see ArcParameters.weight), with its
-    gradient by central differences."""
-    lengths = robot.straight_lengths
-    shares = np.repeat(lengths / lengths.sum() / 2, 2)[:, None] * weight  # (2N, 3) [N]
-
-    def potential(bends: NDArray) -> NDArray:
-        return -np.einsum("spx,px->s", body_points(robot, bends), shares)
-
-    def load(bends: NDArray, gradient: bool) -> tuple[NDArray, NDArray | None]:
-        here = potential(bends)
-        if not gradient:
-            return here, None
-        out = np.empty_like(bends)
-        for j in range(bends.shape[1]):
-            step = np.zeros(bends.shape[1])
-            step[j] = WEIGHT_STEP
-            out[:, j] = (potential(bends + step) - potential(bends - step)) / (2 * WEIGHT_STEP)
-        return here, out
-
-    return load
-
-
-def body_points(robot: Robot, bends: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The middle and the end of every segment [mm] in the base frame, shape (S, 2N, 3),
-    for bending vectors (S, 2N) [rad]."""
-    bx, by = bends[:, 0::2], bends[:, 1::2]
-    beta, gamma = np.hypot(bx, by), np.arctan2(by, bx)
-    lengths = robot.straight_lengths
-    half = segment_transform(0.5 * beta, gamma, 0.5 * lengths)
-    whole = segment_transform(beta, gamma, lengths)
-    frame = np.broadcast_to(np.eye(4), (len(bends), 4, 4))
-    points = []
-    for i in range(robot.n_segments):
-        points.append((frame @ half[:, i])[:, :3, 3])
-        frame = frame @ whole[:, i]
-        points.append(frame[:, :3, 3])
-    return np.stack(points, axis=1)
+                      offsets, u, start, stiffening)  # fmt: skip
 
 
 def held_bends(params: ArcParameters, bends: NDArray[np.float64]) -> NDArray[np.float64]:

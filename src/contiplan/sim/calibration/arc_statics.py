@@ -33,7 +33,6 @@ order).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -49,11 +48,6 @@ MAX_NEWTON = 60
 STEP_TOLERANCE = 1e-10
 #: Halvings of a Newton step that does not lower the energy, at most.
 MAX_HALVINGS = 30
-
-
-#: An external potential at bending vectors (S, 2N): its energy (S,) and, when the second
-#: argument is True, its gradient (S, 2N) (else None).
-Load = Callable[[NDArray[np.float64], bool], tuple[NDArray[np.float64], NDArray | None]]
 
 
 class Rest(NamedTuple):
@@ -101,7 +95,6 @@ def rest_bends(
     commands: NDArray[np.float64],
     start: NDArray[np.float64] | None = None,
     stiffening: NDArray[np.float64] | None = None,
-    load: Load | None = None,
 ) -> Rest:
     """The bending vectors at rest (module docstring) for S commands.
 
@@ -113,10 +106,6 @@ def rest_bends(
         commands: the cable commands u [mm] (+ = shortened), shape (S, nN).
         start: bending vectors to start Newton from, shape (S, 2N) (default straight).
         stiffening: each segment's c_i [1/rad^2], shape (N,), >= 0 (default 0).
-        load: an external potential (gravity): its energy [N mm] (S,) and gradient (S, 2N)
-            at bending vectors (S, 2N). Newton's matrix leaves its curvature out (the steps
-            still go downhill on E; they converge linearly while the load is weak against
-            the stiffnesses).
     """
     n = len(bending)
     stiff = np.repeat(np.asarray(bending, dtype=float), 2)
@@ -128,8 +117,7 @@ def rest_bends(
         stretch = pulled - bends @ routes.T
         square = (bends.reshape(-1, n, 2) ** 2).sum(2)  # |b_i|^2, (S, N)
         springs = 0.5 * (stiff * bends * bends).sum(1) + 0.25 * (extra * square**2).sum(1)
-        outside = 0.0 if load is None else load(bends, False)[0]
-        return springs + cable_law(stretch, cable_stiffness)[1].sum(1) + outside, stretch
+        return springs + cable_law(stretch, cable_stiffness)[1].sum(1), stretch
 
     now, stretch = energy(b)
     done = np.zeros(len(b), dtype=bool)
@@ -140,8 +128,6 @@ def rest_bends(
         pairs = b.reshape(-1, n, 2)
         square = (pairs**2).sum(2)
         gradient = stiff * b + np.repeat(extra * square, 2, axis=1) * b - tension @ routes
-        if load is not None:
-            gradient = gradient + load(b, True)[1]
         hessian = np.einsum("ci,sc,cj->sij", routes, tangent, routes) + np.diag(stiff)
         for i in range(n):  # the stiffening's K c (|b|^2 I + 2 b b^T), segment by segment
             block = slice(2 * i, 2 * i + 2)
