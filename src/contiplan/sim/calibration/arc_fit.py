@@ -197,6 +197,7 @@ def fit_arc_model(
         warm = state["bends"]
         done = rest(robot, params, u, warm if isinstance(warm, np.ndarray) else None)
         state["evaluations"] = int(state["evaluations"]) + 1  # type: ignore[call-overload]
+        state["unsettled"] = int((~done.converged).sum())
         return done.bends
 
     def observe(x: NDArray, bends: NDArray) -> NDArray:
@@ -250,6 +251,9 @@ def fit_arc_model(
         message = f"not converged: stopped at the time limit of {options.time_limit_s:g} s"
     fitted = from_vector(x, groups, base)
     r = observe(x, settle(x))
+    if state["unsettled"]:  # Newton's step limit: the prediction there is not at rest
+        converged = False
+        message += f"; {state['unsettled']} rest poses did not converge"
     if not np.all(np.isfinite(r)):  # cannot happen for finite inputs; say so if it does
         raise RuntimeError("the fitted model predicts a non-finite tip")
     std = _standard_errors(groups, x, r, jac if jac is not None else jacobian(x))
