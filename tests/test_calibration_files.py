@@ -257,12 +257,12 @@ def test_calibrate_shows_its_progress_on_a_terminal(excited, tmp_path, monkeypat
     seen: list[str] = []
     real = fit.calibrate
 
-    def recording(scenario, recordings, groups, progress):
+    def recording(scenario, recordings, groups, progress, held_out=()):
         def both(description: str) -> None:
             seen.append(description)
             progress(description)
 
-        return real(scenario, recordings, groups, both)
+        return real(scenario, recordings, groups, both, held_out)
 
     monkeypatch.setattr(fit, "calibrate", recording)
     _, _, text = excited

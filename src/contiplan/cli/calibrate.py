@@ -24,6 +24,7 @@ from contiplan.cli.common import (
     cable_limits,
     echo_json,
     force_option,
+    recording_option,
     step_bar,
 )
 from contiplan.errors import InputError
@@ -120,6 +121,11 @@ def excite(
               metavar="GROUPS",
               help="What to fit: geometry (lengths, hole radii and turns, the base's pose "
                    "in the tracker's frame), physics (stiffnesses, slack), or both.")  # fmt: skip
+@recording_option
+@click.option("--validate", "held_out", multiple=True, metavar="HELD_OUT.csv",
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Predict this file (repeat for more) instead of a tenth of the fitted "
+                   "ones; every sample of MEASUREMENTS is then fitted.")  # fmt: skip
 @click.option("--out", default=None, metavar="CALIBRATED.toml",
               help="Write the calibrated scenario (.toml or .json), atomically.")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
@@ -129,6 +135,8 @@ def calibrate(
     scenario: Scenario,
     measurements: tuple[Path, ...],
     groups: str,
+    recording: Path | None,
+    held_out: tuple[Path, ...],
     out: str | None,
     as_json: bool,
     force: bool,
@@ -144,9 +152,13 @@ def calibrate(
     parameter it is most correlated with, and a warning for every one the measurements
     cannot identify (those stay near the file's value, moved only as far as the
     measurements ask). --out writes the calibrated scenario.
+
+    --recording MAP.toml reads files in other columns (a lab's own: which column is which
+    cable, its sign and unit, the time and tip columns); --validate HELD_OUT.csv predicts
+    held-out files instead of a tenth of the fitted ones.
     """
-    from contiplan.sim.calibration.measurements import read_recording
     from contiplan.sim.calibration.parameters import GROUPS
+    from contiplan.sim.calibration.recording_map import load_recording, read_map
     from contiplan.sim.calibration.results import calibrated_scenario, calibration_record
 
     chosen = [g.strip() for g in groups.split(",") if g.strip()]
@@ -158,21 +170,26 @@ def calibrate(
         if suffix not in (".toml", ".json"):
             raise InputError("--out", out, "must end in .toml or .json")
         files.check_file(out, "--out", force)
-    recordings = [read_recording(path, scenario.robot) for path in measurements]
-    result = _fit_showing_progress(scenario, recordings, chosen)
+    mapping = None if recording is None else read_map(recording)
+    recordings = [load_recording(path, scenario.robot, True, mapping) for path in measurements]
+    checks = [load_recording(path, scenario.robot, True, mapping) for path in held_out]
+    result = _fit_showing_progress(scenario, recordings, chosen, checks)
     calibrated, notes = calibrated_scenario(scenario, result)
     target = None
     if out is not None:
         target = files.write_text(out, _scenario_text(calibrated, measurements, out), "--out",
                                   force)  # fmt: skip
     record = {**calibration_record(result), "scenario": scenario.name,
-              "files": [str(p) for p in measurements], "notes": notes,
+              "files": [str(p) for p in measurements],
+              "validation_files": [str(p) for p in held_out],
+              "recording_map": None if recording is None else str(recording), "notes": notes,
               "out": None if target is None else str(target)}  # fmt: skip
     if as_json:
         echo_json(record)
     else:
         _print(record)
-    for line in [*result.warnings, *notes]:
+    read_notes = [n for r in [*recordings, *checks] for n in r.notes]
+    for line in [*read_notes, *result.warnings, *notes]:
         click.echo(f"contiplan: warning: {line}", err=True)
 
 
@@ -190,6 +207,7 @@ def _scenario_text(scenario: Scenario, sources: tuple[Path, ...], out: str) -> s
 
 def _print(record: dict[str, Any]) -> None:
     fit, check = record["fit"], record["validation"]
+    held = f" of {', '.join(record['validation_files'])}" if record["validation_files"] else ""
     lines = [
         f"{record['scenario']}: calibrated from {', '.join(record['files'])}",
         f"  tip error, fitted part   RMS {fit['rms_before_mm']:.3f} -> {fit['rms_after_mm']:.3f} "
@@ -197,7 +215,9 @@ def _print(record: dict[str, Any]) -> None:
         f"({fit['samples']} samples)",
         f"  tip error, held out      RMS {check['rms_before_mm']:.3f} -> "
         f"{check['rms_after_mm']:.3f} mm, max {check['max_before_mm']:.3f} -> "
-        f"{check['max_after_mm']:.3f} mm ({check['samples']} samples)",
+        f"{check['max_after_mm']:.3f} mm ({check['samples']} samples{held})",
+        f"  mean offset removed      RMS {fit['rms_aligned_after_mm']:.3f} mm fitted, "
+        f"{check['rms_aligned_after_mm']:.3f} mm held out",
         f"  residual spread          {record['noise_mm']:.3f} mm per coordinate",
         "  parameter                              before          after   std error",
     ]
@@ -212,7 +232,10 @@ def _print(record: dict[str, Any]) -> None:
 
 
 def _fit_showing_progress(
-    scenario: Scenario, recordings: Sequence[Recording], groups: Sequence[str]
+    scenario: Scenario,
+    recordings: Sequence[Recording],
+    groups: Sequence[str],
+    held_out: Sequence[Recording] = (),
 ) -> CalibrationResult:
     """:func:`contiplan.sim.calibration.fit.calibrate` with a progress bar on stderr when it
     is a terminal (a calibration takes minutes)."""
@@ -221,6 +244,6 @@ def _fit_showing_progress(
     from contiplan.sim.calibration.fit import calibrate, calibration_steps
 
     if not Console(stderr=True).is_terminal:  # a log gets the result, not a bar's redraws
-        return calibrate(scenario, recordings, groups)
+        return calibrate(scenario, recordings, groups, held_out=held_out)
     with step_bar(calibration_steps(scenario, groups), 56, transient=True) as step:
-        return calibrate(scenario, recordings, groups, step)
+        return calibrate(scenario, recordings, groups, step, held_out)

@@ -8,6 +8,7 @@ import math
 import re
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any, NoReturn
 
 import click
@@ -183,6 +184,17 @@ def physics_option(function: Callable) -> Callable:
         "--physics", "physics", multiple=True, metavar="KEY=VALUE",
         help="A physics parameter (repeatable), e.g. cable_stiffness=200; wins over the "
         "scenario's [physics] table.",
+    )(function)  # fmt: skip
+
+
+def recording_option(function: Callable) -> Callable:
+    """--recording MAP.toml: read recordings in a lab's own columns through a recording map
+    (:mod:`contiplan.sim.calibration.recording_map`)."""
+    return click.option(
+        "--recording", default=None, metavar="MAP.toml",
+        type=click.Path(dir_okay=False, path_type=Path),
+        help="A recording map: which column is the time, the tip, and which cable each "
+             "other column drives, with its sign and unit (docs/calibration.md).",
     )(function)  # fmt: skip
 
 

@@ -26,6 +26,7 @@ from contiplan.cli.common import (
     force_option,
     key_values,
     physics_option,
+    recording_option,
 )
 from contiplan.io import outputs as files
 from contiplan.validate import positive
@@ -42,6 +43,7 @@ EXIT_DIVERGED = 1
               help="Run the cable commands of FILE.csv (the export convention, e.g. "
                    "`contiplan excite`'s) on SCENARIO's robot instead of a plan, and "
                    "report the tip at the file's times (against its measured tip).")  # fmt: skip
+@recording_option
 @click.option("--gravity/--no-gravity", default=None,
               help="Gravity on or off (default: the plan scenario's [physics] table, "
                    "else on, along -z).")  # fmt: skip
@@ -60,6 +62,7 @@ EXIT_DIVERGED = 1
 def simulate(
     plan_file: Path,
     commands_file: Path | None,
+    recording: Path | None,
     gravity: bool | None,
     rate: float | None,
     max_cable_speed: float | None,
@@ -81,7 +84,8 @@ def simulate(
 
     With --commands FILE.csv, the argument is a SCENARIO (file or built-in name) and the
     file's commands are run instead, at the file's rate: the replay to compare the model
-    with a recording (docs/calibration.md).
+    with a recording (docs/calibration.md); --recording MAP.toml reads a recording in a
+    lab's own columns.
 
     Exit status 0 when the simulation ran (contacts are a result, not an error), 1 when
     it became unstable, 2 for bad input or when the optional mujoco is not installed.
@@ -91,9 +95,13 @@ def simulate(
 
     require_mujoco()  # the one-line install hint before any work
     if commands_file is not None:
-        _replay(str(plan_file), commands_file, gravity, rate, physics, compensate, out,
-                as_json, max_cable_speed, max_cable_accel)  # fmt: skip
+        _replay(str(plan_file), commands_file, recording, gravity, rate, physics, compensate,
+                out, as_json, max_cable_speed, max_cable_accel)  # fmt: skip
         return
+    if recording is not None:
+        from contiplan.errors import InputError
+
+        raise InputError("--recording", str(recording), "applies to --commands FILE.csv")
     if rate is not None:
         positive("--rate", rate, "Hz")
     limits = cable_limits(max_cable_speed, max_cable_accel)
@@ -124,6 +132,7 @@ def simulate(
 def _replay(
     scenario_name: str,
     commands_file: Path,
+    recording: Path | None,
     gravity: bool | None,
     rate: float | None,
     physics: tuple[str, ...],
@@ -136,6 +145,7 @@ def _replay(
     """``simulate --commands``: the file's commands on the scenario's robot."""
     from contiplan.errors import InputError
     from contiplan.io.scenario_files import load_scenario
+    from contiplan.sim.calibration.recording_map import read_map
     from contiplan.sim.calibration.replay import replay, replay_record
 
     for flag, given in (("--compensate", compensate), ("--out", out is not None),
@@ -145,7 +155,10 @@ def _replay(
             raise InputError(flag, "with --commands",
                              "applies to a plan; the file's commands run as they are")  # fmt: skip
     scenario = load_scenario(scenario_name)
-    done = replay(scenario, commands_file, gravity, key_values("--physics", physics))
+    mapping = None if recording is None else read_map(recording)
+    done = replay(scenario, commands_file, gravity, key_values("--physics", physics), mapping)
+    for note in done.notes:
+        click.echo(f"contiplan: warning: {note}", err=True)
     record = {**replay_record(scenario, done), "commands": str(commands_file),
               "scenario": scenario.name}  # fmt: skip
     if as_json:
@@ -160,7 +173,11 @@ def _replay(
         if "measured" in record:
             m = record["measured"]
             text.append(f"  tip vs the file's measured tip: RMS {m['rms_error_mm']:.3f} mm, "
-                        f"max {m['max_error_mm']:.3f} mm ({m['samples']} samples)")  # fmt: skip
+                        f"max {m['max_error_mm']:.3f} mm ({m['samples']} samples); mean "
+                        f"offset removed {m['rms_aligned_mm']:.3f} mm")  # fmt: skip
+            text.append(f"  the model at rest vs the measured tip: RMS "
+                        f"{m['quasi_static_rms_error_mm']:.3f} mm, mean offset removed "
+                        f"{m['quasi_static_rms_aligned_mm']:.3f} mm")  # fmt: skip
         click.echo("\n".join(text))
     if done.result.status != "completed":
         raise SystemExit(EXIT_DIVERGED)

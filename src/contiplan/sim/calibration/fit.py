@@ -31,8 +31,10 @@
    describe; the correlations come from the covariances.
 
 The measurements are split first: a tenth of the samples, in VALIDATION_BLOCKS blocks
-spread over each file, are kept out of the fit and only predicted; of the rest, at most
-FIT_SAMPLES evenly spread ones are fitted (the prediction of every sample is reported).
+spread over each file, are kept out of the fit and only predicted (or, given held-out
+files, every sample of the fitted files is fitted and the held-out files are predicted);
+of the fitted ones, at most FIT_SAMPLES evenly spread ones are fitted (the prediction of
+every sample is reported).
 """
 
 from __future__ import annotations
@@ -151,13 +153,17 @@ class Estimate:
 
 @dataclass(frozen=True)
 class Errors:
-    """Prediction errors [mm] of one part of the samples (|predicted - measured| tips)."""
+    """Prediction errors [mm] of one part of the samples (|predicted - measured| tips);
+    ``rms_aligned_*``: the RMS with the mean offset between prediction and measurement
+    removed first (what a model predicts of the motion, wherever its frame is)."""
 
     rms_before: float
     rms_after: float
     max_before: float
     max_after: float
     samples: int
+    rms_aligned_before: float = 0.0
+    rms_aligned_after: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -185,12 +191,18 @@ class CalibrationResult:
     seconds: float
 
 
-def split(recordings: Sequence[Recording]) -> tuple[Samples, NDArray, Samples, NDArray]:
+def split(
+    recordings: Sequence[Recording], held_out: Sequence[Recording] = ()
+) -> tuple[Samples, NDArray, Samples, NDArray]:
     """The measured samples of all files as (fitting samples, their tips (n, 3), validation
-    samples, their tips), validation as the module docstring says."""
+    samples, their tips), validation as the module docstring says: every measured sample
+    of ``held_out`` when given, else a tenth of each of ``recordings``."""
     fit_rows: list[tuple[Recording, NDArray]] = []
     check_rows: list[tuple[Recording, NDArray]] = []
-    for recording in recordings:
+    if held_out:
+        fit_rows = [(r, np.flatnonzero(r.measured)) for r in recordings]
+        check_rows = [(r, np.flatnonzero(r.measured)) for r in held_out]
+    for recording in [] if held_out else recordings:
         rows = np.flatnonzero(recording.measured)
         pieces = VALIDATION_BLOCKS * VALIDATION_EVERY
         piece = (np.arange(len(rows)) * pieces) // max(len(rows), 1)
@@ -227,11 +239,13 @@ def calibrate(
     recordings: Sequence[Recording],
     groups: Sequence[str] = GROUPS,
     progress: Callable[[str], None] = _quiet,
+    held_out: Sequence[Recording] = (),
 ) -> CalibrationResult:
     """Fit the scenario's robot to measurement files (see the module docstring).
 
     ``progress`` is called with a description as each step starts (at most
-    :func:`calibration_steps` times).
+    :func:`calibration_steps` times). ``held_out``: files only predicted (the validation
+    part); without them a tenth of ``recordings`` is.
 
     Raises:
         InputError: too few measured tips, or measurements that identify nothing.
@@ -246,7 +260,8 @@ def calibrate(
     considered = parameters(scenario, groups)
     everything = [p for p in considered if not p.fixed]
     measured_tips = [r.tip for r in recordings]
-    fitting, fit_tips, checking, check_tips = split(recordings)
+    held_tips = [r.tip for r in held_out]
+    fitting, fit_tips, checking, check_tips = split(recordings, held_out)
     samples, tips = _spread_out(fitting, fit_tips, FIT_SAMPLES)
     nominal = np.array([p.nominal for p in everything])
     scale = np.array([p.scale for p in everything])
@@ -294,7 +309,9 @@ def calibrate(
         made = candidate(scenario, everything, nominal + scale * z)
         recordings = [_in_motion(scenario, made, everything, nominal + scale * z, r, original)
                       for r, original in zip(recordings, measured_tips, strict=True)]  # fmt: skip
-        fitting, fit_tips, checking, check_tips = split(recordings)
+        held_out = [_in_motion(scenario, made, everything, nominal + scale * z, r, original)
+                    for r, original in zip(held_out, held_tips, strict=True)]  # fmt: skip
+        fitting, fit_tips, checking, check_tips = split(recordings, held_out)
         _, tips = _spread_out(fitting, fit_tips, FIT_SAMPLES)  # the same samples
         spread = _spread(final.tips(nominal + scale * z) - tips)
         z = _fit(final, tips, nominal, scale, z, spread, "huber", ROBUST_SIGMAS * spread, count)
@@ -567,7 +584,10 @@ def _errors(
         return Errors(0.0, 0.0, 0.0, 0.0, 0)
     predictor = Predictor(scenario, fitted, samples)
     nominal = np.array([p.nominal for p in fitted])
-    before = np.linalg.norm(predictor.tips(nominal) - tips, axis=1)
-    after = np.linalg.norm(predictor.tips(values) - tips, axis=1)
+    was = predictor.tips(nominal) - tips
+    now = predictor.tips(values) - tips
+    before = np.linalg.norm(was, axis=1)
+    after = np.linalg.norm(now, axis=1)
     return Errors(_rms(before), _rms(after), float(before.max()), float(after.max()),
-                  len(samples))  # fmt: skip
+                  len(samples), _rms(was - was.mean(axis=0)),
+                  _rms(now - now.mean(axis=0)))  # fmt: skip

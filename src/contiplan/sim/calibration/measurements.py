@@ -10,14 +10,18 @@ A measurement file is a CSV in the convention of ``contiplan export``: lines sta
 * ``tip_x_mm``, ``tip_y_mm``, ``tip_z_mm``: the measured tip [mm] in the tracker's frame,
   empty (or ``nan``) where it was not measured;
 * optionally ``beta_<i>_rad``, ``gamma_<i>_rad``: the configuration the commands were made
-  for (``contiplan export`` and ``contiplan excite`` write them). Without them it is worked
-  out from the commands (:func:`command_configurations`).
+  for (``contiplan export`` and ``contiplan excite`` write them), an annotation: used when
+  it makes exactly the commands on the scenario's robot, else (columns made for another
+  model of the robot, e.g. before a calibration changed a hole radius) worked out from the
+  commands like a file without them (:func:`command_configurations`), with a note. What the
+  robot was sent is the commands.
 
 Other columns (``len_*_mm``, anything else) are ignored. A file that cannot be what it
 claims is bad input naming the file, the column and, for a value, the line: a missing
 column, a cable the scenario's robot does not have, a column in metres, a command that is
 not a number, times that do not increase, tips that move a thousandth of what the commands
-make the robot do.
+make the robot do. Files in other conventions (a lab's own columns) are read through a
+recording map (:mod:`.recording_map`), which uses the checks here.
 """
 
 from __future__ import annotations
@@ -67,7 +71,10 @@ class Recording:
         angles: the configuration each command was made for, shape (n, dof) (the file's
             beta/gamma columns, or worked out from the commands).
         tip: measured tip [mm] in the tracker's frame, shape (n, 3), NaN where not measured.
-        angles_given: whether the file had the configuration's columns.
+        angles_given: whether ``angles`` are the file's configuration columns (False: worked
+            out from the commands).
+        notes: what the reader noticed and worked around (configuration columns of another
+            model of the robot), one line each.
     """
 
     path: str
@@ -76,6 +83,7 @@ class Recording:
     angles: NDArray[np.float64]
     tip: NDArray[np.float64]
     angles_given: bool
+    notes: tuple[str, ...] = ()
 
     @property
     def measured(self) -> NDArray[np.bool_]:
@@ -96,6 +104,49 @@ def read_recording(path: str | os.PathLike[str], robot: Robot, tips: bool = True
         InputError: the file is missing, unreadable or not what it claims to be (the
             message names the file, the column and, for a value, the line).
     """
+    label, header, rows, numbers = read_table(path)
+    index = _columns(label, header, robot, tips)
+    wanted = column_names(robot.n_segments, False, robot.cables_per_segment, robot.stage)
+    commands = [c for c in wanted if c.startswith(("t_s", "dl_", INSERTION_COLUMN))]
+    table = {name: column(label, name, index[name], rows, numbers, required=True)
+             for name in commands}  # fmt: skip
+    t = table["t_s"]
+    check_times(label, "t_s", t, numbers)
+    per = robot.cables_per_segment
+    changes = np.column_stack([table[f"dl_{c // per + 1}_{c % per + 1}_mm"]
+                               for c in range(robot.n_cables)])  # fmt: skip
+    insertion = table[INSERTION_COLUMN] if robot.stage else None
+    configuration = [c for c in wanted if c.startswith(("beta_", "gamma_"))]
+    angles, notes = None, ()
+    if all(c in index for c in configuration):
+        bends = np.column_stack([column(label, c, index[c], rows, numbers, required=True)
+                                 for c in configuration])  # fmt: skip
+        lift = insertion[:, None] if insertion is not None else np.empty((len(t), 0))
+        angles = np.hstack([lift, bends])
+        mismatch = _commands_mismatch(label, robot, changes, angles)
+        if mismatch:
+            angles, notes = None, (mismatch,)
+    given = angles is not None
+    if angles is None:
+        angles = command_configurations(robot, changes, insertion)
+    tip_values = np.full((len(t), 3), np.nan)
+    for axis, name in enumerate(TIP_COLUMNS):
+        if name in index:
+            tip_values[:, axis] = column(label, name, index[name], rows, numbers, False)
+    recording = Recording(label, t, changes, angles, tip_values, given, notes)
+    if tips:
+        check_tip_units(label, robot, recording)
+    return recording
+
+
+def read_table(path: str | os.PathLike[str]) -> tuple[str, list[str], list[list[str]], list[int]]:
+    """A CSV file's label (its path), header (stripped names), rows (cells) and each row's
+    line number, comments (``#``) and blank lines left out.
+
+    Raises:
+        FileFormatError: the file is missing, unreadable, not UTF-8, without a header or
+            without rows.
+    """
     label = os.fspath(path)
     try:
         with open(path, encoding="utf-8-sig", newline="") as handle:
@@ -108,43 +159,19 @@ def read_recording(path: str | os.PathLike[str], robot: Robot, tips: bool = True
     if not lines:
         raise FileFormatError(label, "no header row (a CSV with t_s, dl_<i>_<j>_mm, ...)")
     header = [name.strip() for name in next(csv.reader([lines[0][1]]))]
-    index = _columns(label, header, robot, tips)
     rows = list(csv.reader(line for _, line in lines[1:]))
-    numbers = [n for n, _ in lines[1:]]
     if not rows:
         raise FileFormatError(label, "has a header but no rows")
-    wanted = column_names(robot.n_segments, False, robot.cables_per_segment, robot.stage)
-    commands = [c for c in wanted if c.startswith(("t_s", "dl_", INSERTION_COLUMN))]
-    table = {name: _column(label, name, index[name], rows, numbers, required=True)
-             for name in commands}  # fmt: skip
-    t = table["t_s"]
+    return label, header, rows, [n for n, _ in lines[1:]]
+
+
+def check_times(label: str, name: str, t: NDArray[np.float64], numbers: list[int]) -> None:
+    """Command times [s] must increase: InputError naming the line otherwise."""
     step = np.diff(t)
     if np.any(step <= 0):
         bad = int(np.argmax(step <= 0)) + 1
-        raise InputError(f"{label}: line {numbers[bad]}: t_s", float(t[bad]),
+        raise InputError(f"{label}: line {numbers[bad]}: {name}", float(t[bad]),
                          f"must increase (the row before has {t[bad - 1]:g} s)")  # fmt: skip
-    per = robot.cables_per_segment
-    changes = np.column_stack([table[f"dl_{c // per + 1}_{c % per + 1}_mm"]
-                               for c in range(robot.n_cables)])  # fmt: skip
-    configuration = [c for c in wanted if c.startswith(("beta_", "gamma_"))]
-    given = all(c in index for c in configuration)
-    if given:
-        bends = np.column_stack([_column(label, c, index[c], rows, numbers, required=True)
-                                 for c in configuration])  # fmt: skip
-        lift = table[INSERTION_COLUMN][:, None] if robot.stage else np.empty((len(t), 0))
-        angles = np.hstack([lift, bends])
-        _check_commands_match(label, robot, changes, angles)
-    else:
-        insertion = table[INSERTION_COLUMN] if robot.stage else None
-        angles = command_configurations(robot, changes, insertion)
-    tip_values = np.full((len(t), 3), np.nan)
-    for axis, name in enumerate(TIP_COLUMNS):
-        if name in index:
-            tip_values[:, axis] = _column(label, name, index[name], rows, numbers, False)
-    recording = Recording(label, t, changes, angles, tip_values, given)
-    if tips:
-        _check_tip_units(label, robot, recording)
-    return recording
 
 
 def _columns(label: str, header: list[str], robot: Robot, tips: bool) -> dict[str, int]:
@@ -194,7 +221,7 @@ def _columns(label: str, header: list[str], robot: Robot, tips: bool) -> dict[st
     return index
 
 
-def _column(label: str, name: str, at: int, rows: list[list[str]], numbers: list[int],
+def column(label: str, name: str, at: int, rows: list[list[str]], numbers: list[int],
             required: bool) -> NDArray[np.float64]:  # fmt: skip
     """One column as floats; a command that is not a finite number is InputError naming
     the line, a tip that is empty or ``nan`` is NaN (not measured)."""
@@ -216,26 +243,31 @@ def _column(label: str, name: str, at: int, rows: list[list[str]], numbers: list
     return out
 
 
-def _check_commands_match(label: str, robot: Robot, changes: NDArray, angles: NDArray) -> None:
-    """The file's configuration columns must be what its commands were made for."""
-    robot.check_configuration(angles, f"{label}: beta/gamma columns")
+def _commands_mismatch(label: str, robot: Robot, changes: NDArray, angles: NDArray) -> str:
+    """Why the file's configuration columns are not what its commands make on ``robot``
+    ("" when they are): they were made for another model of the robot (or another robot),
+    and are then left aside for the configuration the commands make on this one."""
+    try:
+        robot.check_configuration(angles, f"{label}: beta/gamma columns")
+    except InputError as exc:
+        return f"{exc}: worked out from the commands instead"
     made = cable_length_changes(robot, angles)
     gap = np.abs(made - changes).max(axis=0)
     worst = int(np.argmax(gap))
-    spread = float(np.abs(made).max())
-    if gap[worst] > max(1e-3, 1e-3 * spread):
-        per = robot.cables_per_segment
-        name = f"dl_{worst // per + 1}_{worst % per + 1}_mm"
-        raised = float(np.abs(changes).max())
-        hint = ""
-        if spread > 0 and raised > 0 and (spread / raised > 100 or raised / spread > 100):
-            hint = f" (their sizes differ {spread / raised:.3g} times: are both in mm?)"
-        raise InputError(f"{label}: column {name}", f"{gap[worst]:.4g} mm off",
-                         "differs from the cable change of the file's beta/gamma columns "
-                         f"for the scenario's robot{hint}")  # fmt: skip
+    if gap[worst] <= max(1e-3, 1e-3 * float(np.abs(made).max())):
+        return ""
+    per = robot.cables_per_segment
+    name = f"dl_{worst // per + 1}_{worst % per + 1}_mm"
+    return (
+        f"{label}: the beta/gamma columns make {name} {gap[worst]:.4g} mm off the command "
+        "on the scenario's robot (they were made for another model of it): the "
+        "configurations were worked out from the commands instead"
+    )
 
 
-def _check_tip_units(label: str, robot: Robot, recording: Recording) -> None:
+def check_tip_units(
+    label: str, robot: Robot, recording: Recording, columns: tuple[str, ...] = TIP_COLUMNS
+) -> None:
     """The measured tip must move about as much as the commands move the robot's tip."""
     seen = recording.measured
     if seen.sum() < 2:
@@ -248,7 +280,7 @@ def _check_tip_units(label: str, robot: Robot, recording: Recording) -> None:
         return
     if spread * UNIT_FACTOR < commanded or spread > UNIT_FACTOR * commanded:
         raise InputError(
-            f"{label}: columns {', '.join(TIP_COLUMNS)}", f"spread {spread:.4g}",
+            f"{label}: columns {', '.join(columns)}", f"spread {spread:.4g}",
             f"the measured tip moves over {spread:.4g} while the commands move the "
             f"robot's tip over about {commanded:.4g} mm: are the tips in mm?",
         )  # fmt: skip

@@ -51,7 +51,8 @@ def calibrated_scenario(
 def _errors(errors: Errors) -> dict[str, Any]:
     return {"rms_before_mm": errors.rms_before, "rms_after_mm": errors.rms_after,
             "max_before_mm": errors.max_before, "max_after_mm": errors.max_after,
-            "samples": errors.samples}  # fmt: skip
+            "samples": errors.samples, "rms_aligned_before_mm": errors.rms_aligned_before,
+            "rms_aligned_after_mm": errors.rms_aligned_after}  # fmt: skip
 
 
 def calibration_record(result: CalibrationResult) -> dict[str, Any]:
@@ -79,12 +80,16 @@ def calibration_record(result: CalibrationResult) -> dict[str, Any]:
         "rms_after_mm": result.fit.rms_after,
         "validation_rms_before_mm": result.validation.rms_before,
         "validation_rms_after_mm": result.validation.rms_after,
+        "rms_aligned_mm": result.fit.rms_aligned_after,
+        "validation_rms_aligned_mm": result.validation.rms_aligned_after,
         "parameters": parameters,
         # extras
         "max_before_mm": result.fit.max_before,
         "max_after_mm": result.fit.max_after,
         "validation_max_before_mm": result.validation.max_before,
         "validation_max_after_mm": result.validation.max_after,
+        "rms_aligned_before_mm": result.fit.rms_aligned_before,
+        "validation_rms_aligned_before_mm": result.validation.rms_aligned_before,
         "fit": _errors(result.fit),
         "validation": _errors(result.validation),
         "noise_mm": result.noise_mm,
