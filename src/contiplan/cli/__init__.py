@@ -51,6 +51,7 @@ COMMANDS: dict[str, str] = {
     "serve": "contiplan.cli.serve:serve",
     "excite": "contiplan.cli.calibrate:excite",
     "calibrate": "contiplan.cli.calibrate:calibrate",
+    "wiring": "contiplan.cli.wiring:wiring",
 }
 
 #: Each command's one-line help as ``contiplan --help`` lists it, so that listing them
@@ -86,6 +87,7 @@ SUMMARIES: dict[str, str] = {
     "serve": "Serve planning over HTTP/JSON: /v1/plan answers what `plan --json` prints.",
     "excite": "Write a slow excitation motion's cable commands for SCENARIO's robot.",
     "calibrate": "Fit SCENARIO's robot to MEASUREMENTS (cable commands and measured tips).",
+    "wiring": "Identify which column of PULLS.csv drives which cable of SCENARIO's robot.",
 }
 
 

@@ -117,7 +117,8 @@ def read_recording(path: str | os.PathLike[str], robot: Robot, tips: bool = True
                                for c in range(robot.n_cables)])  # fmt: skip
     insertion = table[INSERTION_COLUMN] if robot.stage else None
     configuration = [c for c in wanted if c.startswith(("beta_", "gamma_"))]
-    angles, notes = None, ()
+    angles: NDArray[np.float64] | None = None
+    notes: tuple[str, ...] = ()
     if all(c in index for c in configuration):
         bends = np.column_stack([column(label, c, index[c], rows, numbers, required=True)
                                  for c in configuration])  # fmt: skip
