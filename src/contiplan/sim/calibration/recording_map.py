@@ -242,11 +242,11 @@ def read_mapped(path: str | os.PathLike[str], made: RecordingMap, robot: Robot,
             number, times do not increase, or the tips are not in the map's unit.
     """
     label, header, rows, numbers = read_table(path)
-    check_map(made, robot, header, label, tips)
-    index = {name: i for i, name in enumerate(header)}
     for name in header:
         if header.count(name) > 1:
             raise InputError(f"{label}: column {name}", name, "appears twice")
+    check_map(made, robot, header, label, tips)
+    index = {name: i for i, name in enumerate(header)}
 
     def values(name: str, required: bool = True) -> np.ndarray:
         return column(label, name, index[name], rows, numbers, required)
