@@ -74,7 +74,7 @@ def replay(
     if mapping is None:
         commands, rate = _even(recording, os.fspath(path))
     else:
-        commands, rate = _interpolated(model, recording)
+        commands, rate = even_commands(model, recording)
     options = physics_options(model, gravity, rate)
     result = simulate(scenario, commands, options)
     rows = np.flatnonzero(result.moving)
@@ -109,8 +109,10 @@ def _even(recording: Recording, label: str) -> tuple[CableCommands, float | None
     return CableCommands(t - t[0], recording.changes, recording.angles, "file"), rate
 
 
-def _interpolated(scenario: Scenario, recording: Recording) -> tuple[CableCommands, float]:
-    """A recording's commands at the control rate, linearly interpolated in time."""
+def even_commands(scenario: Scenario, recording: Recording) -> tuple[CableCommands, float]:
+    """A recording's commands at the scenario's control rate [Hz] (returned too), linearly
+    interpolated between its rows at their own times (from the first row's): a recording
+    logged at uneven times runs as it ran, gaps included."""
     rate = physics_options(scenario).control_rate
     t = recording.t - recording.t[0]
     grid = np.arange(0.0, t[-1] + 0.5 / rate, 1.0 / rate)
