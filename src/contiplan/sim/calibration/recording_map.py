@@ -204,7 +204,8 @@ def check_map(made: RecordingMap, robot: Robot, header: Sequence[str], label: st
                 if (s, c) not in driven]  # fmt: skip
     if unmapped:
         raise InputError(made.field("cables"), ", ".join(unmapped),
-                         "no column drives these cables of the scenario's robot")  # fmt: skip
+                         "no column drives these cables of the scenario's robot (contiplan "
+                         "wiring finds them from a recording of single pulls)")  # fmt: skip
     if robot.stage and made.insertion is None:
         raise InputError(made.field("insertion"), None,
                          "missing: the scenario's robot has an insertion stage")  # fmt: skip
