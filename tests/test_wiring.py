@@ -133,6 +133,37 @@ def _pulls(scenario, seed: int = 0, flat: int | None = None):
     return np.array(rows), tips
 
 
+def _write(path: Path, columns: dict[str, np.ndarray], tips: np.ndarray) -> Path:
+    """A pull recording as a lab writes it: time t [s] every 0.5 s, the columns, x, y, z."""
+    lines = [",".join(["t", *columns, "x", "y", "z"])]
+    for k in range(len(tips)):
+        values = [k * 0.5, *[v[k] for v in columns.values()], *tips[k]]
+        lines.append(",".join(repr(float(x)) for x in values))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_the_written_map_never_replaces_a_users_file(tmp_path):
+    scenario = load_scenario(FTDCR)
+    commands, tips = _pulls(scenario)
+    pulls = _write(tmp_path / "pulls.csv", {f"m{i}": commands[:, i] for i in range(9)}, tips)
+    partial = tmp_path / "partial.toml"
+    partial.write_text('time = "t"\ntip = ["x", "y", "z"]\n')
+    mine = tmp_path / "mine.toml"
+    mine.write_text("my notes\n")
+    args = ["wiring", str(FTDCR), str(pulls), "--recording", str(partial), "--out", str(mine)]
+    done = CliRunner().invoke(main, args)
+    assert done.exit_code == 2 and "--force" in done.stderr
+    assert mine.read_text() == "my notes\n"
+    done = CliRunner().invoke(main, [*args, "--force"])
+    assert done.exit_code == 0, done.output
+    assert {k: list(v) for k, v in read_map(mine).cables.items()} == {
+        f"m{c}": [c // 3 + 1, c % 3 + 1, 1] for c in range(9)
+    }
+    again = CliRunner().invoke(main, args)  # its own file now: replaced freely
+    assert again.exit_code == 0, again.output
+
+
 def test_the_wiring_of_a_model_recording_is_found_from_the_motion():
     """Columns in another order, two of them with the sign turned (a positive value
     lengthens): every column's segment, cable and sign."""
@@ -169,13 +200,7 @@ def test_a_recording_that_cannot_tell_exits_1_naming_the_column(tmp_path):
     commands, tips = _pulls(scenario)
     twins = {f"m{i}": commands[:, i] for i in range(9)}
     twins["m5"] = commands[:, 4].copy()  # m4 and m5 always move together
-    header = ",".join(["t", *twins, "x", "y", "z"])
-    lines = [header] + [
-        ",".join(repr(float(x)) for x in [k * 0.5, *[v[k] for v in twins.values()], *tips[k]])
-        for k in range(len(tips))
-    ]
-    pulls = tmp_path / "pulls.csv"
-    pulls.write_text("\n".join(lines) + "\n")
+    pulls = _write(tmp_path / "pulls.csv", twins, tips)
     partial = tmp_path / "partial.toml"
     partial.write_text('time = "t"\ntip = ["x", "y", "z"]\n')
     done = CliRunner().invoke(
