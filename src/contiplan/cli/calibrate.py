@@ -126,6 +126,20 @@ def excite(
               type=click.Path(dir_okay=False, path_type=Path),
               help="Predict this file (repeat for more) instead of a tenth of the fitted "
                    "ones; every sample of MEASUREMENTS is then fitted.")  # fmt: skip
+@click.option("--model", type=click.Choice(["chain", "arc"]), default="chain",
+              show_default=True,
+              help="chain: the physics model of disks on joints (--fit chooses its groups); "
+                   "arc: constant-curvature segments bent by their cables, with friction "
+                   "(fast; for a real robot's recording).")  # fmt: skip
+@click.option("--skip-tips", "skip", default=None, metavar="COLUMN=REGEX",
+              help="--model arc: rows whose COLUMN matches REGEX are replayed but their "
+                   "tips not fitted (e.g. pattern_label=_tendon[0-9]+_).")  # fmt: skip
+@click.option("--time-limit", type=float, default=240.0, show_default=True, metavar="S",
+              help="--model arc: the fit stops after S seconds (then: exit 1, not "
+                   "converged).")  # fmt: skip
+@click.option("--tracker-noise", type=float, default=None, metavar="MM",
+              help="--model arc: the tracker's noise [mm] for the calibrated margin "
+                   "(default: bounded from the held-out residuals).")  # fmt: skip
 @click.option("--out", default=None, metavar="CALIBRATED.toml",
               help="Write the calibrated scenario (.toml or .json), atomically.")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
@@ -137,6 +151,10 @@ def calibrate(
     groups: str,
     recording: Path | None,
     held_out: tuple[Path, ...],
+    model: str,
+    skip: str | None,
+    time_limit: float,
+    tracker_noise: float | None,
     out: str | None,
     as_json: bool,
     force: bool,
@@ -156,6 +174,12 @@ def calibrate(
     --recording MAP.toml reads files in other columns (a lab's own: which column is which
     cable, its sign and unit, the time and tip columns); --validate HELD_OUT.csv predicts
     held-out files instead of a tenth of the fitted ones.
+
+    --model arc fits the real-robot model instead (docs/calibration.md): every sample of
+    MEASUREMENTS is fitted (but the --skip-tips rows), --validate files are predicted, and
+    the calibrated scenario keeps it in [calibration.arc] with the held-out error's 99th
+    percentile (for `[safety] margin = "calibrated"`). Exit 1 when its fit does not
+    converge (nothing written).
     """
     from contiplan.sim.calibration.parameters import GROUPS
     from contiplan.sim.calibration.recording_map import load_recording, read_map
@@ -173,6 +197,16 @@ def calibrate(
     mapping = None if recording is None else read_map(recording)
     recordings = [load_recording(path, scenario.robot, True, mapping) for path in measurements]
     checks = [load_recording(path, scenario.robot, True, mapping) for path in held_out]
+    if model == "arc":
+        _calibrate_arc(scenario, measurements, recordings, checks, skip, time_limit,
+                       tracker_noise, out, as_json, force, recording, held_out)  # fmt: skip
+        return
+    for flag, given in (
+        ("--skip-tips", skip is not None),
+        ("--tracker-noise", tracker_noise is not None),
+    ):
+        if given:
+            raise InputError(flag, "with --model chain", "applies to --model arc")
     result = _fit_showing_progress(scenario, recordings, chosen, checks)
     calibrated, notes = calibrated_scenario(scenario, result)
     target = None
@@ -191,6 +225,36 @@ def calibrate(
     read_notes = [n for r in [*recordings, *checks] for n in r.notes]
     for line in [*read_notes, *result.warnings, *notes]:
         click.echo(f"contiplan: warning: {line}", err=True)
+
+
+def _calibrate_arc(
+    scenario: Scenario,
+    measurements: tuple[Path, ...],
+    recordings: list[Recording],
+    checks: list[Recording],
+    skip: str | None,
+    time_limit: float,
+    tracker_noise: float | None,
+    out: str | None,
+    as_json: bool,
+    force: bool,
+    recording: Path | None,
+    held_out: tuple[Path, ...],
+) -> None:
+    """``calibrate --model arc`` (:mod:`contiplan.cli.calibrate_arc`)."""
+    from contiplan.cli.calibrate_arc import finish, run_arc, skip_rows, without_tips
+
+    positive("--time-limit", time_limit, "s")
+    if tracker_noise is not None and not tracker_noise >= 0:
+        raise InputError("--tracker-noise", tracker_noise, "must be >= 0 [mm]")
+    fitted = [without_tips(r, skip_rows(p, skip))
+              for r, p in zip(recordings, measurements, strict=True)]  # fmt: skip
+    calibrated, record = run_arc(scenario, fitted, checks, time_limit, tracker_noise)
+    record.update({"scenario": scenario.name, "files": [str(p) for p in measurements],
+                   "validation_files": [str(p) for p in held_out], "skip_tips": skip,
+                   "recording_map": None if recording is None else str(recording)})  # fmt: skip
+    text = None if out is None else _scenario_text(calibrated, measurements, out)
+    finish(record, text, out, force, as_json)
 
 
 def _scenario_text(scenario: Scenario, sources: tuple[Path, ...], out: str) -> str:

@@ -27,9 +27,11 @@ from contiplan.validate import non_negative, positive
 @click.command()
 @click.argument("scenario", type=SCENARIO)
 @planner_options
-@click.option("--margin", type=float, default=None, metavar="MM",
+@click.option("--margin", "margin_given", default=None, metavar="MM|calibrated",
               help="Safety margin [mm]: the path and trajectory clear every obstacle by at "
-                   "least this (default: the scenario's [safety] margin, else 0).")  # fmt: skip
+                   "least this (default: the scenario's [safety] margin, else 0); "
+                   "'calibrated': the scenario's calibrated error (held-out 99th percentile "
+                   "plus the tracker's noise).")  # fmt: skip
 @click.option(
     "--verify-execution",
     is_flag=True,
@@ -54,7 +56,7 @@ def plan(
     options: tuple[str, ...],
     time_limit: float | None,
     as_json: bool,
-    margin: float | None = None,
+    margin_given: str | float | None = None,
     verify_execution: bool = False,
     out: str | None = None,
     force: bool = False,
@@ -77,8 +79,7 @@ def plan(
         from contiplan.viz.report import write_plan_report
 
         files.check_folder(out, "--out", force)  # before the planning, not after
-    if margin is not None:
-        non_negative("--margin", margin, "mm")
+    margin, margin_record = _margin(scenario, margin_given)
     if verify_execution:
         from contiplan.sim.mujoco_import import require_mujoco
 
@@ -87,12 +88,14 @@ def plan(
     if server is not None:
         record: dict[str, Any] = _plan_on(server, token_file, scenario, planner, seed, overrides,
                                           margin)  # fmt: skip
+        record.update(margin_record)
     else:
         from contiplan.io.records import plan_record
         from contiplan.pipeline import plan_scenario  # numba and scipy: not for --server
 
         outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
         record = plan_record(outcome)
+        record.update(margin_record)
         if verify_execution and outcome.reached:
             from contiplan.sim import execution_check
 
@@ -107,6 +110,30 @@ def plan(
         _print_plan(record)
     if record["status"] != "reached":
         raise SystemExit(EXIT_NOT_REACHED)
+
+
+def _margin(scenario: Scenario, given: str | float | None) -> tuple[float | None, dict[str, Any]]:
+    """The margin [mm] ``--margin`` asks for (None: the scenario's) and the plan record's
+    ``margin_source`` ("option", "scenario" or "calibrated") and ``margin_basis`` (the
+    calibrated margin's parts [mm], or None)."""
+    from contiplan.io.scenario import calibrated_margin
+
+    calibrated = given == "calibrated" or (given is None and scenario.safety.source == "calibrated")
+    basis = None
+    if calibrated:
+        c = scenario.calibration
+        margin = calibrated_margin(c, "--margin" if given is not None else "safety.margin")
+        assert c is not None  # calibrated_margin checked it
+        basis = {"held_out_p99_mm": c.held_out_p99_mm, "tracker_noise_mm": c.tracker_noise_mm}
+        return margin, {"margin_source": "calibrated", "margin_basis": basis}
+    if given is None:
+        return None, {"margin_source": "scenario", "margin_basis": None}
+    try:
+        value = float(given)
+    except ValueError:
+        raise InputError("--margin", given, 'must be a number [mm] or "calibrated"') from None
+    non_negative("--margin", value, "mm")
+    return value, {"margin_source": "option", "margin_basis": None}
 
 
 def _plan_on(

@@ -14,7 +14,8 @@ A scenario is a TOML or JSON document with one structure::
     [tracking]   direction, step, steps, step_time       (optional)
     [physics]    anything                                (optional, kept as given)
     [calibration] base_position, base_rotation, level   (optional: where the robot stands
-                                                          in the frame its tip is measured in)
+                  held_out_p99_mm, tracker_noise_mm        in the frame its tip is measured in,
+    [calibration.arc] the arc model's fitted values      how well the model predicted it)
 
 Validation has two layers. pydantic checks structure and types (missing keys, wrong types,
 unknown keys inside the tables, NaN and infinities); the dataclasses (:class:`Robot`,
@@ -125,17 +126,78 @@ class Safety:
     Attributes:
         margin: safety margin [mm], >= 0: every returned path and trajectory clears every
             obstacle's ``D + d`` by at least this much (0: merely free).
+        source: "given" (a number in the file) or "calibrated" (``margin = "calibrated"``:
+            the calibration's held-out error, :func:`calibrated_margin`).
     """
 
     margin: float = 0.0
+    source: str = "given"
 
     def __post_init__(self) -> None:
+        if self.source not in ("given", "calibrated"):
+            raise InputError("source", self.source, 'must be "given" or "calibrated"')
         value = self.margin
         if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
             raise InputError("margin", value, "must be a number [mm]")
         if not math.isfinite(float(value)) or value < 0:
             raise InputError("margin", float(value), "must be a finite number >= 0 [mm]")
         object.__setattr__(self, "margin", float(value))
+
+
+@dataclass(frozen=True)
+class ArcCalibration:
+    """The real-robot model fitted by ``contiplan calibrate --model arc``
+    (``[calibration.arc]``: constant-curvature segments bent by their cables' tensions,
+    with friction; docs/calibration.md).
+
+    Attributes:
+        hole_turn: per segment, its holes turned beyond the robot's layout [deg], N values.
+        hole_offset: per cable, its hole's angle off its segment's layout [deg], nN values
+            (empty: none).
+        bending_stiffness: per segment, the moment per rad of bend [N mm/rad], in units of
+            ``cable_stiffness``, N values > 0.
+        cable_offset: per cable, its stretch at a zero command [mm], nN values.
+        marker: the tracked point's distance beyond the last disk, along its axis [mm].
+        friction: per segment, the play width of its bend [rad], N values >= 0.
+        stiffening: per segment, c [1/rad^2] >= 0 of the moment K (1 + c beta^2) beta
+            (empty: none).
+        cable_stiffness: every cable's stiffness with its drive [N/mm] > 0 (the unit of the
+            bending stiffnesses).
+    """
+
+    hole_turn: tuple[float, ...]
+    bending_stiffness: tuple[float, ...]
+    cable_offset: tuple[float, ...]
+    friction: tuple[float, ...]
+    marker: float = 0.0
+    hole_offset: tuple[float, ...] = ()
+    stiffening: tuple[float, ...] = ()
+    cable_stiffness: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("hole_turn", "bending_stiffness", "cable_offset", "friction",
+                     "hole_offset", "stiffening"):  # fmt: skip
+            object.__setattr__(self, name, vector(name, getattr(self, name)))
+        for name in ("bending_stiffness", "friction", "stiffening"):
+            values = getattr(self, name)
+            low = 0.0 if name != "bending_stiffness" else 1e-300
+            for i, v in enumerate(values):
+                if v < low:
+                    raise InputError(f"{name}[{i}]", v, "must be > 0" if low else "must be >= 0")
+        object.__setattr__(self, "marker", vector("marker", [self.marker])[0])
+        positive("cable_stiffness", self.cable_stiffness, "N/mm")
+        object.__setattr__(self, "cable_stiffness", float(self.cable_stiffness))
+
+    def check(self, robot: Robot) -> None:
+        """InputError unless each list has the robot's number of segments or cables."""
+        n, c = robot.n_segments, robot.n_cables
+        for name, size in (("hole_turn", n), ("bending_stiffness", n), ("friction", n),
+                           ("cable_offset", c), ("hole_offset", c), ("stiffening", n)):  # fmt: skip
+            values = getattr(self, name)
+            if len(values) != size and not (name in ("hole_offset", "stiffening") and not values):
+                what = "segment" if size == n else "cable"
+                raise InputError(f"calibration.arc.{name}", list(values),
+                                 f"needs {size} values (one per {what} of the robot)")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -157,11 +219,19 @@ class Calibration:
             the base is a tilt against gravity too, and calibration turns
             ``physics.gravity`` (given in the base frame) with it. False (the default):
             the measuring frame's orientation says nothing about gravity.
+        arc: the real-robot model ``calibrate --model arc`` fitted, or None.
+        held_out_p99_mm: the 99th percentile of the calibrated model's tip error on the
+            held-out recordings [mm] (what ``[safety] margin = "calibrated"`` builds on), or
+            None.
+        tracker_noise_mm: the tracker's noise [mm] (per tip, as a distance), or None.
     """
 
     base_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     base_rotation: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
     level: bool = False
+    arc: ArcCalibration | None = None
+    held_out_p99_mm: float | None = None
+    tracker_noise_mm: float | None = None
 
     def __post_init__(self) -> None:
         position = vector("base_position", self.base_position)
@@ -179,6 +249,15 @@ class Calibration:
         if not isinstance(self.level, bool | np.bool_):
             raise InputError("level", self.level, "must be true or false")
         object.__setattr__(self, "level", bool(self.level))
+        if self.arc is not None and not isinstance(self.arc, ArcCalibration):
+            raise InputError("arc", self.arc, "must be an ArcCalibration or None")
+        for name in ("held_out_p99_mm", "tracker_noise_mm"):
+            value = getattr(self, name)
+            if value is not None:
+                value = vector(name, [value])[0]
+                if value < 0:
+                    raise InputError(name, value, "must be >= 0 [mm]")
+                object.__setattr__(self, name, value)
 
     @property
     def rotation(self) -> NDArray[np.float64]:
@@ -249,6 +328,8 @@ class Scenario:
             raise InputError("tracking", self.tracking, "must be a Tracking or None")
         if self.calibration is not None and not isinstance(self.calibration, Calibration):
             raise InputError("calibration", self.calibration, "must be a Calibration or None")
+        if self.calibration is not None and self.calibration.arc is not None:
+            self.calibration.arc.check(self.robot)
         start = self._configuration("start.angles", self.start)
         object.__setattr__(self, "start", start)
         if self.goal.angles is not None:
@@ -280,6 +361,20 @@ class Scenario:
             if not lo <= v <= hi:
                 raise InputError(f"{name}[{j}]", float(v), f"outside the limits [{lo}, {hi}]")
         return tuple(float(v) for v in q)
+
+
+def calibrated_margin(calibration: Calibration | None, field: str = "safety.margin") -> float:
+    """The margin [mm] a calibration measured: its held-out 99th-percentile tip error plus
+    the tracker's noise (a prediction that far off on held-out data, measured by a tracker
+    that far off). InputError naming ``field`` when the calibration does not say."""
+    held = None if calibration is None else calibration.held_out_p99_mm
+    noise = None if calibration is None else calibration.tracker_noise_mm
+    if held is None or noise is None:
+        raise InputError(field, "calibrated",
+                         "needs [calibration] held_out_p99_mm and tracker_noise_mm: "
+                         "calibrate with `contiplan calibrate --model arc --validate "
+                         "HELD_OUT.csv`")  # fmt: skip
+    return held + noise
 
 
 def _fmt_point(p: np.ndarray) -> str:

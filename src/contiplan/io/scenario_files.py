@@ -33,7 +33,16 @@ from contiplan.errors import (
     UnitWarning,
     within,
 )
-from contiplan.io.scenario import SUFFIXES, Calibration, Goal, Safety, Scenario, Tracking
+from contiplan.io.scenario import (
+    SUFFIXES,
+    ArcCalibration,
+    Calibration,
+    Goal,
+    Safety,
+    Scenario,
+    Tracking,
+    calibrated_margin,
+)
 from contiplan.io.schema import (
     ObstacleTable,
     RobotTable,
@@ -157,14 +166,13 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scena
             raise InputError("planner.seed", doc.planner.seed, "must be >= 0")
         planner = copy.deepcopy(dict(data["planner"]))
     physics = copy.deepcopy(dict(doc.physics)) if doc.physics else {}
-    safety = Safety()
-    if doc.safety is not None:
-        safety = within("safety", lambda: Safety(doc.safety.margin))  # type: ignore[union-attr]
     calibration = None
     if doc.calibration is not None:
         c = doc.calibration
-        calibration = within("calibration", lambda: Calibration(
-            tuple(c.base_position), tuple(c.base_rotation), c.level))  # type: ignore[arg-type]  # fmt: skip
+        calibration = within("calibration", lambda: _calibration(c))
+    safety = Safety()
+    if doc.safety is not None:
+        safety = _safety(doc.safety.margin, calibration)
     try:
         return Scenario(
             name=doc.name,
@@ -275,7 +283,9 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
             "attraction": f.attraction,
         },
     )
-    if scenario.safety.margin:
+    if scenario.safety.source == "calibrated":
+        out["safety"] = {"margin": "calibrated"}
+    elif scenario.safety.margin:
         out["safety"] = {"margin": scenario.safety.margin}
     if scenario.planner:
         out["planner"] = copy.deepcopy(scenario.planner)
@@ -293,7 +303,36 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         c = scenario.calibration
         out["calibration"] = {"base_position": list(c.base_position),
                               "base_rotation": list(c.base_rotation), "level": c.level}  # fmt: skip
+        for key in ("held_out_p99_mm", "tracker_noise_mm"):
+            if getattr(c, key) is not None:
+                out["calibration"][key] = getattr(c, key)
+        if c.arc is not None:
+            arc = {k: list(v) if isinstance(v, tuple) else v for k, v in vars(c.arc).items()}
+            out["calibration"]["arc"] = {k: v for k, v in arc.items() if v != []}
     return out
+
+
+def _safety(margin: float | str, calibration: Calibration | None) -> Safety:
+    """The ``[safety]`` table: a margin [mm], or "calibrated" (the calibration's measured
+    error, :func:`~contiplan.io.scenario.calibrated_margin`)."""
+    if isinstance(margin, str):
+        if margin != "calibrated":
+            raise InputError("safety.margin", margin, 'must be a number [mm] or "calibrated"')
+        return Safety(calibrated_margin(calibration), "calibrated")
+    return within("safety", lambda: Safety(margin))
+
+
+def _calibration(table: Any) -> Calibration:
+    """The ``[calibration]`` table as a :class:`Calibration` (its ``arc`` table included)."""
+    arc = None
+    if table.arc is not None:
+        a = table.arc
+        arc = within("arc", lambda: ArcCalibration(
+            tuple(a.hole_turn), tuple(a.bending_stiffness), tuple(a.cable_offset),
+            tuple(a.friction), a.marker, tuple(a.hole_offset), tuple(a.stiffening),
+            a.cable_stiffness))  # fmt: skip
+    return Calibration(tuple(table.base_position), tuple(table.base_rotation), table.level,
+                       arc, table.held_out_p99_mm, table.tracker_noise_mm)  # fmt: skip
 
 
 def _radius(value: float | tuple[float, ...]) -> float | list[float]:

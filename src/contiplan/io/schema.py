@@ -99,7 +99,7 @@ class PlannerTable(BaseModel):
 
 
 class SafetyTable(Table):
-    margin: Num = 0.0
+    margin: Num | Str = 0.0  # a number [mm], or "calibrated"
 
 
 class TrackingTable(Table):
@@ -109,10 +109,24 @@ class TrackingTable(Table):
     step_time: Num | None = None
 
 
+class ArcTable(Table):
+    hole_turn: list[Num]
+    bending_stiffness: list[Num]
+    cable_offset: list[Num]
+    friction: list[Num]
+    marker: Num = 0.0
+    hole_offset: list[Num] = []
+    stiffening: list[Num] = []
+    cable_stiffness: Num = 1.0
+
+
 class CalibrationTable(Table):
     base_position: list[Num] = [0.0, 0.0, 0.0]
     base_rotation: list[Num] = [1.0, 0.0, 0.0, 0.0]
     level: Annotated[bool, Strict()] = False
+    arc: ArcTable | None = None
+    held_out_p99_mm: Num | None = None
+    tracker_noise_mm: Num | None = None
 
 
 class ScenarioDocument(BaseModel):

@@ -438,23 +438,27 @@ def _in_motion(
 ) -> Recording:  # fmt: skip
     """The recording with its measured tips corrected by what the robot's motion adds to
     the quasi-static prediction: the candidate robot's physics model run in time on the
-    recording's commands (at rest on the first for SETTLE_S first, as the robot was), less
+    recording's commands (at the control rate, interpolated between the recording's own
+    times; at rest on the first for SETTLE_S first, as the robot was), less
     its prediction at rest for the same commands. ``measured``: the file's tips."""
-    from contiplan.sim.run import CableCommands, simulate
+    from contiplan.sim.calibration.replay import even_commands
+    from contiplan.sim.run import simulate
 
     goal = dataclasses.replace(scenario.goal, angles=None)
     robot = dataclasses.replace(scenario, robot=made.robot, calibration=made.frame, goal=goal)
-    rate = 1.0 / float(np.median(np.diff(recording.t))) if len(recording.t) > 1 else 100.0
+    # at the control rate, at the recording's own times: a lab's log has gaps
+    commands, rate = even_commands(robot, recording)
     options = dataclasses.replace(made.options, control_rate=rate, settle_time=SETTLE_S)
-    commands = CableCommands(recording.t - recording.t[0], recording.changes, recording.angles,
-                             "file")  # fmt: skip
     run = simulate(robot, commands, options)
-    rows = np.flatnonzero(run.moving)[: len(recording.t)]
-    moving = made.frame.to_measuring(run.tip[rows])
+    moved = np.flatnonzero(run.moving)
+    t = recording.t - recording.t[0]
+    t = t[t <= run.t[moved][-1] + 1e-9]
+    tip = np.column_stack([np.interp(t, run.t[moved], run.tip[moved, k]) for k in range(3)])
+    moving = made.frame.to_measuring(tip)
     at_rest = Predictor(scenario, fitted, Samples(recording.changes, recording.angles))
-    offset = moving - at_rest.tips(values)[: len(rows)]
+    n = len(t)
     tip = np.full_like(measured, np.nan)
-    tip[: len(rows)] = measured[: len(rows)] - offset
+    tip[:n] = measured[:n] - (moving - at_rest.tips(values)[:n])
     return dataclasses.replace(recording, tip=tip)
 
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from contiplan.errors import InputError
 from contiplan.io.scenario import Scenario
+from contiplan.sim.calibration.arc_scenario import predict_tracker
 from contiplan.sim.calibration.measurements import Recording, command_configurations
 from contiplan.sim.calibration.prediction import Predictor, Samples
 from contiplan.sim.calibration.recording_map import RecordingMap, load_recording
@@ -38,7 +39,8 @@ class Replay:
         tip: the executed tip at those times [mm], base frame, shape (n, 3).
         measured: the file's measured tip [mm] (NaN where none), shape (n, 3).
         at_rest: the model's tip at rest for each of those commands [mm], in the tracker's
-            frame (as calibration predicts it), shape (n, 3).
+            frame (as calibration predicts it: the ``[calibration.arc]`` model when the
+            scenario has one, else the physics model's), shape (n, 3).
         notes: what reading the file noticed (:attr:`.Recording.notes`).
     """
 
@@ -88,8 +90,11 @@ def replay(
         t = t[t <= times[-1] + 1e-9]
         tip = np.column_stack([np.interp(t, times, result.tip[rows, k]) for k in range(3)])
     n = len(t)
-    samples = Samples(recording.changes[:n], recording.angles[:n])
-    at_rest = Predictor(model, (), samples).tips(np.empty(0))
+    if scenario.calibration is not None and scenario.calibration.arc is not None:
+        at_rest = predict_tracker(scenario, recording.changes[:n])  # as calibrate --model arc
+    else:
+        samples = Samples(recording.changes[:n], recording.angles[:n])
+        at_rest = Predictor(model, (), samples).tips(np.empty(0))
     return Replay(result, t, tip, recording.tip[:n], at_rest, recording.notes)
 
 

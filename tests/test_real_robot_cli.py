@@ -1,0 +1,183 @@
+"""`contiplan calibrate --model arc` end to end on the FTDCR v4 recording (skipped without
+the shared folder), the calibrated scenario read back, the replay's at-rest tips from its
+model, the ``[calibration.arc]`` table's checks, and a fit that does not converge."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from contiplan.cli import main
+from contiplan.errors import InputError
+from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
+from contiplan.sim.calibration.arc_scenario import errors, predict_tracker
+from contiplan.sim.calibration.recording_map import load_recording, read_map
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data" / "opencr-ftdcr-v4"
+SCENARIO = ROOT / "examples" / "scenarios" / "ftdcr-v4.toml"
+MAP = ROOT / "examples" / "scenarios" / "ftdcr-v4-map.toml"
+SKIP = "pattern_label=_tendon[0-9]+_"
+needs_shared = pytest.mark.skipif(not (SHARED / "train.csv").exists(),
+                                  reason="the FTDCR v4 recording is not here")  # fmt: skip
+#: The held-out target on val.csv [mm], mean offset removed.
+TARGET_MM = 6.0
+
+
+def arguments(out: Path, *extra: str) -> list[str]:
+    return ["calibrate", str(SCENARIO), str(SHARED / "train.csv"), "--recording", str(MAP),
+            "--validate", str(SHARED / "val.csv"), "--model", "arc", "--skip-tips", SKIP,
+            "--out", str(out), "--json", *extra]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    """The one real fit: its JSON and the calibrated scenario's path."""
+    if not (SHARED / "train.csv").exists():
+        pytest.skip("the FTDCR v4 recording is not here")
+    out = tmp_path_factory.mktemp("arc") / "calibrated.toml"
+    done = CliRunner().invoke(main, arguments(out))
+    assert done.exit_code == 0, done.output
+    return json.loads(done.stdout), out
+
+
+@needs_shared
+def test_calibrate_arc_reports_every_key_and_beats_the_target(calibrated):
+    record, _ = calibrated
+    for key in ("rms_before_mm", "rms_after_mm", "validation_rms_before_mm",
+                "validation_rms_after_mm", "rms_aligned_mm", "validation_rms_aligned_mm",
+                "held_out_p99_mm", "tracker_noise_mm"):  # fmt: skip
+        assert np.isfinite(record[key]), key
+    assert record["converged"] is True
+    assert record["validation_rms_aligned_mm"] <= TARGET_MM
+    assert record["validation_rms_after_mm"] < record["validation_rms_before_mm"]
+    held = record["validation"]["after"]
+    assert held["samples"] == 443
+    assert held["mean_mm"] <= held["rms_mm"] <= held["p99_mm"] <= held["max_mm"]
+    assert held["p95_aligned_mm"] <= held["p99_aligned_mm"]
+    for name, p in record["parameters"].items():
+        assert {"value", "std", "identifiable"} <= set(p), name
+        assert np.isfinite(p["value"]) and np.isfinite(p["std"]), name
+
+
+@needs_shared
+def test_the_calibrated_file_predicts_what_calibrate_reported(calibrated):
+    """Read back, the scenario's model predicts val.csv with the reported errors."""
+    record, out = calibrated
+    scenario = load_scenario(out)
+    assert scenario.calibration is not None and scenario.calibration.arc is not None
+    assert scenario.calibration.held_out_p99_mm == pytest.approx(record["held_out_p99_mm"])
+    val = load_recording(SHARED / "val.csv", scenario.robot, True, read_map(MAP))
+    again = errors(predict_tracker(scenario, val.changes), val.tip)
+    assert again["rms_mm"] == pytest.approx(record["validation_rms_after_mm"], rel=1e-9)
+    assert again["rms_aligned_mm"] == pytest.approx(record["validation_rms_aligned_mm"], rel=1e-9)
+    assert scenario_from_dict(scenario_to_dict(scenario)).calibration == scenario.calibration
+
+
+@needs_shared
+def test_the_replay_at_rest_is_the_arc_models_prediction(calibrated, tmp_path):
+    pytest.importorskip("mujoco")
+    _, out = calibrated
+    lines = (SHARED / "val.csv").read_text(encoding="utf-8").splitlines()
+    short = tmp_path / "val6.csv"
+    short.write_text("\n".join(lines[:7]) + "\n", encoding="utf-8")
+    done = CliRunner().invoke(main, ["simulate", "--commands", str(short), "--recording",
+                                     str(MAP), str(out), "--json"])  # fmt: skip
+    assert done.exit_code == 0, done.output
+    at_rest = np.array(json.loads(done.stdout)["executed"]["quasi_static_tip_tracker"])
+    scenario = load_scenario(out)
+    commands = load_recording(short, scenario.robot, True, read_map(MAP)).changes
+    assert np.allclose(at_rest, predict_tracker(scenario, commands[: len(at_rest)]), atol=1e-9)
+
+
+@needs_shared
+def test_a_fit_out_of_time_says_so_and_writes_nothing(tmp_path):
+    out = tmp_path / "calibrated.toml"
+    done = CliRunner().invoke(main, arguments(out, "--time-limit", "0.5"))
+    assert done.exit_code == 1
+    assert json.loads(done.stdout)["converged"] is False
+    assert "did not converge" in done.stderr
+    assert not out.exists()
+
+
+@needs_shared
+@pytest.mark.parametrize(("rule", "named"), [("pattern_label", "COLUMN=REGEX"),
+                                             ("no_such=x", "no_such"),
+                                             ("pattern_label=(", "(")])  # fmt: skip
+def test_a_bad_skip_rule_is_refused_naming_it(tmp_path, rule, named):
+    args = arguments(tmp_path / "c.toml")
+    args[args.index(SKIP)] = rule
+    done = CliRunner().invoke(main, args)
+    assert done.exit_code == 2
+    assert "--skip-tips" in done.stderr and named in done.stderr
+
+
+def test_the_arc_table_is_checked_naming_field_and_value():
+    base = scenario_to_dict(load_scenario(SCENARIO))
+    arc = {"hole_turn": [0.0] * 3, "bending_stiffness": [4.0, 1.5, 3.0],
+           "cable_offset": [0.0] * 9, "friction": [0.01, 0.0, 0.0]}  # fmt: skip
+    good = scenario_from_dict({**base, "calibration": {"arc": arc, "held_out_p99_mm": 14.0}})
+    assert good.calibration is not None and good.calibration.arc is not None
+    for change, field, value in (({"friction": [-0.1, 0.0, 0.0]}, "friction[0]", "-0.1"),
+                                 ({"bending_stiffness": [4.0, 1.5]}, "bending_stiffness",
+                                  "[4.0, 1.5]"),
+                                 ({"marker": "far"}, "marker", "far")):  # fmt: skip
+        with pytest.raises(InputError) as caught:
+            scenario_from_dict({**base, "calibration": {"arc": {**arc, **change}}})
+        assert f"calibration.arc.{field}" in str(caught.value) and value in str(caught.value)
+    with pytest.raises(InputError, match="held_out_p99_mm"):
+        scenario_from_dict({**base, "calibration": {"held_out_p99_mm": -1.0}})
+
+
+def calibrated_dict(**safety) -> dict:
+    """The FTDCR v4 with a calibration that measured its held-out error, among no
+    obstacles (its goal straight ahead)."""
+    base = scenario_to_dict(load_scenario(SCENARIO))
+    table = {"held_out_p99_mm": 14.0, "tracker_noise_mm": 1.5}
+    return {**base, "calibration": table, **({"safety": safety} if safety else {})}
+
+
+def test_a_calibrated_margin_is_the_held_out_p99_plus_the_tracker_noise():
+    scenario = scenario_from_dict(calibrated_dict(margin="calibrated"))
+    assert scenario.safety.margin == pytest.approx(15.5)
+    assert scenario.safety.source == "calibrated"
+    again = scenario_from_dict(scenario_to_dict(scenario))
+    assert again.safety == scenario.safety
+    for margin, named in (("guessed", "guessed"), (-1.0, "-1.0")):
+        with pytest.raises(InputError) as caught:
+            scenario_from_dict(calibrated_dict(margin=margin))
+        assert "safety.margin" in str(caught.value) and named in str(caught.value)
+    plain = {**scenario_to_dict(load_scenario(SCENARIO)), "safety": {"margin": "calibrated"}}
+    with pytest.raises(InputError, match="held_out_p99_mm"):
+        scenario_from_dict(plain)
+
+
+@pytest.mark.parametrize("where", ["option", "file"])
+def test_plan_states_its_calibrated_margin(tmp_path, where):
+    from contiplan.io.toml_writer import to_toml
+
+    data = calibrated_dict(**({"margin": "calibrated"} if where == "file" else {}))
+    path = tmp_path / "calibrated.toml"
+    path.write_text(to_toml(data), encoding="utf-8")
+    args = ["plan", str(path), "--json"] + (["--margin", "calibrated"] if where == "option" else [])
+    done = CliRunner().invoke(main, args)
+    assert done.exit_code in (0, 1), done.output
+    record = json.loads(done.stdout)
+    assert record["margin_mm"] == pytest.approx(15.5)
+    assert record["margin_source"] == "calibrated"
+    assert record["margin_basis"] == {"held_out_p99_mm": 14.0, "tracker_noise_mm": 1.5}
+
+
+def test_plan_refuses_a_calibrated_margin_without_a_calibration():
+    done = CliRunner().invoke(main, ["plan", str(SCENARIO), "--margin", "calibrated", "--json"])
+    assert done.exit_code == 2
+    assert "--margin" in done.stderr and "held_out_p99_mm" in done.stderr
+    done = CliRunner().invoke(main, ["plan", str(SCENARIO), "--margin", "lots"])
+    assert done.exit_code == 2 and "lots" in done.stderr
+    done = CliRunner().invoke(main, ["plan", str(SCENARIO), "--margin", "2.5", "--json"])
+    record = json.loads(done.stdout)
+    assert (record["margin_mm"], record["margin_source"]) == (2.5, "option")
