@@ -169,7 +169,7 @@ def figure(predicted: NDArray, measured: NDArray, out: Path) -> Path:
     fig.tight_layout()
     out.mkdir(parents=True, exist_ok=True)
     path = out / "ftdcr_val_predicted_vs_measured.png"
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
 
@@ -199,7 +199,7 @@ def residual_figure(labels: list[str], predicted: NDArray, measured: NDArray, ba
     axes[0].legend()
     fig.tight_layout()
     path = out / "ftdcr_val_residuals.png"
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
 

@@ -1,6 +1,7 @@
 """`contiplan calibrate --model arc` end to end on the FTDCR v4 recording (skipped without
 the shared folder), the calibrated scenario read back, the replay's at-rest tips from its
-model, the ``[calibration.arc]`` table's checks, and a fit that does not converge."""
+model, the ``[calibration.arc]`` table's checks, a fit that does not converge, the
+calibrated margin, and a plan with it executed on the calibrated model without contact."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from click.testing import CliRunner
 
 from contiplan.cli import main
 from contiplan.errors import InputError
+from contiplan.io.scenario import Scenario
 from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.sim.calibration.arc_scenario import errors, predict_tracker
 from contiplan.sim.calibration.recording_map import load_recording, read_map
@@ -20,6 +22,8 @@ from contiplan.sim.calibration.recording_map import load_recording, read_map
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data" / "opencr-ftdcr-v4"
 SCENARIO = ROOT / "examples" / "scenarios" / "ftdcr-v4.toml"
+#: The same robot among two spheres: the one calibrated (calibrate keeps the obstacles).
+SPHERES = ROOT / "examples" / "scenarios" / "ftdcr-v4-spheres.toml"
 MAP = ROOT / "examples" / "scenarios" / "ftdcr-v4-map.toml"
 SKIP = "pattern_label=_tendon[0-9]+_"
 needs_shared = pytest.mark.skipif(not (SHARED / "train.csv").exists(),
@@ -29,7 +33,7 @@ TARGET_MM = 6.0
 
 
 def arguments(out: Path, *extra: str) -> list[str]:
-    return ["calibrate", str(SCENARIO), str(SHARED / "train.csv"), "--recording", str(MAP),
+    return ["calibrate", str(SPHERES), str(SHARED / "train.csv"), "--recording", str(MAP),
             "--validate", str(SHARED / "val.csv"), "--model", "arc", "--skip-tips", SKIP,
             "--out", str(out), "--json", *extra]  # fmt: skip
 
@@ -181,3 +185,69 @@ def test_plan_refuses_a_calibrated_margin_without_a_calibration():
     done = CliRunner().invoke(main, ["plan", str(SCENARIO), "--margin", "2.5", "--json"])
     record = json.loads(done.stdout)
     assert (record["margin_mm"], record["margin_source"]) == (2.5, "option")
+
+
+def synthetic() -> Scenario:
+    """The FTDCR v4 with a made-up arc calibration (uneven holes, stiffening, friction)."""
+    base = scenario_to_dict(load_scenario(SPHERES))
+    arc = {"hole_turn": [2.0, -1.0, 3.0], "bending_stiffness": [4.0, 1.5, 3.0],
+           "cable_offset": [0.1, -0.2, 0.3, 0.0, 0.4, -0.1, 0.2, 0.1, -0.3],
+           "friction": [0.01, 0.005, 0.0], "hole_offset": [5.0, -3.0, 1.0] * 3,
+           "stiffening": [0.5, 4.0, 1.0], "marker": 4.0}  # fmt: skip
+    return scenario_from_dict({**base, "calibration": {"arc": arc}})
+
+
+def test_compensated_commands_rest_the_model_at_the_planned_configurations():
+    """Independent of how they are made: the model's own rest pose (Newton on its energy)
+    for the compensated commands is the configuration asked for, all cables taut."""
+    from contiplan.sim.calibration.arc_execution import bends_of, compensated_commands
+    from contiplan.sim.calibration.arc_model import rest
+    from contiplan.sim.calibration.arc_scenario import scenario_parameters
+
+    scenario = synthetic()
+    rng = np.random.default_rng(3)
+    q = np.column_stack([rng.uniform(0.0, 1.0, 40), rng.uniform(-3.1, 3.1, 40)] * 3)
+    commands = compensated_commands(scenario, q)
+    settled = rest(scenario.robot, scenario_parameters(scenario), commands)
+    assert settled.converged.all()
+    assert np.allclose(settled.bends, bends_of(q), atol=1e-9)
+
+
+def test_the_clearance_check_is_the_distance_to_each_sphere():
+    """A straight robot along z: its backbone is the z axis, a sphere beside it at x = d
+    clears it by d - radius - body radius."""
+    from contiplan.sim.calibration.arc_execution import backbone, sphere_clearance
+
+    scenario = synthetic()
+    straight = np.zeros((1, 6))
+    points = backbone(scenario.robot, straight)
+    assert np.allclose(points[0, :, :2], 0.0)
+    assert points[0, -1, 2] == pytest.approx(sum(scenario.robot.straight_lengths))
+    lowest = sphere_clearance(scenario, points)[0]
+    top = points[0, -1]
+    expected = min(np.hypot(o.center[0], o.center[1]) if 0 <= o.center[2] <= top[2]
+                   else np.linalg.norm(np.subtract(o.center, top))
+                   for o in scenario.scene.obstacles) - 8.0 - scenario.robot.body_radius  # fmt: skip
+    assert lowest == pytest.approx(expected, abs=0.05)  # points 2.6 mm apart along z
+
+
+@needs_shared
+def test_a_calibrated_margin_plan_executes_without_contact(calibrated):
+    """The plan on the calibrated FTDCR v4 among two spheres, with the margin its
+    calibration measured, executed on the calibrated model: no contact, and its lowest
+    clearance within the model's friction lag of the planned one."""
+    from contiplan.sim.calibration.arc_execution import backbone, execute, sphere_clearance
+
+    record, out = calibrated
+    done = CliRunner().invoke(main, ["plan", str(out), "--margin", "calibrated", "--json"])
+    assert done.exit_code == 0, done.output
+    plan = json.loads(done.stdout)
+    margin = record["held_out_p99_mm"] + record["tracker_noise_mm"]
+    assert plan["margin_mm"] == pytest.approx(margin)
+    scenario = load_scenario(out)
+    q = np.asarray(plan["trajectory"]["angles"])
+    planned = sphere_clearance(scenario, backbone(scenario.robot, q)).min()
+    assert planned >= margin - 0.1  # the planner kept the margin (sampled backbone)
+    executed = execute(scenario, q)
+    assert executed.contacts == 0
+    assert executed.clearance_mm.min() >= planned - executed.deviation_mm.max() - 1e-9
