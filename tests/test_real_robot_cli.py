@@ -227,7 +227,8 @@ def test_the_clearance_check_is_the_distance_to_each_sphere():
     top = points[0, -1]
     expected = min(np.hypot(o.center[0], o.center[1]) if 0 <= o.center[2] <= top[2]
                    else np.linalg.norm(np.subtract(o.center, top))
-                   for o in scenario.scene.obstacles) - 8.0 - scenario.robot.body_radius  # fmt: skip
+                   for o in scenario.scene.obstacles)  # fmt: skip
+    expected -= 8.0 + scenario.robot.body_radius
     assert lowest == pytest.approx(expected, abs=0.05)  # points 2.6 mm apart along z
 
 
