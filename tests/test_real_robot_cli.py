@@ -252,3 +252,63 @@ def test_a_calibrated_margin_plan_executes_without_contact(calibrated):
     executed = execute(scenario, q)
     assert executed.contacts == 0
     assert executed.clearance_mm.min() >= planned - executed.deviation_mm.max() - 1e-9
+
+
+def synthetic_recording(path: Path, rows: int = 300) -> None:
+    """A recording in the export convention of the FTDCR v4 that the arc model with known
+    parameters makes (slow random commands, the tip 0.1 mm noisy)."""
+    from contiplan.sim.calibration.arc_model import ArcParameters, predict
+
+    robot = load_scenario(SCENARIO).robot
+    truth = ArcParameters(base_position=(1.0, -2.0, -3.0), base_tilt=(1.0, -2.0),
+                          hole_turn=(2.0, -3.0, 1.0), bending_stiffness=(4.0, 1.5, 3.0),
+                          cable_offset=(0.2, 0.1, 0.3, 0.0, 0.2, 0.1, 0.3, 0.2, 0.1),
+                          marker=4.0, friction=(0.01, 0.0, 0.0))  # fmt: skip
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 1.0, rows)[:, None]
+    commands = 3.0 * np.sin(2 * np.pi * rng.uniform(2, 6, (1, 9)) * t
+                            + rng.uniform(0, 6.3, (1, 9)))  # fmt: skip
+    tips = predict(robot, truth, commands) + 0.1 * rng.standard_normal((rows, 3))
+    names = [f"dl_{i}_{j}_mm" for i in (1, 2, 3) for j in (1, 2, 3)]
+    lines = [",".join(["t_s", *names, "tip_x_mm", "tip_y_mm", "tip_z_mm"])]
+    lines += [",".join(f"{v:.6f}" for v in (0.5 * k, *commands[k], *tips[k])) for k in range(rows)]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def test_calibrate_arc_shows_progress_on_a_terminal_and_fits_a_synthetic_robot(
+    tmp_path, monkeypatch
+):
+    """Without the shared folder too: the fit's progress goes to the bar on a terminal
+    (one step per Jacobian), stdout keeps the JSON, and the known robot is recovered."""
+    import contextlib
+
+    from contiplan.cli import calibrate_arc
+
+    steps: list[str] = []
+
+    @contextlib.contextmanager
+    def bar(total, width=44, transient=False):
+        yield steps.append
+
+    monkeypatch.setattr("rich.console.Console.is_terminal", property(lambda self: True))
+    monkeypatch.setattr(calibrate_arc, "step_bar", bar)
+    train, held = tmp_path / "train.csv", tmp_path / "held.csv"
+    synthetic_recording(train)
+    synthetic_recording(held, 120)
+    out = tmp_path / "calibrated.toml"
+    args = ["calibrate", str(SCENARIO), str(train), "--validate", str(held), "--model", "arc"]
+    done = CliRunner().invoke(main, [*args, "--out", str(out), "--json"])
+    assert done.exit_code == 0, done.output
+    record = json.loads(done.stdout)
+    assert steps and all(s.startswith("fit: RMS") for s in steps)
+    assert record["converged"] and record["validation_rms_aligned_mm"] < 0.5
+    assert record["parameters"]["marker"]["value"] == pytest.approx(4.0, abs=0.5)
+    assert load_scenario(out).calibration.arc is not None  # type: ignore[union-attr]
+
+
+def test_arc_options_are_refused_with_the_chain_model(tmp_path):
+    path = tmp_path / "train.csv"
+    synthetic_recording(path, 40)
+    for extra in (["--time-limit", "10"], ["--tracker-noise", "1"], ["--skip-tips", "a=b"]):
+        done = CliRunner().invoke(main, ["calibrate", str(SCENARIO), str(path), *extra])
+        assert done.exit_code == 2 and extra[0] in done.stderr and "--model arc" in done.stderr

@@ -36,6 +36,8 @@ if TYPE_CHECKING:
     from contiplan.sim.calibration.fit import CalibrationResult
     from contiplan.sim.calibration.measurements import Recording
 
+#: ``calibrate --model arc``'s time limit [s] when none is given.
+DEFAULT_TIME_LIMIT_S = 240.0
 #: The scenario file's header line (its signature lets contiplan replace it later).
 HEADER = "# contiplan scenario, calibrated by contiplan calibrate from {files}\n"
 
@@ -134,9 +136,9 @@ def excite(
 @click.option("--skip-tips", "skip", default=None, metavar="COLUMN=REGEX",
               help="--model arc: rows whose COLUMN matches REGEX are replayed but their "
                    "tips not fitted (e.g. pattern_label=_tendon[0-9]+_).")  # fmt: skip
-@click.option("--time-limit", type=float, default=240.0, show_default=True, metavar="S",
+@click.option("--time-limit", type=float, default=None, metavar="S",
               help="--model arc: the fit stops after S seconds (then: exit 1, not "
-                   "converged).")  # fmt: skip
+                   "converged; default 240).")  # fmt: skip
 @click.option("--tracker-noise", type=float, default=None, metavar="MM",
               help="--model arc: the tracker's noise [mm] for the calibrated margin "
                    "(default: bounded from the held-out residuals).")  # fmt: skip
@@ -153,7 +155,7 @@ def calibrate(
     held_out: tuple[Path, ...],
     model: str,
     skip: str | None,
-    time_limit: float,
+    time_limit: float | None,
     tracker_noise: float | None,
     out: str | None,
     as_json: bool,
@@ -198,12 +200,14 @@ def calibrate(
     recordings = [load_recording(path, scenario.robot, True, mapping) for path in measurements]
     checks = [load_recording(path, scenario.robot, True, mapping) for path in held_out]
     if model == "arc":
-        _calibrate_arc(scenario, measurements, recordings, checks, skip, time_limit,
+        limit = DEFAULT_TIME_LIMIT_S if time_limit is None else time_limit
+        _calibrate_arc(scenario, measurements, recordings, checks, skip, limit,
                        tracker_noise, out, as_json, force, recording, held_out)  # fmt: skip
         return
     for flag, given in (
         ("--skip-tips", skip is not None),
         ("--tracker-noise", tracker_noise is not None),
+        ("--time-limit", time_limit is not None),
     ):
         if given:
             raise InputError(flag, "with --model chain", "applies to --model arc")
