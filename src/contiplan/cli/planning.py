@@ -168,6 +168,8 @@ def _plan_on(
 
 def _print_plan(record: Mapping[str, Any]) -> None:
     margin = f"; margin {record['margin_mm']:g} mm" if record["margin_mm"] else ""
+    if record.get("margin_source") == "calibrated":  # the held-out p99 + the tracker's noise
+        margin = f"; calibrated margin {record['margin_mm']:.4g} mm"
     if record["trajectory_method"] == "quintic-spline":
         method = f"a quintic spline through {record['trajectory_knots']} knots"
         timing = (f"timed so that the fastest joint peaks at "
