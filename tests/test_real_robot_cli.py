@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from contiplan.cli import main
 from contiplan.errors import InputError
-from contiplan.io.scenario import Scenario
+from contiplan.io.scenario import Calibration, Scenario
 from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.sim.calibration.arc_scenario import errors, predict_tracker
 from contiplan.sim.calibration.recording_map import load_recording, read_map
@@ -312,3 +312,37 @@ def test_arc_options_are_refused_with_the_chain_model(tmp_path):
     for extra in (["--time-limit", "10"], ["--tracker-noise", "1"], ["--skip-tips", "a=b"]):
         done = CliRunner().invoke(main, ["calibrate", str(SCENARIO), str(path), *extra])
         assert done.exit_code == 2 and extra[0] in done.stderr and "--model arc" in done.stderr
+
+
+def test_the_chain_fits_run_in_time_keeps_a_recordings_gaps(monkeypatch):
+    """The disk-chain fit's correction for the motion runs a mapped recording's commands at
+    the control rate over its own times (a lab's log has gaps), not one command per median
+    step: the simulated commands span the recording's duration."""
+    import types
+
+    from contiplan.sim import run
+    from contiplan.sim.calibration import fit
+    from contiplan.sim.calibration.measurements import Recording, command_configurations
+
+    scenario = load_scenario(SCENARIO)
+    t = np.array([0.0, 0.5, 1.0, 1.5, 9.0, 9.5, 10.0])  # a 7.5 s gap
+    changes = np.outer(np.sin(t), np.linspace(-1.0, 1.0, 9))
+    recording = Recording("gaps.csv", t, changes, command_configurations(scenario.robot,
+                          changes), np.zeros((len(t), 3)), False)  # fmt: skip
+    sent = {}
+
+    def simulate(robot, commands, options):
+        sent["t"], sent["changes"] = commands.t, commands.changes
+        return types.SimpleNamespace(moving=np.ones(len(commands.t), bool), t=commands.t,
+                                     tip=np.zeros((len(commands.t), 3)))  # fmt: skip
+
+    monkeypatch.setattr(run, "simulate", simulate)
+    made = types.SimpleNamespace(robot=scenario.robot, frame=Calibration(),
+                                 options=run.physics_options(scenario))  # fmt: skip
+    out = fit._in_motion(scenario, made, (), np.empty(0), recording, recording.tip)
+    steps = np.diff(sent["t"])
+    assert sent["t"][-1] == pytest.approx(10.0) and np.allclose(steps, steps[0])
+    at_gap = np.searchsorted(sent["t"], 5.0)
+    between = [np.interp(sent["t"][at_gap], t, changes[:, c]) for c in range(9)]
+    assert np.allclose(sent["changes"][at_gap], between, atol=1e-9)  # a servo moving on
+    assert out.tip.shape == (len(t), 3) and np.isfinite(out.tip).all()
