@@ -2,7 +2,7 @@
 
 A warm ``contiplan plan`` spends about a second importing numba and loading its cached
 kernels, before any planning. This probe compiles one real entry point, the clearance of a
-configuration (the model assembled from its packed members, every shape's gap refined, as
+configuration (the model read back from its wire form, every shape's gap refined, as
 :meth:`contiplan.kernels.kernel.Kernel.clearance` does), into an extension module with
 numba's ahead-of-time compiler (``numba.pycc``, which needs a C compiler), for the argument
 types of ``paper-single``. It then reports:
@@ -34,7 +34,8 @@ import numpy as np
 from numba.pycc import CC
 
 from contiplan.io.scenario_files import load_scenario
-from contiplan.kernels.kernel import Work, assemble, segment_clearances_at
+from contiplan.kernels.kernel import Work, segment_clearances_at
+from contiplan.kernels.model import model_of
 from contiplan.planning.problem import Problem
 
 MODULE = "contiplan_aot_probe"
@@ -46,10 +47,10 @@ def main() -> None:
     args = parser.parse_args()
     problem = Problem.from_scenario(load_scenario("paper-single"))
     kernel = problem.kernel
-    members = (*kernel.work, *kernel.members)
+    members = (*kernel.work, *_leaves(kernel.wired))
     with tempfile.TemporaryDirectory() as folder:
         started = time.perf_counter()
-        module = _compile(np.zeros(problem.robot.dof), members, Path(folder))
+        module = _compile(np.zeros(problem.robot.dof), members, kernel.wired, Path(folder))
         compiled = time.perf_counter() - started
         rng = np.random.default_rng(0)
         worst = 0.0
@@ -68,17 +69,30 @@ def main() -> None:
     print(f"a new process calling the cached just-in-time kernel (numba): {jit:.3f} s")
 
 
-def _compile(q: np.ndarray, members: tuple, folder: Path):
-    """The extension module with ``clearance(q, *members)``, built in ``folder``."""
+def _leaves(wired: tuple) -> list:
+    """The arrays and numbers of a wired model, depth first."""
+    return [leaf for part in wired
+            for leaf in (_leaves(part) if isinstance(part, tuple) else [part])]  # fmt: skip
+
+
+def _nested(wired: tuple, names: list[str]) -> str:
+    """Source of the wired model's nesting with ``names`` for its leaves, in order."""
+    parts = [_nested(part, names) if isinstance(part, tuple) else names.pop(0) for part in wired]
+    return f"({', '.join(parts)},)"
+
+
+def _compile(q: np.ndarray, members: tuple, wired: tuple, folder: Path):
+    """The extension module with ``clearance(q, disks, segs, joints, *leaves)`` (the wired
+    model's leaves), built in ``folder``."""
     names = [f"m{i}" for i in range(len(members))]
-    # pycc exports fixed signatures: the entry point's *members are spelled out
+    # pycc exports fixed signatures: the model's leaves are spelled out, nested back inside
     source = (
         f"def clearance(q, {', '.join(names)}):\n"
-        f"    model = assemble({', '.join(names[3:])})\n"
+        f"    model = model_of({_nested(wired, names[3:])})\n"
         "    clear = np.empty(model.body.lengths.shape[0])\n"
         f"    return segment_clearances_at(q, model, Work({', '.join(names[:3])}), clear, np.inf)\n"
     )
-    scope = {"assemble": assemble, "Work": Work, "np": np,
+    scope = {"model_of": model_of, "Work": Work, "np": np,
              "segment_clearances_at": segment_clearances_at}  # fmt: skip
     exec(source, scope)
     cc = CC(MODULE)

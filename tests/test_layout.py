@@ -183,29 +183,280 @@ def test_drawing_a_saved_plan_imports_no_planner_and_no_numba():
     assert done.returncode == 0, done.stderr
 
 
-#: Names the compiled model and its parts go by in the planners and elsewhere.
-MODEL_NAMES = {"model", "shapes", "gains", "params", "work", "members", "args"}
+# Records are read by name: the position rule.
+#
+# A subscript by an integer literal (``x[3]``, ``x[-1]``; not a slice, not a tuple of indices
+# such as ``a[i, 3]``) reads a field by its position. It is forbidden on a *record*, anywhere
+# in src/contiplan; a record is
+#   1. a name bound, in the function at hand, to a record where one is made: a
+#      call of a ``NamedTuple`` class defined in contiplan or of ``wire``, or ``np.array`` /
+#      ``np.asarray`` of such a call or of a list or tuple display (values packed into an
+#      array); inside a compiled function also a tuple display;
+#   2. the model and its wire form, as a name or an attribute (``problem.kernel.model``,
+#      ``wired``); a record's field annotated with another record class (``body``,
+#      ``shapes``, ``gains``, ...) as an attribute of a record (``model.gains``), and inside a
+#      compiled function as a name too;
+#   3. a parameter of a compiled function (numba-decorated) that is starred (``*members``:
+#      numba passes a tuple) or that the function unpacks into a record class
+#      (``_Search(*search)``: the record's wire form);
+#   4. a parameter that receives a record: a function of the same module called with a record
+#      as a positional argument, or with a starred record (then every parameter from there
+#      on), followed to a fixed point (a starred tuple display of known length before it,
+#      ``*nodes`` with ``nodes = (a, b)``, counts its length; after one of unknown length
+#      the positions are unknown and not followed).
+# Outside the rule are arrays whose positions are their meaning: a configuration's joints
+# (``q[0]``, a stage's s), a point's coordinates (``c[2]``), an array's shape
+# (``qs.shape[0]``), a path's first row (``path[0]``), the bottom of a stack (``lo[0]``).
+# The one function that packs a record builds it by name (``_Search(step0=...)``) and needs
+# no subscript, so the rule has no exception.
 
 
-def test_no_index_into_the_compiled_model_outside_the_kernels():
-    """Outside ``contiplan.kernels`` the model is read by field (``model.body.lengths``),
-    never by position (``model[0]``, ``shapes[5]``)."""
-    found = []
-    for name, path in modules().items():
-        if name == "contiplan.kernels" or name.startswith("contiplan.kernels."):
+def _record_classes(trees: dict[str, ast.AST]) -> tuple[set[str], set[str]]:
+    """(the NamedTuple classes defined in contiplan, their fields annotated with one)."""
+    classes: dict[str, ast.ClassDef] = {}
+    for tree in trees.values():
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ClassDef) and any(
+                (isinstance(b, ast.Name) and b.id == "NamedTuple")
+                or (isinstance(b, ast.Attribute) and b.attr == "NamedTuple")
+                for b in node.bases
+            ):
+                classes[node.name] = node
+    parts = set()
+    for node in classes.values():
+        for item in node.body:
+            if isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
+                annotation = item.annotation
+                label = annotation.value if isinstance(annotation, ast.Constant) else (
+                    getattr(annotation, "id", ""))  # fmt: skip
+                if label in classes:
+                    parts.add(item.target.id)
+    return set(classes), parts
+
+
+def _compiled_decorators(tree: ast.AST) -> set[str]:
+    """Names that stand for numba's decorators in a module: ``jit`` and ``inline`` (from
+    contiplan.kernels.model) and any module-level name bound to a ``numba.njit(...)`` call."""
+    names = {"jit", "inline"}
+    for item in getattr(tree, "body", []):
+        value = getattr(item, "value", None)
+        if (
+            isinstance(item, (ast.Assign, ast.AnnAssign))
+            and isinstance(value, ast.Call)
+            and ("njit" in ast.unparse(value.func) or "numba.jit" in ast.unparse(value.func))
+        ):
+            targets = item.targets if isinstance(item, ast.Assign) else [item.target]
+            names |= {t.id for t in targets if isinstance(t, ast.Name)}
+    return names
+
+
+def _is_compiled(fn: ast.FunctionDef, decorators: set[str]) -> bool:
+    for d in fn.decorator_list:
+        head = d.func if isinstance(d, ast.Call) else d
+        if (isinstance(head, ast.Name) and head.id in decorators) or "njit" in ast.unparse(head):
+            return True
+    return False
+
+
+def _makes_record(value: ast.AST, classes: set[str], compiled: bool) -> bool:
+    """Whether an expression makes a record (rule 1)."""
+    if compiled and isinstance(value, ast.Tuple):
+        return True
+    if not isinstance(value, ast.Call):
+        return False
+    name = ast.unparse(value.func)
+    if name in classes or name == "wire" or name.endswith(".wire"):
+        return True
+    if name in ("np.array", "np.asarray", "numpy.array", "numpy.asarray") and value.args:
+        first = value.args[0]
+        return isinstance(first, (ast.List, ast.Tuple)) or _makes_record(first, classes, False)
+    return False
+
+
+def _tuple_sizes(fn: ast.FunctionDef) -> dict[str, int]:
+    """The names a function binds to tuple displays, and their lengths."""
+    sizes = {}
+    for node in ast.walk(fn):
+        if not isinstance(node, ast.Assign) or len(node.targets) != 1:
             continue
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if not (
-                isinstance(node, ast.Subscript)
-                and isinstance(node.slice, ast.Constant)
-                and isinstance(node.ctx, ast.Load)
-            ):  # a shape's pack() writes its layout
-                continue
-            target = node.value
-            label = target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
-            if label in MODEL_NAMES and isinstance(node.slice.value, int):
-                found.append(f"{name}:{node.lineno} {label}[{node.slice.value}]")
-    assert found == []
+        target, value = node.targets[0], node.value
+        pairs = [(target, value)]
+        if isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple):
+            pairs = list(zip(target.elts, value.elts, strict=False))
+        for t, v in pairs:
+            if isinstance(t, ast.Name) and isinstance(v, ast.Tuple):
+                sizes[t.id] = len(v.elts)
+    return sizes
+
+
+def _is_int_literal(node: ast.AST) -> bool:
+    """``3`` or ``-1``."""
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        node = node.operand
+    return isinstance(node, ast.Constant) and type(node.value) is int
+
+
+def _is_record(node: ast.AST, records: set[str], parts: set[str]) -> bool:
+    """Whether an expression is a record: a name in ``records``, or an attribute that rule 2
+    names (``parts``: the fields that hold records)."""
+    if isinstance(node, ast.Name):
+        return node.id in records
+    if isinstance(node, ast.Attribute):
+        return node.attr in _MODEL or (node.attr in parts
+                                       and _is_record(node.value, records, parts))  # fmt: skip
+    return False
+
+
+#: The model and its wire form go by these names everywhere (rule 2).
+_MODEL = {"model", "wired"}
+
+
+def _own_records(
+    fn: ast.FunctionDef, classes: set[str], parts: set[str], compiled: bool
+) -> set[str]:
+    """The names a function holds records by, before any call is followed (rules 1-3)."""
+    own = set(_MODEL) | (parts if compiled else set())
+    if compiled and fn.args.vararg:
+        own.add(fn.args.vararg.arg)
+    for node in ast.walk(fn):
+        if isinstance(node, ast.Assign) and _makes_record(node.value, classes, compiled):
+            own |= {t.id for t in node.targets if isinstance(t, ast.Name)}
+        if compiled and isinstance(node, ast.Call) and ast.unparse(node.func) in classes:
+            own |= {a.value.id for a in node.args
+                    if isinstance(a, ast.Starred) and isinstance(a.value, ast.Name)}  # fmt: skip
+    return own
+
+
+def _receivers(call: ast.Call, callee: ast.FunctionDef, is_record, sizes: dict[str, int]):
+    """The callee's parameters that a call passes records to (rule 4)."""
+    params = [a.arg for a in callee.args.posonlyargs + callee.args.args]
+    vararg = [callee.args.vararg.arg] if callee.args.vararg else []
+    i = 0
+    for arg in call.args:
+        starred = isinstance(arg, ast.Starred)
+        inner = arg.value if starred else arg
+        if is_record(inner):
+            yield from (params[i:] + vararg if starred else params[i : i + 1] or vararg)
+            if starred:
+                return
+        elif starred:
+            size = sizes.get(getattr(inner, "id", ""))
+            if size is None:
+                return  # the positions after it are unknown
+            i += size - 1
+        i += 1
+
+
+def _follow_calls(
+    functions: dict[str, ast.FunctionDef],
+    scopes: dict[str, set[str]],
+    classes: set[str],
+    parts: set[str],
+) -> bool:
+    """One round of rule 4 over a module's calls; whether it found a new record."""
+    changed = False
+    for name, fn in functions.items():
+        sizes = _tuple_sizes(fn)
+
+        def is_record(node: ast.AST, records: set[str] = scopes[name]) -> bool:
+            return _is_record(node, records, parts) or _makes_record(node, classes, False)
+
+        for call in ast.walk(fn):
+            if isinstance(call, ast.Call) and isinstance(call.func, ast.Name):
+                callee = functions.get(call.func.id)
+                if callee is not None:
+                    new = set(_receivers(call, callee, is_record, sizes)) - scopes[callee.name]
+                    changed |= bool(new)
+                    scopes[callee.name] |= new
+    return changed
+
+
+def position_reads(trees: dict[str, ast.AST]) -> list[str]:
+    """Every integer-literal subscript of a record (see the rule above), as
+    ``module:line function x[k]``."""
+    classes, parts = _record_classes(trees)
+    found = []
+    for module, tree in trees.items():
+        decorators = _compiled_decorators(tree)
+        functions = {f.name: f for f in ast.walk(tree) if isinstance(f, ast.FunctionDef)}
+        scopes = {name: _own_records(fn, classes, parts, _is_compiled(fn, decorators))
+                  for name, fn in functions.items()}  # fmt: skip
+        while _follow_calls(functions, scopes, classes, parts):  # rule 4, to a fixed point
+            pass
+        found += [f"{module}:{node.lineno} {name} {ast.unparse(node)}"
+                  for name, fn in functions.items() for node in ast.walk(fn)
+                  if isinstance(node, ast.Subscript) and _is_int_literal(node.slice)
+                  and _is_record(node.value, scopes[name], parts)]  # fmt: skip
+    return sorted(found)
+
+
+def _trees() -> dict[str, ast.AST]:
+    return {name: ast.parse(path.read_text(encoding="utf-8")) for name, path in modules().items()}
+
+
+def test_no_record_is_read_by_position():
+    """The compiled model, the planners' options and every other record crossing into
+    compiled code are read by field, in all of contiplan (the rule above)."""
+    assert position_reads(_trees()) == []
+
+
+#: What the position rule was written against: a model rebuilt from positional members
+#: (``gains[0]``), options packed into an array and read back by digit (``p[13]``,
+#: ``packed[2]``), a tuple of bounds read by position; beside them, position reads that are
+#: fine (a configuration's stage coordinate, an array's shape, a path's first row).
+_PACKED_BY_POSITION = """
+import numba
+import numpy as np
+from typing import NamedTuple
+
+class Gains(NamedTuple):
+    k_a: float
+    k_r: float
+
+class Model(NamedTuple):
+    gains: Gains
+    target: np.ndarray
+
+class _Search(NamedTuple):
+    step0: float
+    budget: int
+
+@numba.njit(cache=True)
+def assemble(target, gains):
+    return Model(Gains(gains[0], gains[1]), target)
+
+@numba.njit(cache=True)
+def _loop(path, packed, lower, upper, *members):
+    model = assemble(*members)
+    params = _search(packed)
+    bounds = (lower, upper)
+    return _step(path[0], bounds) + path.shape[0] + params.step0 + model.gains.k_a
+
+@numba.njit(cache=True)
+def _search(p):
+    return _Search(p[0], int(p[1]))
+
+@numba.njit(cache=True)
+def _step(q, bounds):
+    return q[0] + bounds[0][0]
+
+@numba.njit(cache=True)
+def _connect(nodes_a, nodes_b, packed):
+    return nodes_a[0] + nodes_b[0] + packed[0]
+
+def plan(options, path, lower, upper, members):
+    params = np.array(_Search(options.step0, options.budget), dtype=np.float64)
+    tree = np.array([options.step, 1.0, options.budget], dtype=float)
+    nodes = (path, path)
+    return _loop(path, params, lower, upper, *members), tree[2], _connect(*nodes, tree)
+"""
+
+
+def test_the_position_rule_finds_packed_records_and_passes_coordinates():
+    found = position_reads({"old": ast.parse(_PACKED_BY_POSITION)})
+    assert sorted(f.split(" ", 2)[2] for f in found) == sorted([
+        "gains[0]", "gains[1]", "p[0]", "p[1]", "bounds[0]", "packed[0]", "tree[2]"
+    ])  # fmt: skip
 
 
 def test_each_shape_kind_code_is_defined_once_on_its_class():

@@ -31,7 +31,7 @@ from contiplan.errors import InputError
 from contiplan.kernels.clearance import segment_clearances_into
 from contiplan.kernels.forward import frames_into
 from contiplan.kernels.kernel import pack_shapes
-from contiplan.kernels.model import Body, Shapes, Spheres, Work, jit, new_work
+from contiplan.kernels.model import Body, Shapes, Spheres, Work, jit, new_work, wire
 from contiplan.kernels.motion import CERTIFY_FLOOR, segment_rates_into
 from contiplan.kernels.shape_clearance import has_shapes, shape_clearances_into
 from contiplan.robot.kinematics import Robot
@@ -72,19 +72,6 @@ def _step(clear, margin, lowest, stop_early):
     if clear > margin:
         return max(clear - margin, margin)
     return 0.5 * clear
-
-
-@jit
-def _parts(lengths, k, chain, half, whole, kinds, params, grid_meta, grid_start, grid_values, step,
-           self_limit, shape_limit, polylines, s_centers, s_limits, m_centers, m_limits, times,
-           points, counts, before, after):  # fmt: skip
-    """(body, shapes, still, moving, track) of their members, as :meth:`SpaceTime._build`
-    flattens them (numba types arrays from Python in C, tuples in Python, at every call)."""
-    return (Body(lengths, k, chain, half, whole),
-            Shapes(kinds, params, grid_meta, grid_start, grid_values, step, self_limit,
-                   shape_limit, polylines),
-            Spheres(s_centers, s_limits), Spheres(m_centers, m_limits),
-            Tracks(times, points, counts, before, after))  # fmt: skip
 
 
 @jit
@@ -150,18 +137,22 @@ def timed_check(qa, qb, t0, t1, resolution, body, shapes, still, moving, track, 
     return free, lowest, t1
 
 
-@jit
-def _timed_check_py(qa, qb, t0, t1, resolution, speed, stop_early, disks, segs, joints, *members):
-    body, shapes, still, moving, track = _parts(*members)
-    return timed_check(qa, qb, t0, t1, resolution, body, shapes, still, moving, track, speed,
-                       Work(disks, segs, joints), stop_early)  # fmt: skip
+# The entry points take the obstacles as :func:`~contiplan.kernels.model.wire` makes them of
+# a :class:`Timed`.
 
 
 @jit
-def _first_unsafe_py(times_q, qs, resolution, speed, disks, segs, joints, *members):
-    body, shapes, still, moving, track = _parts(*members)
-    return first_unsafe(times_q, qs, resolution, body, shapes, still, moving, track, speed,
-                        Work(disks, segs, joints))  # fmt: skip
+def _timed_check_py(qa, qb, t0, t1, resolution, speed, stop_early, disks, segs, joints, wired):
+    m = timed_of(wired)
+    return timed_check(qa, qb, t0, t1, resolution, m.body, m.shapes, m.still, m.moving, m.track,
+                       speed, Work(disks, segs, joints), stop_early)  # fmt: skip
+
+
+@jit
+def _first_unsafe_py(times_q, qs, resolution, speed, disks, segs, joints, wired):
+    m = timed_of(wired)
+    return first_unsafe(times_q, qs, resolution, m.body, m.shapes, m.still, m.moving, m.track,
+                        speed, Work(disks, segs, joints))  # fmt: skip
 
 
 @jit
@@ -187,6 +178,25 @@ class Tracks(NamedTuple):
     counts: NDArray[np.int64]
     before: NDArray[np.float64]
     after: NDArray[np.float64]
+
+
+class Timed(NamedTuple):
+    """A robot among standing and moving obstacles as the timed checks read it: ``body``,
+    the standing ``shapes`` and spheres (``still``), the ``moving`` spheres (their centres a
+    work space, filled at each sample) and their ``track``."""
+
+    body: Body
+    shapes: Shapes
+    still: Spheres
+    moving: Spheres
+    track: Tracks
+
+
+@jit
+def timed_of(wired: tuple) -> Timed:
+    """The :class:`Timed` that :func:`~contiplan.kernels.model.wire` made ``wired`` of."""
+    body, shapes, still, moving, track = wired
+    return Timed(Body(*body), Shapes(*shapes), Spheres(*still), Spheres(*moving), Tracks(*track))
 
 
 def pack_tracks(tracks: Sequence[tuple[NDArray, NDArray, NDArray, NDArray]]) -> Tracks:
@@ -221,7 +231,7 @@ class SpaceTime:
     robot: Robot
     resolution: float
     speed: float
-    _members: tuple
+    _wired: tuple
     _work: Work
 
     @classmethod
@@ -278,9 +288,9 @@ class SpaceTime:
                         np.ascontiguousarray(standing.radii + d + margin))  # fmt: skip
         moving = Spheres(np.zeros((len(radii), 3)),
                          np.ascontiguousarray(radii + d + moving_margin))  # fmt: skip
-        members = (*body, *pack_shapes(standing, robot, margin), *still, *moving,
-                   *pack_tracks(tracks))  # fmt: skip
-        return cls(robot, float(resolution), float(speed), members, new_work(lengths, k))
+        timed = Timed(body, pack_shapes(standing, robot, margin), still, moving,
+                      pack_tracks(tracks))  # fmt: skip
+        return cls(robot, float(resolution), float(speed), wire(timed), new_work(lengths, k))
 
     def check(
         self, qa: ArrayLike, qb: ArrayLike, t0: float, t1: float, stop_early: bool = True
@@ -293,7 +303,7 @@ class SpaceTime:
         b = np.ascontiguousarray(qb, dtype=np.float64)
         free, lowest, when = _timed_check_py(a, b, float(t0), float(t1), self.resolution,
                                              self.speed, stop_early, *self._work,
-                                             *self._members)  # fmt: skip
+                                             self._wired)  # fmt: skip
         return bool(free), float(lowest), float(when)
 
     def first_unsafe(self, times: ArrayLike, qs: ArrayLike) -> tuple[int, float]:
@@ -302,5 +312,5 @@ class SpaceTime:
         t = np.ascontiguousarray(times, dtype=np.float64)
         q = np.ascontiguousarray(qs, dtype=np.float64)
         index, when = _first_unsafe_py(t, q, self.resolution, self.speed, *self._work,
-                                       *self._members)  # fmt: skip
+                                       self._wired)  # fmt: skip
         return int(index), float(when)

@@ -3,7 +3,8 @@ Python calls.
 
 :class:`Kernel` packs the model once (:class:`~contiplan.kernels.model.Model`) and calls the
 compiled evaluation, FK and motion checks for one configuration at a time. Compiled planner
-loops take ``kernel.model`` itself.
+loops take ``kernel.wired`` and read it back with
+:func:`~contiplan.kernels.model.model_of`.
 """
 
 from __future__ import annotations
@@ -24,7 +25,9 @@ from contiplan.kernels.model import (
     Spheres,
     Work,
     jit,
+    model_of,
     new_work,
+    wire,
 )
 from contiplan.kernels.motion import (
     PATH_TOLERANCE,
@@ -43,53 +46,31 @@ if TYPE_CHECKING:  # its gains are read by attribute: the kernels need no planni
     from contiplan.planning.potential import PotentialField
 
 
-@jit
-def assemble(lengths, k, chain, half, whole, centers, limits, kinds, params, grid_meta,
-             grid_start, grid_values, step, self_limit, shape_limit, polylines, gains,
-             target):  # fmt: skip
-    """The :class:`~contiplan.kernels.model.Model` of its members (as :func:`flat_members` lists
-    them), built in compiled code: numba types a tuple argument from Python on every call
-    (microseconds), an array in C, so entry points take the members one by one."""
-    return Model(
-        Body(lengths, k, chain, half, whole),
-        Spheres(centers, limits),
-        Shapes(kinds, params, grid_meta, grid_start, grid_values, step, self_limit, shape_limit,
-               polylines),
-        Gains(gains[0], gains[1], gains[2], gains[3], gains[4]),
-        target,
-    )  # fmt: skip
-
-
-def flat_members(model: Model) -> tuple:
-    """The model's arrays and numbers in :func:`assemble`'s order (the gains as an array)."""
-    body, spheres, shapes = model.body, model.spheres, model.shapes
-    gains = np.array(model.gains, dtype=np.float64)
-    return (body.lengths, body.k, body.chain, body.half, body.whole, spheres.centers,
-            spheres.limits, *shapes, gains, model.target)  # fmt: skip
+# The entry points take the model as :func:`~contiplan.kernels.model.wire` makes it.
 
 
 @jit
-def _evaluate_py(q, disks, segs, joints, *members):
-    model = assemble(*members)
+def _evaluate_py(q, disks, segs, joints, wired):
+    model = model_of(wired)
     return evaluate(q, model, model.target, Work(disks, segs, joints))
 
 
 @jit
-def _motion_check_py(qa, qb, resolution, stop_early, extra_margin, disks, segs, joints, *members):
-    return motion_check(qa, qb, resolution, assemble(*members), Work(disks, segs, joints),
+def _motion_check_py(qa, qb, resolution, stop_early, extra_margin, disks, segs, joints, wired):
+    return motion_check(qa, qb, resolution, model_of(wired), Work(disks, segs, joints),
                         stop_early, extra_margin)  # fmt: skip
 
 
 @jit
-def _clearance_py(q, disks, segs, joints, *members):
-    model = assemble(*members)
+def _clearance_py(q, disks, segs, joints, wired):
+    model = model_of(wired)
     clear = np.empty(model.body.lengths.shape[0])
     return segment_clearances_at(q, model, Work(disks, segs, joints), clear, np.inf)
 
 
 @jit
-def _clearances_py(qs, disks, segs, joints, *members):
-    model = assemble(*members)
+def _clearances_py(qs, disks, segs, joints, wired):
+    model = model_of(wired)
     work = Work(disks, segs, joints)
     clear = np.empty(model.body.lengths.shape[0])
     out = np.empty(qs.shape[0])
@@ -99,13 +80,13 @@ def _clearances_py(qs, disks, segs, joints, *members):
 
 
 @jit
-def _path_lowest_py(qs, tolerance, disks, segs, joints, *members):
-    return path_lowest(qs, tolerance, assemble(*members), Work(disks, segs, joints))
+def _path_lowest_py(qs, tolerance, disks, segs, joints, wired):
+    return path_lowest(qs, tolerance, model_of(wired), Work(disks, segs, joints))
 
 
 @jit
-def _first_failing_chord_py(qs, extras, resolution, disks, segs, joints, *members):
-    return first_failing_chord(qs, extras, resolution, assemble(*members),
+def _first_failing_chord_py(qs, extras, resolution, disks, segs, joints, wired):
+    return first_failing_chord(qs, extras, resolution, model_of(wired),
                                Work(disks, segs, joints))  # fmt: skip
 
 
@@ -113,14 +94,14 @@ _parallel: Any = numba.njit(cache=True, nogil=True, parallel=True)
 
 
 @_parallel
-def _evaluate_batch(qs, out, *members):
+def _evaluate_batch(qs, out, wired):
     """(U, rho, clearance) of every configuration qs (n, 2N) into out (n, 3), in parallel
-    (the parallel back end passes no tuple of arrays into its threads: each builds the
-    model from its members)."""
+    (the parallel back end passes no named tuple into its threads: each reads the model from
+    ``wired``)."""
     n = qs.shape[0]
     chunks = min(n, 256)
     for chunk in numba.prange(chunks):
-        model = assemble(*members)
+        model = model_of(wired)
         work = new_work(model.body.lengths, model.body.k)  # per chunk: allocation is dearer
         for i in range(chunk * n // chunks, (chunk + 1) * n // chunks):
             u, rho, clear = evaluate(qs[i], model, model.target, work)
@@ -188,17 +169,17 @@ class Kernel:
     """A robot, scene and potential field packed for the compiled functions.
 
     Attributes:
-        model: the packed :class:`~contiplan.kernels.model.Model`; compiled planner loops
-            take it as it is.
+        model: the packed :class:`~contiplan.kernels.model.Model`, read by field.
         work: FK work arrays for the methods' calls.
-        members: the model flattened for the entry points (:func:`flat_members`).
+        wired: the model as the entry points and compiled planner loops take it
+            (:func:`~contiplan.kernels.model.wire`).
 
     Its methods call the compiled functions for one configuration q of shape (2N,) [rad].
     """
 
     model: Model
     work: Work
-    members: tuple
+    wired: tuple
 
     @classmethod
     def pack(
@@ -223,7 +204,7 @@ class Kernel:
                       float(field.attraction == "paper"))  # fmt: skip
         model = Model(body, spheres, pack_shapes(scene, robot, margin), gains,
                       np.ascontiguousarray(target, dtype=np.float64))  # fmt: skip
-        return cls(model, new_work(lengths, k), flat_members(model))
+        return cls(model, new_work(lengths, k), wire(model))
 
     def warm(self) -> None:
         """Load (or compile) the entry points Python calls, once per process, so that the
@@ -242,24 +223,24 @@ class Kernel:
 
     def evaluate(self, q: NDArray[np.float64]) -> tuple[float, float, float]:
         """(U, rho [mm], clearance [mm]) of one configuration q (2N,)."""
-        return _evaluate_py(q, *self.work, *self.members)
+        return _evaluate_py(q, *self.work, self.wired)
 
     def clearance(self, q: NDArray[np.float64]) -> float:
         """The clearance [mm] of one configuration q (2N,), beyond the margin: every gap to
         a shape refined (within 0.001 mm of the true one for closed-form shapes, within a
         grid's error for shapes packed as grids)."""
-        return float(_clearance_py(q, *self.work, *self.members))
+        return float(_clearance_py(q, *self.work, self.wired))
 
     def clearances(self, qs: NDArray[np.float64]) -> NDArray[np.float64]:
         """:meth:`clearance` of each configuration of qs (n, 2N), shape (n,), in one call."""
         qs = np.ascontiguousarray(qs, dtype=np.float64)
-        return _clearances_py(qs, *self.work, *self.members)
+        return _clearances_py(qs, *self.work, self.wired)
 
     def evaluate_batch(self, qs: NDArray[np.float64]) -> NDArray[np.float64]:
         """(U, rho [mm], clearance [mm]) of configurations qs (n, 2N), shape (n, 3)."""
         qs = np.ascontiguousarray(qs, dtype=np.float64)
         out = np.empty((qs.shape[0], 3))
-        _evaluate_batch(qs, out, *self.members)
+        _evaluate_batch(qs, out, self.wired)
         return out
 
     def disk_centers(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -279,18 +260,18 @@ class Kernel:
     ) -> tuple[bool, float]:
         """(certified free?, lowest sampled clearance [mm]) of the motion qa -> qb."""
         return _motion_check_py(qa, qb, resolution, stop_early, extra_margin, *self.work,
-                                *self.members)  # fmt: skip
+                                self.wired)  # fmt: skip
 
     def path_lowest(self, qs: NDArray, tolerance: float = PATH_TOLERANCE) -> float:
         """The lowest clearance [mm] beyond the margin along the path qs (n, 2N), at most
         ``tolerance`` [mm] above the true one (see
         :func:`contiplan.kernels.motion.path_lowest`)."""
         qs = np.ascontiguousarray(qs, dtype=np.float64)
-        return float(_path_lowest_py(qs, tolerance, *self.work, *self.members))
+        return float(_path_lowest_py(qs, tolerance, *self.work, self.wired))
 
     def first_failing_chord(self, qs: NDArray, extras: NDArray, resolution: float) -> int:
         """Index of the first motion qs[s] -> qs[s+1] (qs (n, 2N)) not certified free with
         ``extras[s]`` [mm] of extra margin, or -1."""
         qs = np.ascontiguousarray(qs, dtype=np.float64)
         extras = np.ascontiguousarray(extras, dtype=np.float64)
-        return int(_first_failing_chord_py(qs, extras, resolution, *self.work, *self.members))
+        return int(_first_failing_chord_py(qs, extras, resolution, *self.work, self.wired))

@@ -12,6 +12,11 @@ compiled loops take one :class:`Model` and read it by field, never by position:
 - :class:`Gains`: the potential field's gains;
 - ``target``: the point the potential pulls the tip to.
 
+Python hands a record to compiled code as :func:`wire` makes it (the same values as plain
+nested tuples), and compiled code reads it back with its classes (:func:`model_of`): numba
+types a plain tuple in C at every call, a ``NamedTuple`` in Python, about 10 us for the
+model.
+
 Forward kinematics writes into a :class:`Work` (:func:`new_work`): the disk centres, one
 record per segment (its base frame, curvature, arc length and base point, at the ``SEG_*``
 offsets) and the disk chain's joints.
@@ -131,6 +136,19 @@ class Model(NamedTuple):
     shapes: Shapes
     gains: Gains
     target: NDArray[np.float64]
+
+
+def wire(record: tuple) -> tuple:
+    """``record`` (a ``NamedTuple``, its fields records in turn) as plain nested tuples of the
+    same values in the same order: what Python passes to compiled code."""
+    return tuple(wire(value) if isinstance(value, tuple) else value for value in record)
+
+
+@jit
+def model_of(wired: tuple) -> Model:
+    """The :class:`Model` that :func:`wire` made ``wired`` of, read back by its classes."""
+    body, spheres, shapes, gains, target = wired
+    return Model(Body(*body), Spheres(*spheres), Shapes(*shapes), Gains(*gains), target)
 
 
 class Work(NamedTuple):

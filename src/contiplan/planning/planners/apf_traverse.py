@@ -10,20 +10,43 @@ ends as a local minimum. No randomness: the generator is accepted for the common
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from contiplan.kernels.kernel import assemble
-from contiplan.kernels.model import new_work
+from contiplan.kernels.model import model_of, new_work, wire
 from contiplan.kernels.motion import motion_check
 from contiplan.kernels.potential import evaluate
-from contiplan.planning.planners.base import check_options, run_chunked
+from contiplan.planning.planners.base import check_options
+from contiplan.planning.planners.harness import (
+    ITERATION_LIMIT,
+    ITERATIONS,
+    LOCAL_MINIMUM,
+    OWN,
+    REACHED,
+    RUNNING,
+    STATUS,
+    new_state,
+    run_compiled,
+)
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
 
-_RUNNING, _REACHED, _LOCAL_MINIMUM, _ITERATIONS = 0, 1, 2, 3
-#: Slots of the search's state array: waypoints so far, iterations, status, step halvings.
-_N, _T, _STATUS, _HALVED = 0, 1, 2, 3
+#: The traversal's own slots of the search's state (after the harness's status and
+#: iterations): waypoints so far, step halvings.
+_N, _HALVED = OWN, OWN + 1
+
+
+class _Walk(NamedTuple):
+    """The traversal's parameters as the compiled loop reads them (see
+    :class:`TraverseOptions`; ``tol`` [mm] and ``res`` [mm] are the problem's goal tolerance
+    and check resolution); :func:`_walk` builds it."""
+
+    step: float
+    refinements: int
+    budget: int
+    tol: float
+    res: float
 
 
 @dataclass(frozen=True)
@@ -65,55 +88,57 @@ def plan(problem: Problem, options: TraverseOptions, rng: np.random.Generator) -
     path[0] = problem.start
     values[0] = problem.evaluate(problem.start)[:2]
     stamps[0] = 0
-    state = np.array([1, 0, _RUNNING, 0], dtype=np.int64)  # the _N ... _HALVED slots
-    lower, upper, members = problem.lower, problem.upper, problem.kernel.members
-    # a zero-length chunk loads (or compiles) the loop, so the clock times planning alone
-    _traverse_loop(path, values, stamps, state, options.step, options.refinements,
-                   options.max_iterations, problem.tolerance, problem.resolution, lower, upper,
-                   0, *members)  # fmt: skip
-
-    def step(chunk: int) -> bool:
-        _traverse_loop(path, values, stamps, state, options.step, options.refinements,
-                       options.max_iterations, problem.tolerance, problem.resolution, lower,
-                       upper, chunk, *members)  # fmt: skip
-        return state[_STATUS] != _RUNNING
-
-    elapsed = run_chunked(step, options.time_limit)
+    state = new_state(OWN + 2)
+    state[_N] = 1
+    args = (path, values, stamps, state, wire(_walk(options, problem)), problem.lower,
+            problem.upper, problem.kernel.wired)  # fmt: skip
+    elapsed = run_compiled(_traverse_loop, args, state, options.time_limit)
     n = int(state[_N])
     rho = float(values[n - 1, 1])
     status, reason = {
-        _REACHED: (Status.REACHED, ""),
-        _LOCAL_MINIMUM: (
+        REACHED: (Status.REACHED, ""),
+        LOCAL_MINIMUM: (
             Status.LOCAL_MINIMUM,
             f"trapped in a local minimum of the lattice {rho:.3f} mm from the goal",
         ),
-        _ITERATIONS: (
+        ITERATION_LIMIT: (
             Status.ITERATION_LIMIT,
             f"{options.max_iterations} iterations used; tip {rho:.3f} mm away",
         ),
-        _RUNNING: (
+        RUNNING: (
             Status.TIME_LIMIT,
             f"time limit of {options.time_limit} s reached; tip {rho:.3f} mm away",
         ),
-    }[int(state[_STATUS])]
+    }[int(state[STATUS])]
     history = {
         "iteration": stamps[:n].astype(float),
         "potential": values[:n, 0].copy(),
         "rho": values[:n, 1].copy(),
     }
-    return finish(problem, name, path[:n].copy(), int(state[_T]), elapsed, status, reason, history)
+    return finish(problem, name, path[:n].copy(), int(state[ITERATIONS]), elapsed, status, reason,
+                  history)  # fmt: skip
+
+
+def _walk(options: TraverseOptions, problem: Problem) -> _Walk:
+    """The compiled loop's parameters from the options and the problem."""
+    return _Walk(step=float(options.step), refinements=int(options.refinements),
+                 budget=int(options.max_iterations), tol=float(problem.tolerance),
+                 res=float(problem.resolution))  # fmt: skip
 
 
 @numba.njit(cache=True, nogil=True)
-def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol, res, lower, upper,
-                   chunk, *members):  # fmt: skip
+def _traverse_loop(path, values, stamps, state, walk, lower, upper, wired, chunk):
     """Run up to ``chunk`` traversal iterations, resuming from ``state`` (see plan); the
-    kernel's model as its members (:func:`contiplan.kernels.kernel.flat_members`)."""
-    model = assemble(*members)
+    traversal's parameters and the kernel's model as
+    :func:`~contiplan.kernels.model.wire` makes them of a :class:`_Walk` and of the model."""
+    model = model_of(wired)
+    params = _Walk(*walk)
+    step0, refinements, budget = params.step, params.refinements, params.budget
+    tol, res = params.tol, params.res
     target = model.target
     dof = lower.shape[0]
     work = new_work(model.body.lengths, model.body.k)
-    n, t, halved = state[_N], state[_T], state[_HALVED]
+    n, t, halved = state[_N], state[ITERATIONS], state[_HALVED]
     q = path[n - 1].copy()
     u, rho = values[n - 1, 0], values[n - 1, 1]
     trial = np.empty(dof)
@@ -121,10 +146,10 @@ def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol,
     end = t + chunk
     while t < end:
         if rho <= tol:
-            state[_STATUS] = _REACHED
+            state[STATUS] = REACHED
             break
         if t >= budget:
-            state[_STATUS] = _ITERATIONS
+            state[STATUS] = ITERATION_LIMIT
             break
         t += 1
         step = step0 * 0.5**halved
@@ -149,6 +174,6 @@ def _traverse_loop(path, values, stamps, state, step0, refinements, budget, tol,
         elif halved < refinements:
             halved += 1
         else:
-            state[_STATUS] = _LOCAL_MINIMUM
+            state[STATUS] = LOCAL_MINIMUM
             break
-    state[_N], state[_T], state[_HALVED] = n, t, halved
+    state[_N], state[ITERATIONS], state[_HALVED] = n, t, halved

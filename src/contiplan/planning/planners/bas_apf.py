@@ -35,25 +35,33 @@ from numpy.typing import NDArray
 
 from contiplan.errors import InputError
 from contiplan.kernels.forward import disk_centers_into
-from contiplan.kernels.kernel import assemble
-from contiplan.kernels.model import new_work
+from contiplan.kernels.model import model_of, new_work, wire
 from contiplan.kernels.motion import motion_check
 from contiplan.kernels.potential import evaluate
-from contiplan.planning.planners.base import check_options, run_chunked
+from contiplan.planning.planners.base import check_options
+from contiplan.planning.planners.harness import (
+    ITERATION_LIMIT,
+    ITERATIONS,
+    LOCAL_MINIMUM,
+    OWN,
+    REACHED,
+    STATUS,
+    new_state,
+    run_compiled,
+)
 from contiplan.planning.planners.rrt_connect import RrtConnectOptions, connect, goal_configurations
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
 
-_RUNNING, _REACHED, _LOCAL_MINIMUM, _ITERATIONS = 0, 1, 2, 3
-#: Slots of the search's state array, kept between chunks: waypoints so far, iterations,
-#: status, iterations since progress, escapes made, index of the best waypoint, escape
-#: iterations left.
-_N, _T, _STATUS, _SINCE, _ESCAPES, _BEST, _ESCAPING = range(7)
+#: BAS-APF's own slots of the search's state (after the harness's status and iterations),
+#: kept between chunks: waypoints so far, iterations since progress, escapes made, index of
+#: the best waypoint, escape iterations left.
+_N, _SINCE, _ESCAPES, _BEST, _ESCAPING = range(OWN, OWN + 5)
 
 
 class _Search(NamedTuple):
     """The search's parameters as the compiled loop reads them (see :class:`BasApfOptions`;
     ``tol`` [mm] and ``res`` [mm] are the problem's goal tolerance and check resolution,
-    ``budget`` the iteration budget)."""
+    ``budget`` the iteration budget); :func:`_search` builds it."""
 
     step0: float
     a1: float
@@ -135,45 +143,32 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
     rejected = problem.check()
     if rejected is not None:
         return invalid(problem, name, *rejected)
-    paper = options.mode == "paper"
-    budget = 2 * options.t_max if paper else options.max_iterations
-    capacity = budget + 2
+    search = _search(options, problem)
+    capacity = search.budget + 2
     path = np.empty((capacity, problem.robot.dof))
     stamps = np.zeros(capacity, dtype=np.int64)  # the iteration that added each waypoint
     values = np.empty((capacity, 2))  # potential, rho
     path[0] = problem.start
     values[0] = problem.evaluate(problem.start)[:2]  # the posture term is 0 at the start
-    state = np.zeros(7, dtype=np.int64)  # the _N ... _ESCAPING slots
+    state = new_state(OWN + 5)
     state[_N] = 1
-    params = np.array(_Search(
-        options.step0, options.a1, options.a2, problem.tolerance, problem.resolution, paper,
-        options.t_max, options.halvings, options.patience, options.escape_steps,
-        options.max_escapes, budget, options.posture_weight,
-        0.0 if paper else options.terminal_distance,
-    ), dtype=np.float64)  # fmt: skip
-    lower, upper = problem.lower, problem.upper
     aim = problem.goal.copy()
-    members = problem.kernel.members
-    # a zero-length chunk loads (or compiles) the loop, so the clock times planning alone
-    _bas_loop(rng, path, stamps, values, state, aim, params, lower, upper, 0, *members)
-
-    def step(chunk: int) -> bool:
-        _bas_loop(rng, path, stamps, values, state, aim, params, lower, upper, chunk, *members)
-        return state[_STATUS] != _RUNNING
-
-    started = time.perf_counter()
-    run_chunked(step, options.time_limit)
+    args = (rng, path, stamps, values, state, aim, wire(search), problem.lower, problem.upper,
+            problem.kernel.wired)  # fmt: skip
+    searched = run_compiled(_bas_loop, args, state, options.time_limit)
+    started = time.perf_counter() - searched
     n = int(state[_N])
-    status, reason = _outcome(int(state[_STATUS]), options, budget, float(values[n - 1, 1]))
+    status, reason = _outcome(int(state[STATUS]), options, search.budget,
+                              float(values[n - 1, 1]))  # fmt: skip
     history = {
         "iteration": stamps[:n].astype(float),
         "potential": values[:n, 0].copy(),
         "rho": values[:n, 1].copy(),
     }
     waypoints = path[:n].copy()
-    iterations = int(state[_T])
+    iterations = int(state[ITERATIONS])
     extra: dict = {"fallback": False}
-    if status is Status.LOCAL_MINIMUM and options.fallback and not paper:
+    if status is Status.LOCAL_MINIMUM and options.fallback and not search.paper:
         searched = time.perf_counter()
         waypoints, status, reason, more = _fall_back(problem, waypoints, rng, options, started,
                                                      reason)  # fmt: skip
@@ -231,15 +226,37 @@ def _fall_back(
     return found.path, Status.REACHED, "", found.iterations
 
 
+def _search(options: BasApfOptions, problem: Problem) -> _Search:
+    """The compiled loop's parameters from the options and the problem (paper mode: twice
+    ``t_max`` iterations, no terminal step)."""
+    paper = options.mode == "paper"
+    return _Search(
+        step0=float(options.step0),
+        a1=float(options.a1),
+        a2=float(options.a2),
+        tol=float(problem.tolerance),
+        res=float(problem.resolution),
+        paper=paper,
+        t_max=int(options.t_max),
+        halvings=int(options.halvings),
+        patience=int(options.patience),
+        escape_steps=int(options.escape_steps),
+        max_escapes=int(options.max_escapes),
+        budget=int(2 * options.t_max if paper else options.max_iterations),
+        posture_weight=float(options.posture_weight),
+        terminal_distance=0.0 if paper else float(options.terminal_distance),
+    )
+
+
 def _outcome(code: int, options: BasApfOptions, budget: int, rho: float) -> tuple[Status, str]:
-    if code == _REACHED:
+    if code == REACHED:
         return Status.REACHED, ""
-    if code == _LOCAL_MINIMUM:
+    if code == LOCAL_MINIMUM:
         return Status.LOCAL_MINIMUM, (
             f"trapped in a local minimum {rho:.3f} mm from the goal after "
             f"{options.max_escapes} escapes"
         )
-    if code == _ITERATIONS:
+    if code == ITERATION_LIMIT:
         return Status.ITERATION_LIMIT, (
             f"{budget} iterations used; tip still {rho:.3f} mm from the goal"
         )
@@ -249,24 +266,16 @@ def _outcome(code: int, options: BasApfOptions, budget: int, rho: float) -> tupl
 
 
 @numba.njit(cache=True, nogil=True)
-def _search(p):
-    """The :class:`_Search` of its fields packed in an array (as ``plan`` packs them: numba
-    types an array from Python in C, a tuple in Python, at every call)."""
-    return _Search(p[0], p[1], p[2], p[3], p[4], p[5] > 0.5, int(p[6]), int(p[7]), int(p[8]),
-                   int(p[9]), int(p[10]), int(p[11]), p[12], p[13])  # fmt: skip
-
-
-@numba.njit(cache=True, nogil=True)
-def _bas_loop(rng, path, stamps, values, state, aim, packed, lower, upper, chunk, *members):
+def _bas_loop(rng, path, stamps, values, state, aim, search, lower, upper, wired, chunk):
     """Run up to ``chunk`` iterations of BAS-APF, resuming from ``state`` (see plan); the
-    search's parameters ``packed`` as :func:`_search` reads them, the kernel's model as its
-    members (:func:`contiplan.kernels.kernel.flat_members`).
+    search's parameters and the kernel's model as :func:`~contiplan.kernels.model.wire` makes
+    them of a :class:`_Search` and of the model.
 
     ``aim`` is the point the attraction pulls the tip to: the goal, or during an escape a
     virtual goal (the tip of a random configuration).
     """
-    model = assemble(*members)
-    params = _search(packed)
+    model = model_of(wired)
+    params = _Search(*search)
     bounds = (lower, upper)
     lengths, k, chain, target = model.body.lengths, model.body.k, model.body.chain, model.target
     step0, a1, a2, tol = params.step0, params.a1, params.a2, params.tol
@@ -275,7 +284,7 @@ def _bas_loop(rng, path, stamps, values, state, aim, packed, lower, upper, chunk
     escape_steps, max_escapes, budget = params.escape_steps, params.max_escapes, params.budget
     dof = lower.shape[0]
     work = new_work(lengths, k)
-    n, t, since, escapes = state[_N], state[_T], state[_SINCE], state[_ESCAPES]
+    n, t, since, escapes = state[_N], state[ITERATIONS], state[_SINCE], state[_ESCAPES]
     best, escaping = state[_BEST], state[_ESCAPING]
     q = path[n - 1].copy()
     rho = values[n - 1, 1]  # distance to the goal
@@ -283,10 +292,10 @@ def _bas_loop(rng, path, stamps, values, state, aim, packed, lower, upper, chunk
     end = t + chunk
     while t < end:
         if rho <= tol:
-            state[_STATUS] = _REACHED
+            state[STATUS] = REACHED
             break
         if t >= budget:
-            state[_STATUS] = _ITERATIONS
+            state[STATUS] = ITERATION_LIMIT
             break
         t += 1
         lam = step0 * (math.exp(-a1 / gap) if paper else 1.0 - math.exp(-gap / a1))
@@ -324,7 +333,7 @@ def _bas_loop(rng, path, stamps, values, state, aim, packed, lower, upper, chunk
         if since < patience:
             continue
         if escapes >= max_escapes:
-            state[_STATUS] = _LOCAL_MINIMUM
+            state[STATUS] = LOCAL_MINIMUM
             break
         escapes += 1
         if rho > values[best, 1]:
@@ -338,7 +347,7 @@ def _bas_loop(rng, path, stamps, values, state, aim, packed, lower, upper, chunk
         aim[:] = disks[disks.shape[0] - 1]
         u, gap = _potential_at(q, aim, params, model, path[0], work)
         escaping = escape_steps
-    state[_N], state[_T], state[_SINCE], state[_ESCAPES] = n, t, since, escapes
+    state[_N], state[ITERATIONS], state[_SINCE], state[_ESCAPES] = n, t, since, escapes
     state[_BEST], state[_ESCAPING] = best, escaping
 
 
@@ -481,7 +490,8 @@ def _record(path, stamps, values, n, q, t, u, rho):
 def _antenna(q, lam, b, aim, params, bounds, model, origin, work, out):
     """(U, tip distance to ``aim``) at the antenna ``out = Lambda(q + lam b)`` (eq. 13):
     U is +inf when the antenna collides (the caller applies eq. 15)."""
-    _clipped_move(q, lam, b, bounds[0], bounds[1], out)
+    lower, upper = bounds
+    _clipped_move(q, lam, b, lower, upper, out)
     return _potential_at(out, aim, params, model, origin, work)
 
 

@@ -15,23 +15,44 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from contiplan.kernels.kernel import assemble
-from contiplan.kernels.model import new_work
+from contiplan.kernels.model import model_of, new_work, wire
 from contiplan.kernels.motion import motion_check
 from contiplan.planning.ik import IKOptions, solve_ik, twins
-from contiplan.planning.planners.base import check_options, run_chunked
+from contiplan.planning.planners.base import check_options
+from contiplan.planning.planners.harness import (
+    ITERATION_LIMIT,
+    ITERATIONS,
+    OWN,
+    REACHED,
+    RUNNING,
+    STATUS,
+    TREE_FULL,
+    new_state,
+    run_compiled,
+)
 from contiplan.planning.problem import PlanResult, Problem, Status, finish, invalid
 from contiplan.planning.trajectory import joint_units
 
-_RUNNING, _CONNECTED, _FULL, _ITERATIONS = 0, 1, 2, 3
-#: Slots of the search's state array: iterations done, status, the size of each tree (two
-#: slots), the node where the trees met in each (two slots).
-_ITERATIONS_DONE, _STATUS, _SIZE, _MET = 0, 1, 2, 4
+#: RRT-Connect's own slots of the search's state (after the harness's status and
+#: iterations): the size of each tree (two slots), the node where the trees met in each (two
+#: slots).
+_SIZE, _MET = OWN, OWN + 2
+
+
+class _Trees(NamedTuple):
+    """The tree search's parameters as the compiled loop reads them: ``step`` [rad] (see
+    :class:`RrtConnectOptions`), ``res`` [mm] the problem's check resolution, ``budget`` the
+    sampling rounds; :func:`_trees` builds it."""
+
+    step: float
+    res: float
+    budget: int
 
 
 @dataclass(frozen=True)
@@ -159,33 +180,32 @@ def connect(
     nodes[0][:n_seed] = seed_path
     parents[0][:n_seed] = np.arange(-1, n_seed - 1)
     nodes[1][: len(goals)] = goals
-    state = np.array([0, _RUNNING, n_seed, len(goals), -1, -1], dtype=np.int64)
-    params = np.array([options.step, problem.resolution, options.max_iterations], dtype=float)
+    state = new_state(OWN + 4)
+    state[_SIZE], state[_SIZE + 1] = n_seed, len(goals)
+    state[_MET], state[_MET + 1] = -1, -1
     # distances with a stage's s in robot lengths, so that a step moves the body alike
     units = joint_units(problem.robot)
     scale = np.ones(dof) if units is None else units
-    members = problem.kernel.members
-    # load (or compile) the loop
-    _connect_loop(rng, *nodes, *parents, state, params, problem.lower, problem.upper, scale, 0,
-                  *members)  # fmt: skip
-
-    def step(chunk: int) -> bool:
-        _connect_loop(rng, *nodes, *parents, state, params, problem.lower, problem.upper, scale,
-                      chunk, *members)  # fmt: skip
-        return state[_STATUS] != _RUNNING
-
-    run_chunked(step, time_limit)
-    iterations, code = int(state[_ITERATIONS_DONE]), int(state[_STATUS])
-    if code == _CONNECTED:
+    args = (rng, *nodes, *parents, state, wire(_trees(options, problem)), problem.lower,
+            problem.upper, scale, problem.kernel.wired)  # fmt: skip
+    run_compiled(_connect_loop, args, state, time_limit)
+    iterations, code = int(state[ITERATIONS]), int(state[STATUS])
+    if code == REACHED:
         near = _branch(nodes[0], parents[0], int(state[_MET]))
         far = _branch(nodes[1], parents[1], int(state[_MET + 1]))[::-1]
         return Connection(np.concatenate([near, far]), iterations, Status.REACHED, "")
-    if code == _RUNNING:
+    if code == RUNNING:
         why = f"time limit of {time_limit:.3g} s reached before the trees met"
         return Connection(None, iterations, Status.TIME_LIMIT, why)
-    why = ("a tree reached max_nodes" if code == _FULL
+    why = ("a tree reached max_nodes" if code == TREE_FULL
            else f"{options.max_iterations} iterations without connecting the trees")  # fmt: skip
     return Connection(None, iterations, Status.ITERATION_LIMIT, why)
+
+
+def _trees(options: RrtConnectOptions, problem: Problem) -> _Trees:
+    """The compiled loop's parameters from the options and the problem."""
+    return _Trees(step=float(options.step), res=float(problem.resolution),
+                  budget=int(options.max_iterations))  # fmt: skip
 
 
 def _direct(
@@ -210,44 +230,44 @@ def _branch(nodes: NDArray, parents: NDArray, index: int) -> NDArray[np.float64]
 
 
 @numba.njit(cache=True, nogil=True)
-def _connect_loop(rng, nodes_a, nodes_b, parents_a, parents_b, state, packed, lower, upper,
-                  units, chunk, *members):  # fmt: skip
-    """Up to ``chunk`` rounds of RRT-Connect, resuming from ``state`` (its slots: the
-    iterations done, the status, the two trees' sizes, the meeting node in each tree); the
-    trees' nodes and parents, the tree search's parameters ``packed`` as ``[step, res,
-    budget]``, the kernel's model as its members (numba types arrays from Python in C,
-    tuples in Python, at every call)."""
-    model = assemble(*members)
+def _connect_loop(rng, nodes_a, nodes_b, parents_a, parents_b, state, trees, lower, upper,
+                  units, wired, chunk):  # fmt: skip
+    """Up to ``chunk`` rounds of RRT-Connect, resuming from ``state`` (its own slots: the two
+    trees' sizes, the meeting node in each tree); the trees' nodes and parents, the tree
+    search's parameters and the kernel's model as :func:`~contiplan.kernels.model.wire`
+    makes them of a :class:`_Trees` and of the model."""
+    model = model_of(wired)
     nodes, parents = (nodes_a, nodes_b), (parents_a, parents_b)
-    step, res, budget = packed[0], packed[1], int(packed[2])
+    params = _Trees(*trees)
+    step, res, budget = params.step, params.res, params.budget
     dof = lower.shape[0]
     work = new_work(model.body.lengths, model.body.k)
     sample = np.empty(dof)
-    end = state[_ITERATIONS_DONE] + chunk
-    while state[_ITERATIONS_DONE] < end:
-        if state[_ITERATIONS_DONE] >= budget:
-            state[_STATUS] = _ITERATIONS
+    end = state[ITERATIONS] + chunk
+    while state[ITERATIONS] < end:
+        if state[ITERATIONS] >= budget:
+            state[STATUS] = ITERATION_LIMIT
             return
-        state[_ITERATIONS_DONE] += 1
-        grow = state[_ITERATIONS_DONE] % 2  # alternate: tree 0 (start side) and tree 1 (goals)
+        state[ITERATIONS] += 1
+        grow = state[ITERATIONS] % 2  # alternate: tree 0 (start side) and tree 1 (goals)
         other = 1 - grow
         for j in range(dof):
             sample[j] = lower[j] + (upper[j] - lower[j]) * rng.random()
         new = _extend(nodes[grow], parents[grow], state, _SIZE + grow, sample, step, res, model,
                       work, units)  # fmt: skip
         if new == -2:
-            state[_STATUS] = _FULL
+            state[STATUS] = TREE_FULL
             return
         if new < 0:
             continue
         met = _reach(nodes[other], parents[other], state, _SIZE + other, nodes[grow][new], step,
                      res, model, work, units)  # fmt: skip
         if met == -2:
-            state[_STATUS] = _FULL
+            state[STATUS] = TREE_FULL
             return
         if met >= 0:
             state[_MET + grow], state[_MET + other] = new, met
-            state[_STATUS] = _CONNECTED
+            state[STATUS] = REACHED
             return
 
 
