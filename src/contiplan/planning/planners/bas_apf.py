@@ -155,8 +155,7 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
     aim = problem.goal.copy()
     args = (rng, path, stamps, values, state, aim, wire(search), problem.lower, problem.upper,
             problem.kernel.wired)  # fmt: skip
-    searched = run_compiled(_bas_loop, args, state, options.time_limit)
-    started = time.perf_counter() - searched
+    started = time.perf_counter() - run_compiled(_bas_loop, args, state, options.time_limit)
     n = int(state[_N])
     status, reason = _outcome(int(state[STATUS]), options, search.budget,
                               float(values[n - 1, 1]))  # fmt: skip
