@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import pickle
 import subprocess
 import sys
 import tempfile
@@ -58,10 +59,14 @@ def main() -> None:
             q = rng.uniform(problem.lower, problem.upper)
             worst = max(worst, abs(module.clearance(q, *members) - kernel.clearance(q)))
         np.save(Path(folder) / "args.npy", np.array((q, *members), dtype=object))
+        # the just-in-time entry point takes the model wired (nested tuples), as Kernel does
+        with open(Path(folder) / "wired.pkl", "wb") as file:
+            pickle.dump((q, *kernel.work, kernel.wired), file)
         load = "import numpy as np; a = np.load('args.npy', allow_pickle=True); "
         aot = _fresh_call(folder, load + f"import {MODULE} as m; m.clearance(*a)")
-        jit = _fresh_call(folder, load + "from contiplan.kernels.kernel import _clearance_py; "
-                                         "_clearance_py(*a)")  # fmt: skip
+        jit = _fresh_call(folder, "import pickle; a = pickle.load(open('wired.pkl', 'rb')); "
+                                  "from contiplan.kernels.kernel import _clearance_py; "
+                                  "_clearance_py(*a)")  # fmt: skip
     print(f"compiled ahead of time in {compiled:.1f} s")
     print(f"largest |ahead of time - just in time| over {args.configurations} "
           f"configurations: {worst:.3g} mm")  # fmt: skip
