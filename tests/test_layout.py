@@ -199,7 +199,10 @@ def test_drawing_a_saved_plan_imports_no_planner_and_no_numba():
 #   3. a parameter of a compiled function (numba-decorated) that is starred (``*members``:
 #      numba passes a tuple) or that the function unpacks into a record class
 #      (``_Search(*search)``: the record's wire form);
-#   4. a parameter that receives a record: a function of the same module called with a record
+#   4. inside a compiled function, a row of a record's table: a name bound to a subscript of
+#      a record's field (``p = shapes.params[s]``), or of a name bound to one
+#      (``params = shapes.params`` ... ``p = params[s]``): a packed row of parameters;
+#   5. a parameter that receives a record: a function of the same module called with a record
 #      as a positional argument, or with a starred record (then every parameter from there
 #      on), followed to a fixed point (a starred tuple display of known length before it,
 #      ``*nodes`` with ``nodes = (a, b)``, counts its length; after one of unknown length
@@ -207,6 +210,8 @@ def test_drawing_a_saved_plan_imports_no_planner_and_no_numba():
 # Outside the rule are arrays whose positions are their meaning: a configuration's joints
 # (``q[0]``, a stage's s), a point's coordinates (``c[2]``), an array's shape
 # (``qs.shape[0]``), a path's first row (``path[0]``), the bottom of a stack (``lo[0]``).
+# Columns of a table read by a tuple of indices (``grid_meta[g, 3]``, like ``disks[row, 0]``)
+# are outside the rule too.
 # The one function that packs a record builds it by name (``_Search(step0=...)``) and needs
 # no subscript, so the rule has no exception.
 
@@ -311,24 +316,62 @@ def _is_record(node: ast.AST, records: set[str], parts: set[str]) -> bool:
 _MODEL = {"model", "wired"}
 
 
+def _bindings(fn: ast.FunctionDef):
+    """(name, value) of every plain assignment in a function, tuples paired element-wise."""
+    for node in ast.walk(fn):
+        if isinstance(node, ast.Assign):
+            for target in node.targets:
+                if isinstance(target, ast.Name):
+                    yield target.id, node.value
+                elif isinstance(target, ast.Tuple) and isinstance(node.value, ast.Tuple):
+                    for t, v in zip(target.elts, node.value.elts, strict=False):
+                        if isinstance(t, ast.Name):
+                            yield t.id, v
+
+
+def _is_row(node: ast.AST, tables: set[str], records: set[str], parts: set[str]) -> bool:
+    """Rule 4: whether an expression is a row of a record's table (``params[s]`` of a name
+    in ``tables``, or ``shapes.params[s]``)."""
+    if not isinstance(node, ast.Subscript):
+        return False
+    table = node.value
+    return (isinstance(table, ast.Name) and table.id in tables) or (
+        isinstance(table, ast.Attribute) and _is_record(table.value, records, parts)
+    )
+
+
+def _tables(fn: ast.FunctionDef, records: set[str], parts: set[str]) -> set[str]:
+    """The names a function binds to a record's field (``params = shapes.params``)."""
+    return {
+        name
+        for name, value in _bindings(fn)
+        if isinstance(value, ast.Attribute) and _is_record(value.value, records, parts)
+    }
+
+
+def _rows(fn: ast.FunctionDef, records: set[str], parts: set[str]) -> set[str]:
+    """Rule 4: the names a compiled function holds rows of a record's table by."""
+    tables = _tables(fn, records, parts)
+    return {name for name, value in _bindings(fn) if _is_row(value, tables, records, parts)}
+
+
 def _own_records(
     fn: ast.FunctionDef, classes: set[str], parts: set[str], compiled: bool
 ) -> set[str]:
-    """The names a function holds records by, before any call is followed (rules 1-3)."""
+    """The names a function holds records by, before any call is followed (rules 1-4)."""
     own = set(_MODEL) | (parts if compiled else set())
     if compiled and fn.args.vararg:
         own.add(fn.args.vararg.arg)
+    own |= {name for name, value in _bindings(fn) if _makes_record(value, classes, compiled)}
     for node in ast.walk(fn):
-        if isinstance(node, ast.Assign) and _makes_record(node.value, classes, compiled):
-            own |= {t.id for t in node.targets if isinstance(t, ast.Name)}
         if compiled and isinstance(node, ast.Call) and ast.unparse(node.func) in classes:
             own |= {a.value.id for a in node.args
                     if isinstance(a, ast.Starred) and isinstance(a.value, ast.Name)}  # fmt: skip
-    return own
+    return own | (_rows(fn, own, parts) if compiled else set())
 
 
 def _receivers(call: ast.Call, callee: ast.FunctionDef, is_record, sizes: dict[str, int]):
-    """The callee's parameters that a call passes records to (rule 4)."""
+    """The callee's parameters that a call passes records to (rule 5)."""
     params = [a.arg for a in callee.args.posonlyargs + callee.args.args]
     vararg = [callee.args.vararg.arg] if callee.args.vararg else []
     i = 0
@@ -353,13 +396,18 @@ def _follow_calls(
     classes: set[str],
     parts: set[str],
 ) -> bool:
-    """One round of rule 4 over a module's calls; whether it found a new record."""
+    """One round of rule 5 over a module's calls; whether it found a new record."""
     changed = False
     for name, fn in functions.items():
         sizes = _tuple_sizes(fn)
+        tables = _tables(fn, scopes[name], parts)
 
-        def is_record(node: ast.AST, records: set[str] = scopes[name]) -> bool:
-            return _is_record(node, records, parts) or _makes_record(node, classes, False)
+        def is_record(node: ast.AST, records: set[str] = scopes[name], tables=tables) -> bool:
+            return (
+                _is_record(node, records, parts)
+                or _makes_record(node, classes, False)
+                or _is_row(node, tables, records, parts)
+            )
 
         for call in ast.walk(fn):
             if isinstance(call, ast.Call) and isinstance(call.func, ast.Name):
@@ -381,7 +429,7 @@ def position_reads(trees: dict[str, ast.AST]) -> list[str]:
         functions = {f.name: f for f in ast.walk(tree) if isinstance(f, ast.FunctionDef)}
         scopes = {name: _own_records(fn, classes, parts, _is_compiled(fn, decorators))
                   for name, fn in functions.items()}  # fmt: skip
-        while _follow_calls(functions, scopes, classes, parts):  # rule 4, to a fixed point
+        while _follow_calls(functions, scopes, classes, parts):  # rule 5, to a fixed point
             pass
         found += [f"{module}:{node.lineno} {name} {ast.unparse(node)}"
                   for name, fn in functions.items() for node in ast.walk(fn)
@@ -402,8 +450,9 @@ def test_no_record_is_read_by_position():
 
 #: What the position rule was written against: a model rebuilt from positional members
 #: (``gains[0]``), options packed into an array and read back by digit (``p[13]``,
-#: ``packed[2]``), a tuple of bounds read by position; beside them, position reads that are
-#: fine (a configuration's stage coordinate, an array's shape, a path's first row).
+#: ``packed[2]``), a tuple of bounds and a shape's packed row read by position; beside them,
+#: position reads that are fine (a configuration's stage coordinate, an array's shape, a
+#: path's first row).
 _PACKED_BY_POSITION = """
 import numba
 import numpy as np
@@ -413,8 +462,12 @@ class Gains(NamedTuple):
     k_a: float
     k_r: float
 
+class Shapes(NamedTuple):
+    params: np.ndarray
+
 class Model(NamedTuple):
     gains: Gains
+    shapes: Shapes
     target: np.ndarray
 
 class _Search(NamedTuple):
@@ -441,6 +494,19 @@ def _step(q, bounds):
     return q[0] + bounds[0][0]
 
 @numba.njit(cache=True)
+def gap(shapes, x):
+    params = shapes.params
+    for s in range(params.shape[0]):
+        x += _radius(params[s]) + _radius(shapes.params[s])
+        row = params[s]
+        x -= row[3]
+    return x
+
+@numba.njit(cache=True)
+def _radius(p):
+    return p[6]
+
+@numba.njit(cache=True)
 def _connect(nodes_a, nodes_b, packed):
     return nodes_a[0] + nodes_b[0] + packed[0]
 
@@ -455,7 +521,8 @@ def plan(options, path, lower, upper, members):
 def test_the_position_rule_finds_packed_records_and_passes_coordinates():
     found = position_reads({"old": ast.parse(_PACKED_BY_POSITION)})
     assert sorted(f.split(" ", 2)[2] for f in found) == sorted([
-        "gains[0]", "gains[1]", "p[0]", "p[1]", "bounds[0]", "packed[0]", "tree[2]"
+        "gains[0]", "gains[1]", "p[0]", "p[1]", "bounds[0]", "packed[0]", "tree[2]", "row[3]",
+        "p[6]",
     ])  # fmt: skip
 
 

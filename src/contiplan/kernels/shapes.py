@@ -36,27 +36,33 @@ CAPSULE, BOX, GRID, TUBE = Capsule.kind, Box.kind, Shape.kind, Tube.kind
 #: Offsets in a shape's packed parameters: the first of its grids (or of its polyline's
 #: points) and their count, and its limit ``d + margin`` [mm].
 FIRST, COUNT, LIMIT = 0, 1, 15
+#: Offsets of each kind's own parameters, as its class's ``pack`` writes them.
+CAPSULE_A, CAPSULE_B, CAPSULE_RADIUS = Capsule.A, Capsule.B, Capsule.RADIUS
+BOX_CENTER, BOX_HALF, BOX_ROTATION = Box.CENTER, Box.HALF, Box.ROTATION
+TUBE_RADIUS = Tube.RADIUS
 
 
 @inline
 def _capsule(p, x, y, z):
-    ax, ay, az = p[0], p[1], p[2]
-    ex, ey, ez = p[3] - ax, p[4] - ay, p[5] - az
+    a, b = CAPSULE_A, CAPSULE_B
+    ax, ay, az = p[a], p[a + 1], p[a + 2]
+    ex, ey, ez = p[b] - ax, p[b + 1] - ay, p[b + 2] - az
     fx, fy, fz = x - ax, y - ay, z - az
     length2 = ex * ex + ey * ey + ez * ez
     t = 0.0 if length2 <= 0.0 else min(max((fx * ex + fy * ey + fz * ez) / length2, 0.0), 1.0)
     gx, gy, gz = fx - t * ex, fy - t * ey, fz - t * ez
-    return math.sqrt(gx * gx + gy * gy + gz * gz) - p[6]
+    return math.sqrt(gx * gx + gy * gy + gz * gz) - p[CAPSULE_RADIUS]
 
 
 @inline
 def _box(p, x, y, z):
-    dx, dy, dz = x - p[0], y - p[1], z - p[2]
-    # R^T (x - c): the rotation is row-major in p[6:15]
-    lx = p[6] * dx + p[9] * dy + p[12] * dz
-    ly = p[7] * dx + p[10] * dy + p[13] * dz
-    lz = p[8] * dx + p[11] * dy + p[14] * dz
-    qx, qy, qz = abs(lx) - p[3], abs(ly) - p[4], abs(lz) - p[5]
+    c, h, r = BOX_CENTER, BOX_HALF, BOX_ROTATION
+    dx, dy, dz = x - p[c], y - p[c + 1], z - p[c + 2]
+    # R^T (x - c): the rotation is row-major in p[r : r + 9]
+    lx = p[r] * dx + p[r + 3] * dy + p[r + 6] * dz
+    ly = p[r + 1] * dx + p[r + 4] * dy + p[r + 7] * dz
+    lz = p[r + 2] * dx + p[r + 5] * dy + p[r + 8] * dz
+    qx, qy, qz = abs(lx) - p[h], abs(ly) - p[h + 1], abs(lz) - p[h + 2]
     ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
     return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
 
@@ -92,7 +98,7 @@ def _grid(meta, start, values, g, x, y, z):
 @inline
 def _tube(p, poly, x, y, z):
     """Radius minus the distance from (x, y, z) to the polyline of points
-    ``poly[p[0] : p[0] + p[1]]``: positive inside the lumen."""
+    ``poly[p[FIRST] : p[FIRST] + p[COUNT]]``: positive inside the lumen."""
     best = np.inf
     first, count = int(p[FIRST]), int(p[COUNT])
     for j in range(first, first + count - 1):
@@ -102,7 +108,7 @@ def _tube(p, poly, x, y, z):
         t = min(max((fx * ex + fy * ey + fz * ez) / (ex * ex + ey * ey + ez * ez), 0.0), 1.0)
         gx, gy, gz = fx - t * ex, fy - t * ey, fz - t * ez
         best = min(best, gx * gx + gy * gy + gz * gz)
-    return p[2] - math.sqrt(best)
+    return p[TUBE_RADIUS] - math.sqrt(best)
 
 
 @jit
@@ -252,7 +258,7 @@ def _tube_chord(p, poly, ax, ay, az, bx, by, bz):
         reach = max(segment_pair(ax, ay, az, ax, ay, az, cx, cy, cz, dx, dy, dz),
                     segment_pair(bx, by, bz, bx, by, bz, cx, cy, cz, dx, dy, dz))  # fmt: skip
         best = min(best, reach)
-    return p[2] - best
+    return p[TUBE_RADIUS] - best
 
 
 @jit
@@ -265,7 +271,9 @@ def chord_gap(shapes, ax, ay, az, bx, by, bz):
         p = shapes.params[s]
         kind = shapes.kinds[s]
         if kind == CAPSULE:
-            d = segment_pair(ax, ay, az, bx, by, bz, p[0], p[1], p[2], p[3], p[4], p[5]) - p[6]
+            a, b = CAPSULE_A, CAPSULE_B
+            d = segment_pair(ax, ay, az, bx, by, bz, p[a], p[a + 1], p[a + 2], p[b], p[b + 1],
+                             p[b + 2]) - p[CAPSULE_RADIUS]  # fmt: skip
         elif kind == BOX:
             d = _box_chord(p, ax, ay, az, bx, by, bz)
         elif kind == TUBE:

@@ -155,6 +155,10 @@ class Capsule(Shape):
     shape: ClassVar[str] = "capsule"
     kind: ClassVar[int] = 1
     required: ClassVar[tuple[str, ...]] = ("a", "b", "radius")
+    #: Offsets in its packed parameters (:meth:`pack`): the ends a and b (3 each), the radius.
+    A: ClassVar[int] = 0
+    B: ClassVar[int] = 3
+    RADIUS: ClassVar[int] = 6
     a: tuple[float, float, float]
     b: tuple[float, float, float]
     radius: float
@@ -189,7 +193,8 @@ class Capsule(Shape):
 
     def pack(self) -> tuple[int, NDArray[np.float64], tuple[SdfGrid, ...] | None]:
         params = np.zeros(PARAMS)
-        params[0:3], params[3:6], params[6] = self.a, self.b, self.radius
+        params[self.A : self.A + 3], params[self.B : self.B + 3] = self.a, self.b
+        params[self.RADIUS] = self.radius
         return self.kind, params, None
 
     def to_dict(self) -> dict[str, Any]:
@@ -204,6 +209,11 @@ class Box(Shape):
     shape: ClassVar[str] = "box"
     kind: ClassVar[int] = 2
     required: ClassVar[tuple[str, ...]] = ("center", "half_extents")
+    #: Offsets in its packed parameters (:meth:`pack`): the centre and the half extents (3
+    #: each), the rotation (9, row by row).
+    CENTER: ClassVar[int] = 0
+    HALF: ClassVar[int] = 3
+    ROTATION: ClassVar[int] = 6
     optional: ClassVar[tuple[str, ...]] = ("rotation",)
     center: tuple[float, float, float]
     half_extents: tuple[float, float, float]
@@ -249,7 +259,9 @@ class Box(Shape):
 
     def pack(self) -> tuple[int, NDArray[np.float64], tuple[SdfGrid, ...] | None]:
         params = np.zeros(PARAMS)
-        params[0:3], params[3:6], params[6:15] = self.center, self.half_extents, self.matrix.ravel()
+        params[self.CENTER : self.CENTER + 3] = self.center
+        params[self.HALF : self.HALF + 3] = self.half_extents
+        params[self.ROTATION : self.ROTATION + 9] = self.matrix.ravel()
         return self.kind, params, None
 
     def to_dict(self) -> dict[str, Any]:
@@ -268,6 +280,9 @@ class Tube(Shape):
     shape: ClassVar[str] = "tube"
     kind: ClassVar[int] = 4
     required: ClassVar[tuple[str, ...]] = ("centerline", "radius")
+    #: Offset of its radius in its packed parameters (:meth:`pack`; the two before it are
+    #: where its points start in the packed polylines and how many, filled at packing).
+    RADIUS: ClassVar[int] = 2
     centerline: NDArray[np.float64]
     radius: float
     _cache: dict = field(default_factory=dict, repr=False)
@@ -335,7 +350,7 @@ class Tube(Shape):
 
     def pack(self) -> tuple[int, NDArray[np.float64], tuple[SdfGrid, ...] | None]:
         params = np.zeros(PARAMS)
-        params[2] = self.radius  # [0], [1]: where its points start in the packed polylines
+        params[self.RADIUS] = self.radius
         return self.kind, params, None
 
     def to_dict(self) -> dict[str, Any]:
