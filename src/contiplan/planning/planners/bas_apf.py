@@ -155,7 +155,8 @@ def plan(problem: Problem, options: BasApfOptions, rng: np.random.Generator) -> 
     aim = problem.goal.copy()
     args = (rng, path, stamps, values, state, aim, wire(search), problem.lower, problem.upper,
             problem.kernel.wired)  # fmt: skip
-    started = time.perf_counter() - run_compiled(_bas_loop, args, state, options.time_limit)
+    elapsed = run_compiled(_bas_loop, args, state, options.time_limit)
+    started = time.perf_counter() - elapsed  # when the search's clock started
     n = int(state[_N])
     status, reason = _outcome(int(state[STATUS]), options, search.budget,
                               float(values[n - 1, 1]))  # fmt: skip
