@@ -9,9 +9,8 @@ loops take ``kernel.wired`` and read it back with
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
@@ -91,28 +90,24 @@ def _first_failing_chord_py(qs, extras, resolution, disks, segs, joints, wired):
                                Work(disks, segs, joints))  # fmt: skip
 
 
-@jit
-def _evaluate_rows(qs, out, start, stop, wired):
-    """(U, rho, clearance) of configurations ``qs[start:stop]`` into ``out[start:stop]``."""
-    model = model_of(wired)
-    work = new_work(model.body.lengths, model.body.k)
-    for i in range(start, stop):
-        u, rho, clear = evaluate(qs[i], model, model.target, work)
-        out[i, 0] = u
-        out[i, 1] = rho
-        out[i, 2] = clear
+_parallel: Any = numba.njit(cache=True, nogil=True, parallel=True)
 
 
-#: Threads of :meth:`Kernel.evaluate_batch`, made on its first use. numba's parallel loops
-#: cannot pass a tuple of tuples (the wired model) into their threads; the compiled rows
-#: release the GIL, so plain threads run them side by side.
-_POOL: list[ThreadPoolExecutor] = []
-
-
-def _pool() -> ThreadPoolExecutor:
-    if not _POOL:
-        _POOL.append(ThreadPoolExecutor(numba.get_num_threads()))
-    return _POOL[0]
+@_parallel
+def _evaluate_batch(qs, out, body, spheres, shapes, gains, target):
+    """(U, rho, clearance) of every configuration qs (n, 2N) into out (n, 3), in parallel.
+    The wired model comes as its parts (``*wired``): numba's parallel loops pass a tuple of
+    arrays and numbers into their threads, not a tuple of tuples."""
+    n = qs.shape[0]
+    chunks = min(n, 256)
+    for chunk in numba.prange(chunks):
+        model = model_of((body, spheres, shapes, gains, target))
+        work = new_work(model.body.lengths, model.body.k)  # per chunk: allocation is dearer
+        for i in range(chunk * n // chunks, (chunk + 1) * n // chunks):
+            u, rho, clear = evaluate(qs[i], model, model.target, work)
+            out[i, 0] = u
+            out[i, 1] = rho
+            out[i, 2] = clear
 
 
 #: Set once the Python entry points are loaded in this process (:meth:`Kernel.warm`).
@@ -244,17 +239,8 @@ class Kernel:
     def evaluate_batch(self, qs: NDArray[np.float64]) -> NDArray[np.float64]:
         """(U, rho [mm], clearance [mm]) of configurations qs (n, 2N), shape (n, 3)."""
         qs = np.ascontiguousarray(qs, dtype=np.float64)
-        n = qs.shape[0]
-        out = np.empty((n, 3))
-        chunks = min(n, numba.get_num_threads())  # as many as numba's parallel loops use
-        if chunks <= 1:
-            _evaluate_rows(qs, out, 0, n, self.wired)
-            return out
-        bounds = [c * n // chunks for c in range(chunks + 1)]
-        done = [_pool().submit(_evaluate_rows, qs, out, a, b, self.wired)
-                for a, b in zip(bounds[:-1], bounds[1:], strict=True)]  # fmt: skip
-        for future in done:
-            future.result()
+        out = np.empty((qs.shape[0], 3))
+        _evaluate_batch(qs, out, *self.wired)
         return out
 
     def disk_centers(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
