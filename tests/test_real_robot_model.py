@@ -172,7 +172,9 @@ def test_standard_errors_cover_the_errors(synthetic_fit):
 
 def test_a_fit_out_of_time_says_so_and_returns_finite_parameters(synthetic_fit):
     r, u, measured, _ = synthetic_fit
-    fit = fit_arc_model(r, u[:100], measured[:100], options=FitOptions(time_limit_s=0.5))
+    # a limit no fit can keep, whatever the machine's speed (half a second was met by a fit on
+    # a quiet machine)
+    fit = fit_arc_model(r, u[:100], measured[:100], options=FitOptions(time_limit_s=1e-6))
     assert not fit.converged and "time limit" in fit.message
     assert np.all(np.isfinite(predict(r, fit.parameters, u[:100])))
 

@@ -132,8 +132,14 @@ class ScenarioNotFound(ContiplanError, LookupError):
 
 
 def _show(value: object) -> str:
+    """The value as a message shows it: a long one cut in its middle, so that a file's path
+    keeps its name (a deep temporary folder makes paths of well over 80 characters)."""
     text = repr(value) if isinstance(value, str) else str(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+    limit = 240 if isinstance(value, str) else 80
+    if len(text) <= limit:
+        return text
+    head = limit // 2 - 2
+    return text[:head] + "..." + text[len(text) - (limit - head - 3) :]
 
 
 def join_path(prefix: str, field: str) -> str:
