@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from contiplan.errors import InputError
-from contiplan.io.scenario import Scenario
+from contiplan.io.scenario import MarginChoice, Scenario, choose_margin
 from contiplan.planning.ik import IKOptions, solve_ik
 from contiplan.planning.measures import measure_plan
 from contiplan.planning.planners import get_planner
@@ -61,6 +61,8 @@ class PlanOutcome:
             spline is stretched in time until its fastest joint peaks at exactly this speed;
             rest-to-rest blends take each edge as fast as this speed and
             :data:`~contiplan.planning.trajectory.MAX_BLEND_ACCEL` allow.
+        margin: the safety margin asked for and where it came from (the margin used is
+            ``problem.margin``).
     """
 
     scenario: Scenario
@@ -74,6 +76,7 @@ class PlanOutcome:
     smoothing_time_s: float = 0.0
     max_joint_speed: float = MAX_JOINT_SPEED
     wall_time_s: float | None = None
+    margin: MarginChoice = MarginChoice(None, "scenario")
 
     @functools.cached_property
     def report(self) -> PlanReport:
@@ -103,7 +106,7 @@ def plan_scenario(
     planner: str | None = None,
     seed: int | None = None,
     overrides: Mapping[str, Any] | None = None,
-    margin: float | None = None,
+    margin: float | str | None = None,
 ) -> PlanOutcome:
     """Plan a scenario. Precedence: arguments > the scenario's ``[planner]`` table > defaults.
 
@@ -112,7 +115,8 @@ def plan_scenario(
         planner: planner name; default the table's ``name``, else ``bas-apf``.
         seed: seed of the planner's ``numpy.random.Generator``; default the table's, else 0.
         overrides: planner options that win over the table's.
-        margin: safety margin [mm]; default the scenario's ``[safety]`` margin.
+        margin: safety margin [mm], or "calibrated" (the scenario's calibration's held-out
+            error plus the tracker's noise); default the scenario's ``[safety]`` margin.
 
     The table's options are those of the table's planner: they apply only when that is the
     planner used (``--planner`` naming another one does not inherit them).
@@ -128,15 +132,16 @@ def plan_scenario(
         raise InputError("seed", seed, "must be a whole number >= 0")
     spec = get_planner(name)
     options = spec.make_options(table, overrides or {})
+    choice = choose_margin(scenario, margin, "margin")
     began = time.perf_counter()
-    problem = Problem.from_scenario(scenario, margin=margin)
+    problem = Problem.from_scenario(scenario, margin=choice.value)
     result = spec.plan(problem, options, np.random.default_rng(seed))
     started = time.perf_counter()
     trajectory, clear = smooth_verified(problem, result.waypoints, max_speed=MAX_JOINT_SPEED,
                                         shortcut_first=spec.shortcut)  # fmt: skip
     ended = time.perf_counter()
     return PlanOutcome(scenario, problem, name, seed, options, result, trajectory, clear,
-                       ended - started, MAX_JOINT_SPEED, ended - began)  # fmt: skip
+                       ended - started, MAX_JOINT_SPEED, ended - began, choice)  # fmt: skip
 
 
 def track_scenario(outcome: PlanOutcome, bound: float = 0.2) -> TrackingResult | None:

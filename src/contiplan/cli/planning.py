@@ -21,7 +21,7 @@ from contiplan.cli.common import (
 from contiplan.errors import ContiplanError, InputError
 from contiplan.io import outputs as files
 from contiplan.io.scenario import Scenario
-from contiplan.validate import non_negative, positive
+from contiplan.validate import positive
 
 
 @click.command()
@@ -79,7 +79,9 @@ def plan(
         from contiplan.viz.report import write_plan_report
 
         files.check_folder(out, "--out", force)  # before the planning, not after
-    margin, margin_record = _margin(scenario, margin_given)
+    from contiplan.io.scenario import choose_margin
+
+    margin = choose_margin(scenario, margin_given, "--margin")  # bad input before any work
     if verify_execution:
         from contiplan.sim.mujoco_import import require_mujoco
 
@@ -87,15 +89,15 @@ def plan(
     overrides = planner_overrides(options, time_limit)
     if server is not None:
         record: dict[str, Any] = _plan_on(server, token_file, scenario, planner, seed, overrides,
-                                          margin)  # fmt: skip
-        record.update(margin_record)
+                                          margin.value)  # fmt: skip
+        # the service was sent a number: where it came from is known here
+        record.update(margin_source=margin.source, margin_basis=margin.basis)
     else:
         from contiplan.io.records import plan_record
         from contiplan.pipeline import plan_scenario  # numba and scipy: not for --server
 
-        outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin)
+        outcome = plan_scenario(scenario, planner, seed, overrides, margin=margin_given)
         record = plan_record(outcome)
-        record.update(margin_record)
         if verify_execution and outcome.reached:
             from contiplan.sim import execution_check
 
@@ -110,30 +112,6 @@ def plan(
         _print_plan(record)
     if record["status"] != "reached":
         raise SystemExit(EXIT_NOT_REACHED)
-
-
-def _margin(scenario: Scenario, given: str | float | None) -> tuple[float | None, dict[str, Any]]:
-    """The margin [mm] ``--margin`` asks for (None: the scenario's) and the plan record's
-    ``margin_source`` ("option", "scenario" or "calibrated") and ``margin_basis`` (the
-    calibrated margin's parts [mm], or None)."""
-    from contiplan.io.scenario import calibrated_margin
-
-    calibrated = given == "calibrated" or (given is None and scenario.safety.source == "calibrated")
-    basis = None
-    if calibrated:
-        c = scenario.calibration
-        margin = calibrated_margin(c, "--margin" if given is not None else "safety.margin")
-        assert c is not None  # calibrated_margin checked it
-        basis = {"held_out_p99_mm": c.held_out_p99_mm, "tracker_noise_mm": c.tracker_noise_mm}
-        return margin, {"margin_source": "calibrated", "margin_basis": basis}
-    if given is None:
-        return None, {"margin_source": "scenario", "margin_basis": None}
-    try:
-        value = float(given)
-    except ValueError:
-        raise InputError("--margin", given, 'must be a number [mm] or "calibrated"') from None
-    non_negative("--margin", value, "mm")
-    return value, {"margin_source": "option", "margin_basis": None}
 
 
 def _plan_on(

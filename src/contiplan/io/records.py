@@ -108,6 +108,8 @@ def plan_record(outcome: PlanOutcome, samples: int = TRAJECTORY_SAMPLES) -> dict
         "tip_error_mm": report.pop("tip_error_mm"),
         "min_clearance_mm": report.pop("min_clearance_mm"),
         "margin_mm": report.pop("margin_mm"),
+        "margin_source": outcome.margin.source,
+        "margin_basis": outcome.margin.basis,
         "waypoints": result.waypoints.tolist(),
         "trajectory": sample(problem.robot, trajectory, samples),
         # extras

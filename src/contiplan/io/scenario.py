@@ -44,7 +44,7 @@ from contiplan.errors import (
 from contiplan.planning.potential import PotentialField
 from contiplan.robot.kinematics import Robot, tip
 from contiplan.scene.obstacles import Scene
-from contiplan.validate import configuration_angles, positive, vector
+from contiplan.validate import configuration_angles, non_negative, positive, vector
 
 #: File suffixes a scenario can have, and so the formats :func:`save_scenario` writes.
 SUFFIXES: tuple[str, ...] = (".toml", ".json")
@@ -361,6 +361,44 @@ class Scenario:
             if not lo <= v <= hi:
                 raise InputError(f"{name}[{j}]", float(v), f"outside the limits [{lo}, {hi}]")
         return tuple(float(v) for v in q)
+
+
+@dataclass(frozen=True)
+class MarginChoice:
+    """The safety margin a plan uses and where it comes from.
+
+    Attributes:
+        value: the margin [mm], or None for the scenario's ``[safety]`` margin as it is.
+        source: "option" (given to the command), "scenario" (the file's number) or
+            "calibrated" (the calibration's held-out error and the tracker's noise).
+        basis: for "calibrated", its parts [mm] (``held_out_p99_mm``, ``tracker_noise_mm``);
+            None otherwise.
+    """
+
+    value: float | None
+    source: str
+    basis: dict[str, float] | None = None
+
+
+def choose_margin(scenario: Scenario, given: str | float | None, field: str) -> MarginChoice:
+    """The margin ``given`` asks for (a number [mm], "calibrated", or None: the scenario's);
+    InputError naming ``field`` for anything else."""
+    calibrated = given == "calibrated" or (given is None and scenario.safety.source == "calibrated")
+    if calibrated:
+        c = scenario.calibration
+        value = calibrated_margin(c, field if given is not None else "safety.margin")
+        assert c is not None and c.held_out_p99_mm is not None and c.tracker_noise_mm is not None
+        basis = {"held_out_p99_mm": c.held_out_p99_mm, "tracker_noise_mm": c.tracker_noise_mm}
+        return MarginChoice(value, "calibrated", basis)
+    if given is None:
+        return MarginChoice(None, "scenario")
+    if isinstance(given, bool):
+        raise InputError(field, given, 'must be a number [mm] or "calibrated"')
+    try:
+        value = float(given)
+    except ValueError:
+        raise InputError(field, given, 'must be a number [mm] or "calibrated"') from None
+    return MarginChoice(non_negative(field, value, "mm"), "option")
 
 
 def calibrated_margin(calibration: Calibration | None, field: str = "safety.margin") -> float:
