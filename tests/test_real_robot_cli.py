@@ -18,16 +18,13 @@ from contiplan.io.scenario import Calibration, Scenario
 from contiplan.io.scenario_files import load_scenario, scenario_from_dict, scenario_to_dict
 from contiplan.sim.calibration.arc_scenario import errors, predict_tracker
 from contiplan.sim.calibration.recording_map import load_recording, read_map
+from tests.ftdcr_files import FTDCR, FTDCR_MAP, ROOT, SHARED, needs_shared
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data" / "opencr-ftdcr-v4"
-SCENARIO = ROOT / "examples" / "scenarios" / "ftdcr-v4.toml"
+SCENARIO = FTDCR
 #: The same robot among two spheres: the one calibrated (calibrate keeps the obstacles).
 SPHERES = ROOT / "examples" / "scenarios" / "ftdcr-v4-spheres.toml"
-MAP = ROOT / "examples" / "scenarios" / "ftdcr-v4-map.toml"
+MAP = FTDCR_MAP
 SKIP = "pattern_label=_tendon[0-9]+_"
-needs_shared = pytest.mark.skipif(not (SHARED / "train.csv").exists(),
-                                  reason="the FTDCR v4 recording is not here")  # fmt: skip
 #: The held-out target on val.csv [mm], mean offset removed.
 TARGET_MM = 6.0
 

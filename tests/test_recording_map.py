@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,15 +26,7 @@ from contiplan.sim.calibration.recording_map import (
     read_mapped,
 )
 from contiplan.sim.calibration.synthetic import measurement_csv
-
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data" / "opencr-ftdcr-v4"
-FTDCR = ROOT / "examples" / "scenarios" / "ftdcr-v4.toml"
-FTDCR_MAP = ROOT / "examples" / "scenarios" / "ftdcr-v4-map.toml"
-needs_shared = pytest.mark.skipif(
-    not (SHARED / "train.csv").is_file(),
-    reason=f"the FTDCR v4 recordings are not beside the project ({SHARED})",
-)
+from tests.ftdcr_files import FTDCR, FTDCR_MAP, SHARED, needs_shared
 
 
 @pytest.fixture(scope="module")

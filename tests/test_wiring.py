@@ -19,15 +19,8 @@ from contiplan.robot.cables import cable_angles, cable_length_changes
 from contiplan.robot.kinematics import tip
 from contiplan.sim.calibration.recording_map import read_map
 from contiplan.sim.calibration.wiring import Unclear, identify, model_gains
+from tests.ftdcr_files import FTDCR, FTDCR_MAP, SHARED, needs_shared
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data" / "opencr-ftdcr-v4"
-FTDCR = ROOT / "examples" / "scenarios" / "ftdcr-v4.toml"
-FTDCR_MAP = ROOT / "examples" / "scenarios" / "ftdcr-v4-map.toml"
-needs_shared = pytest.mark.skipif(
-    not (SHARED / "tendon_pull.csv").is_file(),
-    reason=f"the FTDCR v4 recordings are not beside the project ({SHARED})",
-)
 PARTIAL = 'time = "timestamp"\ntip = ["tip_x", "tip_y", "tip_z"]\nignore = ["pattern_label"]\n'
 
 
